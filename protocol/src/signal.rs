@@ -1,0 +1,296 @@
+//! The one generic codec between a payload's bits and a signal's value.
+//!
+//! Every generated accessor calls into here with its table entry; nothing
+//! else in the workspace packs bits. Signals are Intel (little-endian, `@1`)
+//! inside an 8-byte classic CAN payload: the payload is read as one `u64`.
+
+use crate::e2e::E2eConfig;
+
+/// How a message is sent (DBC attribute `GenMsgSendType`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SendType {
+    /// Sent every `cycle_time_ms`.
+    Cyclic,
+    /// Sent when something happens (here: once per lockstep tick).
+    Event,
+}
+
+/// One signal of the DBC: layout, scaling, range, unit and value table.
+#[derive(Debug)]
+pub struct SignalSpec {
+    /// Name of the message it belongs to.
+    pub message: &'static str,
+    /// Signal name as in the DBC.
+    pub name: &'static str,
+    /// Least significant bit, counted from bit 0 of byte 0.
+    pub start_bit: u8,
+    /// Width in bits.
+    pub size: u8,
+    /// Two's complement raw value.
+    pub signed: bool,
+    /// physical = raw × factor + offset.
+    pub factor: f64,
+    /// physical = raw × factor + offset.
+    pub offset: f64,
+    /// Smallest valid physical value (`min == max == 0` means no range).
+    pub min: f64,
+    /// Largest valid physical value.
+    pub max: f64,
+    /// Unit as written in the DBC.
+    pub unit: &'static str,
+    /// Value table: raw value and its name.
+    pub choices: &'static [(i64, &'static str)],
+    /// The DBC comment: what the signal is, in the paper's words.
+    pub comment: &'static str,
+}
+
+/// Why a value could not be written into a signal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SignalErrorKind {
+    /// NaN or infinite.
+    NotFinite,
+    /// Outside the DBC's `[min|max]` (or outside what the bits can hold).
+    OutOfRange {
+        /// The value offered (physical).
+        value: f64,
+        /// Smallest valid physical value.
+        min: f64,
+        /// Largest valid physical value.
+        max: f64,
+    },
+}
+
+/// A value refused by a signal, naming the message and signal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SignalError {
+    /// Message name.
+    pub message: &'static str,
+    /// Signal name.
+    pub signal: &'static str,
+    /// What was wrong.
+    pub kind: SignalErrorKind,
+}
+
+impl core::fmt::Display for SignalError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self.kind {
+            SignalErrorKind::NotFinite => write!(f, "{}.{}: value is not finite", self.message, self.signal),
+            SignalErrorKind::OutOfRange { value, min, max } => {
+                write!(f, "{}.{}: {value} outside [{min}, {max}]", self.message, self.signal)
+            }
+        }
+    }
+}
+
+impl SignalSpec {
+    const fn mask(&self) -> u64 {
+        if self.size >= 64 { u64::MAX } else { (1u64 << self.size) - 1 }
+    }
+
+    /// The raw bits, zero-extended.
+    pub fn get_unsigned(&self, data: &[u8; 8]) -> u64 {
+        (u64::from_le_bytes(*data) >> self.start_bit) & self.mask()
+    }
+
+    /// The raw bits, sign-extended where the signal is signed.
+    pub fn get_signed(&self, data: &[u8; 8]) -> i64 {
+        let u = self.get_unsigned(data);
+        if self.signed && self.size < 64 && (u >> (self.size - 1)) & 1 == 1 {
+            (u | !self.mask()) as i64
+        } else {
+            u as i64
+        }
+    }
+
+    /// The raw value as the DBC reads it (signed or not).
+    pub fn get_raw(&self, data: &[u8; 8]) -> i64 {
+        if self.signed { self.get_signed(data) } else { self.get_unsigned(data) as i64 }
+    }
+
+    /// The physical value: raw × factor + offset.
+    pub fn get_physical(&self, data: &[u8; 8]) -> f64 {
+        self.get_raw(data) as f64 * self.factor + self.offset
+    }
+
+    /// The name the value table gives the raw value, if any.
+    pub fn choice(&self, raw: i64) -> Option<&'static str> {
+        self.choices.iter().find(|(v, _)| *v == raw).map(|(_, n)| *n)
+    }
+
+    /// Raw values the bits can hold.
+    pub const fn bit_range(&self) -> (i64, i64) {
+        if self.signed {
+            (-(1i64 << (self.size - 1)), (1i64 << (self.size - 1)) - 1)
+        } else if self.size >= 63 {
+            (0, i64::MAX)
+        } else {
+            (0, (1i64 << self.size) - 1)
+        }
+    }
+
+    fn has_range(&self) -> bool {
+        !(self.min == 0.0 && self.max == 0.0)
+    }
+
+    /// Whether a raw value lies inside the DBC's `[min|max]` and the bits.
+    pub fn raw_in_range(&self, raw: i64) -> bool {
+        let (lo, hi) = self.bit_range();
+        if raw < lo || raw > hi {
+            return false;
+        }
+        if !self.has_range() {
+            return true;
+        }
+        let phys = raw as f64 * self.factor + self.offset;
+        // Half a resolution step of slack: min and max are physical values
+        // that a raw count may only approximate.
+        let slack = libm::fabs(self.factor) * 1e-6;
+        phys >= self.min - slack && phys <= self.max + slack
+    }
+
+    /// Writes raw bits without any check (bits beyond the width are dropped).
+    pub fn set_raw_unchecked(&self, data: &mut [u8; 8], raw: i64) {
+        let mask = self.mask() << self.start_bit;
+        let word = u64::from_le_bytes(*data);
+        let bits = ((raw as u64) << self.start_bit) & mask;
+        *data = ((word & !mask) | bits).to_le_bytes();
+    }
+
+    /// Writes a raw value after checking it against the DBC range.
+    pub fn set_raw_checked(&self, data: &mut [u8; 8], raw: i64) -> Result<(), SignalError> {
+        if !self.raw_in_range(raw) {
+            return Err(self.out_of_range(raw as f64 * self.factor + self.offset));
+        }
+        self.set_raw_unchecked(data, raw);
+        Ok(())
+    }
+
+    /// Writes a physical value: refuses NaN, ±inf and values outside
+    /// `[min|max]`, then rounds to the nearest raw count (ties to even, as
+    /// Python's `round` does in cantools).
+    pub fn set_physical(&self, data: &mut [u8; 8], value: f64) -> Result<(), SignalError> {
+        if !value.is_finite() {
+            return Err(SignalError { message: self.message, signal: self.name, kind: SignalErrorKind::NotFinite });
+        }
+        if self.has_range() && (value < self.min || value > self.max) {
+            return Err(self.out_of_range(value));
+        }
+        let raw = libm::rint((value - self.offset) / self.factor);
+        let (lo, hi) = self.bit_range();
+        if raw < lo as f64 || raw > hi as f64 {
+            return Err(self.out_of_range(value));
+        }
+        self.set_raw_unchecked(data, raw as i64);
+        Ok(())
+    }
+
+    fn out_of_range(&self, value: f64) -> SignalError {
+        let (lo, hi) = self.bit_range();
+        let (min, max) = if self.has_range() {
+            (self.min, self.max)
+        } else {
+            (lo as f64 * self.factor + self.offset, hi as f64 * self.factor + self.offset)
+        };
+        SignalError { message: self.message, signal: self.name, kind: SignalErrorKind::OutOfRange { value, min, max } }
+    }
+}
+
+/// One message of the DBC.
+#[derive(Debug)]
+pub struct MessageSpec {
+    /// Name as in the DBC.
+    pub name: &'static str,
+    /// 11-bit CAN ID.
+    pub id: u16,
+    /// Payload length in bytes.
+    pub dlc: usize,
+    /// Sending node.
+    pub transmitter: &'static str,
+    /// `GenMsgCycleTime`.
+    pub cycle_time_ms: u16,
+    /// `GenMsgSendType`.
+    pub send_type: SendType,
+    /// E2E Profile 11 parameters, where the message is protected.
+    pub e2e: Option<E2eConfig>,
+    /// The DBC comment.
+    pub comment: &'static str,
+    /// Its signals, in DBC order.
+    pub signals: &'static [SignalSpec],
+}
+
+impl MessageSpec {
+    /// A signal by its DBC name.
+    pub fn signal(&self, name: &str) -> Option<&'static SignalSpec> {
+        self.signals.iter().find(|s| s.name == name)
+    }
+
+    /// The first signal whose raw value lies outside its DBC range.
+    pub fn check_ranges(&self, data: &[u8; 8]) -> Result<(), SignalError> {
+        for s in self.signals {
+            let raw = s.get_raw(data);
+            if !s.raw_in_range(raw) {
+                return Err(s.out_of_range(s.get_physical(data)));
+            }
+        }
+        Ok(())
+    }
+
+    /// Signals whose raw value lies outside their DBC range.
+    pub fn range_violations<'a>(&'a self, data: &'a [u8; 8]) -> impl Iterator<Item = &'static SignalSpec> + 'a {
+        self.signals.iter().filter(move |s| !s.raw_in_range(s.get_raw(data)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const S12: SignalSpec = SignalSpec {
+        message: "T",
+        name: "S",
+        start_bit: 4,
+        size: 12,
+        signed: true,
+        factor: 0.5,
+        offset: 0.0,
+        min: -1000.0,
+        max: 1000.0,
+        unit: "",
+        choices: &[],
+        comment: "",
+    };
+
+    #[test]
+    fn signed_field_round_trips_and_leaves_neighbours() {
+        let mut d = [0xffu8; 8];
+        S12.set_physical(&mut d, -3.5).unwrap();
+        assert_eq!(S12.get_raw(&d), -7);
+        assert_eq!(S12.get_physical(&d), -3.5);
+        // bits 0..4 and 16.. untouched
+        assert_eq!(d[0] & 0x0f, 0x0f);
+        assert_eq!(&d[2..], &[0xff; 6]);
+        // -7 as 12 bits = 0xff9 at bit 4: byte0 high nibble 9, byte1 0xff
+        assert_eq!(d[0] >> 4, 0x9);
+        assert_eq!(d[1], 0xff);
+    }
+
+    #[test]
+    fn refuses_nan_and_out_of_range() {
+        let mut d = [0u8; 8];
+        assert_eq!(S12.set_physical(&mut d, f64::NAN).unwrap_err().kind, SignalErrorKind::NotFinite);
+        assert!(matches!(S12.set_physical(&mut d, 1000.5).unwrap_err().kind, SignalErrorKind::OutOfRange { .. }));
+        assert_eq!(d, [0; 8]);
+        // 12 bits signed at 0.5 hold ±1023.5: the DBC range is tighter
+        assert!(!S12.raw_in_range(2047));
+        assert!(S12.raw_in_range(2000));
+    }
+
+    #[test]
+    fn rounds_half_to_even_like_python() {
+        let mut d = [0u8; 8];
+        S12.set_physical(&mut d, 1.25).unwrap(); // 2.5 counts → 2
+        assert_eq!(S12.get_raw(&d), 2);
+        S12.set_physical(&mut d, 1.75).unwrap(); // 3.5 counts → 4
+        assert_eq!(S12.get_raw(&d), 4);
+    }
+}
