@@ -192,12 +192,10 @@ impl E2eReceiver {
             self.candidate = None;
             return Ok(if delta == 1 { E2eOk::Ok } else { E2eOk::OkSomeLost(delta - 1) });
         }
-        if let Some(c) = self.candidate {
-            if rx == (c + 1) % (COUNTER_MAX + 1) {
-                self.last = Some(rx);
-                self.candidate = None;
-                return Ok(E2eOk::Resynchronised);
-            }
+        if self.candidate.is_some_and(|c| rx == (c + 1) % (COUNTER_MAX + 1)) {
+            self.last = Some(rx);
+            self.candidate = None;
+            return Ok(E2eOk::Resynchronised);
         }
         self.candidate = Some(rx);
         Err(E2eError::WrongSequence { last, received: rx })
