@@ -1,0 +1,172 @@
+//! Vehicle files: TOML with unit-suffixed keys, validated on load.
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use crate::params::{ParamError, VehicleParams};
+
+/// The default vehicle (the paper's), built into the binary.
+pub const PAPER_TOML: &str = include_str!("../vehicles/paper.toml");
+
+/// A vehicle file that cannot be used: the file, and what is wrong.
+#[derive(Debug)]
+pub struct LoadError {
+    /// The file (or `<built-in paper.toml>`).
+    pub file: PathBuf,
+    /// What is wrong, naming the key.
+    pub message: String,
+}
+
+impl fmt::Display for LoadError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.file.display(), self.message)
+    }
+}
+
+impl std::error::Error for LoadError {}
+
+impl From<(PathBuf, ParamError)> for LoadError {
+    fn from((file, e): (PathBuf, ParamError)) -> Self {
+        LoadError { file, message: e.to_string() }
+    }
+}
+
+impl VehicleParams {
+    /// Parses and validates TOML text; `file` names it in errors.
+    pub fn from_toml_str(text: &str, file: &Path) -> Result<Self, LoadError> {
+        let p: VehicleParams =
+            toml::from_str(text).map_err(|e| LoadError { file: file.to_path_buf(), message: e.to_string() })?;
+        p.validate().map_err(|e| LoadError::from((file.to_path_buf(), e)))?;
+        Ok(p)
+    }
+
+    /// Reads, parses and validates a vehicle file.
+    pub fn from_toml_file(path: &Path) -> Result<Self, LoadError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| LoadError { file: path.to_path_buf(), message: format!("cannot read: {e}") })?;
+        Self::from_toml_str(&text, path)
+    }
+
+    /// The paper's vehicle (Appendix A and the documented choices).
+    pub fn paper() -> Self {
+        match Self::from_toml_str(PAPER_TOML, Path::new("<built-in paper.toml>")) {
+            Ok(p) => p,
+            // The built-in file is checked by a unit test; reaching this is a build defect.
+            Err(e) => panic!("built-in vehicle is invalid: {e}"),
+        }
+    }
+
+    /// Applies `section.key=value` overrides (as `--set psd.ring_to_sun_ratio=2.5`),
+    /// then validates again.
+    pub fn with_overrides(&self, sets: &[String], file: &Path) -> Result<Self, LoadError> {
+        let mut doc: toml::Value =
+            toml::Value::try_from(self).map_err(|e| LoadError { file: file.to_path_buf(), message: e.to_string() })?;
+        for s in sets {
+            let Some((key, value)) = s.split_once('=') else {
+                return Err(LoadError {
+                    file: file.to_path_buf(),
+                    message: format!("--set {s}: expected section.key=value"),
+                });
+            };
+            let value: toml::Value = match value.trim().parse::<f64>() {
+                Ok(x) if value.contains('.') || value.contains('e') => toml::Value::Float(x),
+                Ok(x) => {
+                    if let Ok(i) = value.trim().parse::<i64>() {
+                        toml::Value::Integer(i)
+                    } else {
+                        toml::Value::Float(x)
+                    }
+                }
+                Err(_) => toml::Value::String(value.trim().to_string()),
+            };
+            let mut node = &mut doc;
+            let parts: Vec<&str> = key.trim().split('.').collect();
+            for (i, part) in parts.iter().enumerate() {
+                let table = node.as_table_mut().ok_or_else(|| LoadError {
+                    file: file.to_path_buf(),
+                    message: format!("--set {key}: {part} is not a section"),
+                })?;
+                if i + 1 == parts.len() {
+                    let old = table.get(*part).ok_or_else(|| LoadError {
+                        file: file.to_path_buf(),
+                        message: format!("--set {key}: no such key"),
+                    })?;
+                    // Keep floats floats: 2 for a float key means 2.0.
+                    let value = match (old, value.clone()) {
+                        (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(i as f64),
+                        (_, v) => v,
+                    };
+                    table.insert(part.to_string(), value);
+                    break;
+                }
+                node = table.get_mut(*part).ok_or_else(|| LoadError {
+                    file: file.to_path_buf(),
+                    message: format!("--set {key}: no section {part}"),
+                })?;
+            }
+        }
+        let text = toml::to_string(&doc).map_err(|e| LoadError { file: file.to_path_buf(), message: e.to_string() })?;
+        Self::from_toml_str(&text, file)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn built_in_vehicle_is_valid() {
+        let p = VehicleParams::paper();
+        assert_eq!(p.vehicle.mass_kg, 1200.0);
+        assert_eq!(p.psd.ring_to_sun_ratio, 2.0);
+    }
+
+    fn fails_with(text: &str, needle: &str) {
+        let err = VehicleParams::from_toml_str(text, Path::new("bad.toml")).unwrap_err().to_string();
+        assert!(err.starts_with("bad.toml: "), "{err}");
+        assert!(err.contains(needle), "{err} should mention {needle}");
+    }
+
+    #[test]
+    fn missing_key_is_named() {
+        fails_with(&PAPER_TOML.replace("mass_kg = 1200.0", ""), "mass_kg");
+    }
+
+    #[test]
+    fn negative_mass_is_refused() {
+        fails_with(
+            &PAPER_TOML.replace("mass_kg = 1200.0", "mass_kg = -1200.0"),
+            "vehicle.mass_kg: must be greater than 0",
+        );
+    }
+
+    #[test]
+    fn nan_is_refused() {
+        fails_with(
+            &PAPER_TOML.replace("drag_coefficient = 0.4", "drag_coefficient = nan"),
+            "vehicle.drag_coefficient: not a finite",
+        );
+    }
+
+    #[test]
+    fn non_monotonic_table_is_refused() {
+        fails_with(
+            &PAPER_TOML.replace("speed_ratio = [-1.0, 0.0, 0.3,", "speed_ratio = [-1.0, 0.3, 0.0,"),
+            "torque_converter.speed_ratio: breakpoint 2 is not greater",
+        );
+    }
+
+    #[test]
+    fn unknown_key_is_refused() {
+        fails_with(&PAPER_TOML.replace("mass_kg = 1200.0", "mass_kg = 1200.0\nmass_lb = 3"), "mass_lb");
+    }
+
+    #[test]
+    fn overrides_apply_and_validate() {
+        let p = VehicleParams::paper();
+        let q = p.with_overrides(&["psd.ring_to_sun_ratio=2.5".into()], Path::new("x")).unwrap();
+        assert_eq!(q.psd.ring_to_sun_ratio, 2.5);
+        let e = p.with_overrides(&["vehicle.mass_kg=-3".into()], Path::new("x")).unwrap_err();
+        assert!(e.to_string().contains("vehicle.mass_kg"), "{e}");
+        assert!(p.with_overrides(&["psd.nope=1".into()], Path::new("x")).is_err());
+    }
+}

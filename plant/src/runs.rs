@@ -1,0 +1,197 @@
+//! The paper's three runs, open loop: Table 1's actuator settings applied
+//! directly (no ECU), as the paper's GUI sliders would.
+use std::io::{self, Write};
+
+use crate::model::{Actuators, Environment, MgSwitch, Plant, Sample, StepError};
+use crate::params::VehicleParams;
+
+/// One of the paper's runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PaperRun {
+    /// Fig. 7: ICE only, sun band on, MG grounded, 30 % throttle.
+    EngineDrive,
+    /// Fig. 8: Charging, ring band on (vehicle held), MG forward, converter locked, 5 % throttle, SOC 50 %.
+    Recharge,
+    /// Fig. 9: Synergy, both bands off, MG reverse, 30 % throttle.
+    Synergy,
+}
+
+impl PaperRun {
+    /// All three, in the paper's order.
+    pub const ALL: [PaperRun; 3] = [PaperRun::EngineDrive, PaperRun::Recharge, PaperRun::Synergy];
+
+    /// The command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            PaperRun::EngineDrive => "engine-drive",
+            PaperRun::Recharge => "recharge",
+            PaperRun::Synergy => "synergy",
+        }
+    }
+
+    /// From the command-line name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|r| r.name() == s)
+    }
+
+    /// Table 1's actuator settings for this run.
+    pub fn actuators(self) -> Actuators {
+        match self {
+            PaperRun::EngineDrive => Actuators {
+                sun_band_force_n: 2000.0,
+                ring_band_force_n: 0.0,
+                throttle_pct: 30.0,
+                mg_switch: MgSwitch::Grounded,
+                lockup_force_n: 0.0,
+            },
+            PaperRun::Recharge => Actuators {
+                sun_band_force_n: 0.0,
+                ring_band_force_n: 3000.0,
+                throttle_pct: 5.0,
+                mg_switch: MgSwitch::Forward,
+                lockup_force_n: 4000.0,
+            },
+            PaperRun::Synergy => Actuators {
+                sun_band_force_n: 0.0,
+                ring_band_force_n: 0.0,
+                throttle_pct: 30.0,
+                mg_switch: MgSwitch::Reverse,
+                lockup_force_n: 0.0,
+            },
+        }
+    }
+
+    /// Default length of the run.
+    pub fn default_duration_s(self) -> f64 {
+        match self {
+            PaperRun::Recharge => 20.0,
+            _ => 40.0,
+        }
+    }
+}
+
+/// A finished run: samples every `sample_every_s`, and the plant at its end.
+pub struct RunResult {
+    /// Samples, the first at t = 0.
+    pub samples: Vec<Sample>,
+    /// The plant after the last step.
+    pub plant: Plant,
+}
+
+/// Runs a plant with fixed actuators for `duration_s`.
+pub fn run_open_loop(
+    params: &VehicleParams,
+    act: &Actuators,
+    env: &Environment,
+    duration_s: f64,
+    sample_every_s: f64,
+) -> Result<RunResult, StepError> {
+    let mut plant = Plant::new(params.clone());
+    let dt = params.solver.step_s;
+    let steps = (duration_s / dt).round() as u64;
+    let every = ((sample_every_s / dt).round() as u64).max(1);
+    let mut samples = Vec::with_capacity((steps / every + 2) as usize);
+    samples.push(plant.sample());
+    for i in 1..=steps {
+        plant.advance(act, env)?;
+        if i % every == 0 {
+            samples.push(plant.sample());
+        }
+    }
+    Ok(RunResult { samples, plant })
+}
+
+/// The CSV columns, in order (see the README for sign conventions).
+pub const CSV_HEADER: &str = "time_s,engine_speed_rpm,engine_torque_nm,turbine_speed_rpm,mg_speed_rpm,mg_torque_nm,mg_current_a,carrier_speed_rpm,ring_speed_rpm,sun_speed_rpm,rear_wheel_speed_rpm,front_wheel_speed_rpm,vehicle_speed_kph,soc_pct,fuel_rate_g_per_s,fuel_used_g,distance_m,battery_voltage_v,battery_current_a,sun_band_force_n,ring_band_force_n,sun_band_torque_nm,ring_band_torque_nm,slip_rear";
+
+/// Writes samples as CSV with a header row (full precision).
+pub fn write_csv<W: Write>(mut w: W, samples: &[Sample]) -> io::Result<()> {
+    writeln!(w, "{CSV_HEADER}")?;
+    for s in samples {
+        writeln!(
+            w,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            s.time_s,
+            s.engine_speed_rpm,
+            s.engine_torque_nm,
+            s.turbine_speed_rpm,
+            s.mg_speed_rpm,
+            s.mg_torque_nm,
+            s.mg_current_a,
+            s.carrier_speed_rpm,
+            s.ring_speed_rpm,
+            s.sun_speed_rpm,
+            s.rear_wheel_speed_rpm,
+            s.front_wheel_speed_rpm,
+            s.vehicle_speed_kph,
+            s.soc_pct,
+            s.fuel_rate_g_per_s,
+            s.fuel_used_g,
+            s.distance_m,
+            s.battery_voltage_v,
+            s.battery_current_a,
+            s.sun_band_force_n,
+            s.ring_band_force_n,
+            s.sun_band_torque_nm,
+            s.ring_band_torque_nm,
+            s.slip_rear
+        )?;
+    }
+    Ok(())
+}
+
+/// The figures a run is judged by.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Summary {
+    /// Mean over the last tenth of the run.
+    pub settled_engine_speed_rpm: f64,
+    /// Mean over the last tenth of the run.
+    pub settled_mg_speed_rpm: f64,
+    /// Mean over the last tenth of the run.
+    pub settled_carrier_speed_rpm: f64,
+    /// At the end.
+    pub final_vehicle_speed_kph: f64,
+    /// At the start and the end.
+    pub soc_start_pct: f64,
+    /// At the end.
+    pub soc_end_pct: f64,
+    /// Fuel used.
+    pub fuel_used_g: f64,
+    /// Distance.
+    pub distance_m: f64,
+    /// Energy the half shafts delivered to the driven wheels.
+    pub wheel_energy_kwh: f64,
+    /// Fuel mass per energy delivered to the wheels (Table 2).
+    pub fuel_consumption_g_per_kwh: Option<f64>,
+    /// Distance per litre of fuel at the vehicle file's fuel density (Table 2).
+    pub mileage_km_per_l: Option<f64>,
+    /// Energy balance residual over the sources.
+    pub energy_residual_rel: f64,
+}
+
+/// Summarises a run.
+pub fn summarise(r: &RunResult) -> Summary {
+    let n = r.samples.len();
+    let tail = &r.samples[n - (n / 10).max(1)..];
+    let mean = |f: fn(&Sample) -> f64| tail.iter().map(f).sum::<f64>() / tail.len() as f64;
+    let last = r.samples[n - 1];
+    let e = r.plant.energy();
+    let wheel_kwh = e.wheel_drive_j / 3.6e6;
+    let fuel = last.fuel_used_g;
+    let density = r.plant.params().engine.fuel_density_g_per_l;
+    let sources = e.engine_j.abs() + e.battery_chemical_j.abs();
+    Summary {
+        settled_engine_speed_rpm: mean(|s| s.engine_speed_rpm),
+        settled_mg_speed_rpm: mean(|s| s.mg_speed_rpm),
+        settled_carrier_speed_rpm: mean(|s| s.carrier_speed_rpm),
+        final_vehicle_speed_kph: last.vehicle_speed_kph,
+        soc_start_pct: r.samples[0].soc_pct,
+        soc_end_pct: last.soc_pct,
+        fuel_used_g: fuel,
+        distance_m: last.distance_m,
+        wheel_energy_kwh: wheel_kwh,
+        fuel_consumption_g_per_kwh: (wheel_kwh > 1e-6).then(|| fuel / wheel_kwh),
+        mileage_km_per_l: (fuel > 1e-9).then(|| (last.distance_m / 1000.0) / (fuel / density)),
+        energy_residual_rel: if sources > 0.0 { r.plant.energy_residual_j() / sources } else { 0.0 },
+    }
+}
