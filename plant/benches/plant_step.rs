@@ -1,1 +1,33 @@
-fn main() {}
+//! One plant step, and a 100 s engine-drive run at the default 1 ms step.
+use criterion::{Criterion, black_box, criterion_group, criterion_main};
+use hev_plant::runs::PaperRun;
+use hev_plant::{Environment, Plant, VehicleParams};
+
+fn bench(c: &mut Criterion) {
+    let params = VehicleParams::paper();
+    let act = PaperRun::Synergy.actuators();
+    let env = Environment::default();
+    let mut plant = Plant::new(params.clone());
+    for _ in 0..2000 {
+        plant.advance(&act, &env).unwrap();
+    }
+    c.bench_function("plant step (1 ms, synergy, moving)", |b| {
+        b.iter(|| plant.advance(black_box(&act), black_box(&env)).unwrap())
+    });
+    let mut g = c.benchmark_group("run");
+    g.sample_size(10);
+    g.bench_function("100 s engine drive at 1 ms", |b| {
+        b.iter(|| {
+            let mut p = Plant::new(params.clone());
+            let act = PaperRun::EngineDrive.actuators();
+            for _ in 0..100_000 {
+                p.advance(&act, &env).unwrap();
+            }
+            p.state().v[0]
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -396,6 +396,28 @@ impl Plant {
             - e.losses_j()
     }
 
+    /// Replaces the state (e.g. a coast-down that starts at speed); refuses a
+    /// state with a non-finite value. Energy accounts restart from it.
+    pub fn set_state(&mut self, state: State) -> Result<(), StepError> {
+        let finite = state.v.iter().all(|x| x.is_finite())
+            && [
+                state.shaft_twist_rad,
+                state.sun_band_force_n,
+                state.ring_band_force_n,
+                state.lockup_force_n,
+                state.soc,
+            ]
+            .iter()
+            .all(|x| x.is_finite());
+        if !finite {
+            return Err(StepError::NotFinite);
+        }
+        self.state = state;
+        self.initial = state;
+        self.energy = EnergyAccounts::default();
+        Ok(())
+    }
+
     /// Sets the state of charge (0..=1), e.g. for a scenario's start.
     pub fn set_soc(&mut self, soc: f64) {
         if soc.is_finite() {

@@ -1,0 +1,232 @@
+//! The paper's results (MODEL.md §5) and the analytical checks, open loop.
+use hev_plant::model::{BODY, FRONT, REAR, RING, State};
+use hev_plant::runs::{PaperRun, RunResult, Summary, run_open_loop, summarise};
+use hev_plant::units::rad_s_to_rpm;
+use hev_plant::{Actuators, Environment, MgSwitch, Plant, VehicleParams};
+
+fn run(which: PaperRun, params: &VehicleParams) -> (RunResult, Summary) {
+    let r = run_open_loop(params, &which.actuators(), &Environment::default(), which.default_duration_s(), 0.01)
+        .expect("run completes");
+    let s = summarise(&r);
+    (r, s)
+}
+
+fn paper() -> VehicleParams {
+    VehicleParams::paper()
+}
+
+fn with_xi(xi: f64) -> VehicleParams {
+    let mut p = paper();
+    p.psd.ring_to_sun_ratio = xi;
+    p
+}
+
+#[test]
+fn engine_drive_settles_near_1500_rpm_while_the_car_accelerates() {
+    let (r, s) = run(PaperRun::EngineDrive, &paper());
+    assert!((r.samples[0].engine_speed_rpm - 800.0).abs() < 1.0, "starts at idle");
+    assert!((1400.0..=1600.0).contains(&s.settled_engine_speed_rpm), "{s:?}");
+    // accelerating over the whole second half
+    let n = r.samples.len();
+    let (mid, end) = (r.samples[n / 2].vehicle_speed_kph, r.samples[n - 1].vehicle_speed_kph);
+    assert!(end > mid + 2.0 && mid > 10.0, "vehicle {mid} -> {end} km/h");
+    assert!(r.samples.iter().all(|x| x.mg_speed_rpm.abs() < 5.0), "sun held by its band");
+}
+
+#[test]
+fn recharge_holds_the_car_and_charges() {
+    let (r, s) = run(PaperRun::Recharge, &paper());
+    assert!((1000.0..=1200.0).contains(&s.settled_engine_speed_rpm), "{s:?}");
+    let ratio = s.settled_mg_speed_rpm / s.settled_carrier_speed_rpm;
+    // the band holds the ring to a creep of well under 1 rpm
+    assert!((ratio - 3.0).abs() < 1e-3, "MG = (1 + xi) carrier with the ring held: {ratio}");
+    assert!(r.samples.iter().skip(100).all(|x| x.ring_speed_rpm.abs() < 1.0));
+    assert!((s.settled_mg_speed_rpm - 3300.0).abs() < 0.05 * 3300.0, "{s:?}");
+    assert!(s.soc_end_pct > s.soc_start_pct + 0.05, "SOC rises: {s:?}");
+    assert!(r.samples.iter().all(|x| x.vehicle_speed_kph.abs() < 0.01), "vehicle held");
+}
+
+#[test]
+fn recharge_with_xi_2_5_gives_fig_8s_3850_rpm() {
+    let (_, s) = run(PaperRun::Recharge, &with_xi(2.5));
+    assert!((s.settled_engine_speed_rpm - 1100.0).abs() < 0.05 * 1100.0, "{s:?}");
+    assert!((s.settled_mg_speed_rpm - 3850.0).abs() < 0.05 * 3850.0, "{s:?}");
+    assert!(s.soc_end_pct > s.soc_start_pct, "{s:?}");
+}
+
+#[test]
+fn synergy_turns_the_mg_backwards_and_beats_engine_drive_on_fuel() {
+    let (r, syn) = run(PaperRun::Synergy, &paper());
+    let (_, eng) = run(PaperRun::EngineDrive, &paper());
+    assert!((1400.0..=1650.0).contains(&syn.settled_engine_speed_rpm), "{syn:?}");
+    for x in r.samples.iter().filter(|x| x.vehicle_speed_kph > 1.0) {
+        assert!(x.mg_speed_rpm < 0.0, "MG negative once the car moves: {x:?}");
+    }
+    let n = r.samples.len();
+    assert!(r.samples[n - 1].vehicle_speed_kph > r.samples[n / 2].vehicle_speed_kph + 2.0);
+    let (ge, gs) = (eng.fuel_consumption_g_per_kwh.unwrap(), syn.fuel_consumption_g_per_kwh.unwrap());
+    let (ke, ks) = (eng.mileage_km_per_l.unwrap(), syn.mileage_km_per_l.unwrap());
+    assert!(gs < ge, "g/kWh: synergy {gs} vs engine drive {ge}");
+    assert!(ks > ke, "km/L: synergy {ks} vs engine drive {ke}");
+}
+
+#[test]
+fn eq_7_holds_at_every_sample() {
+    for which in PaperRun::ALL {
+        for xi in [2.0, 2.5] {
+            let (r, _) = run(which, &with_xi(xi));
+            for x in &r.samples {
+                let lhs = (1.0 + xi) * x.carrier_speed_rpm;
+                let rhs = x.sun_speed_rpm + xi * x.ring_speed_rpm;
+                let scale = lhs.abs().max(rhs.abs()).max(1.0);
+                assert!((lhs - rhs).abs() / scale < 1e-9, "{which:?} xi {xi} t {}: {lhs} vs {rhs}", x.time_s);
+            }
+        }
+    }
+}
+
+#[test]
+fn energy_balance_closes_for_every_run() {
+    for which in PaperRun::ALL {
+        let (r, s) = run(which, &paper());
+        assert!(s.energy_residual_rel.abs() < 0.005, "{which:?}: {s:?}");
+        let e = r.plant.energy();
+        // every loss is a loss
+        for (name, v) in [
+            ("converter", e.converter_loss_j),
+            ("lock-up", e.lockup_clutch_loss_j),
+            ("sun band", e.sun_band_loss_j),
+            ("ring band", e.ring_band_loss_j),
+            ("tyre slip", e.tyre_slip_loss_j),
+            ("damping", e.damping_loss_j),
+            ("armature", e.armature_loss_j),
+            ("battery R", e.battery_resistance_loss_j),
+            ("rolling", e.rolling_resistance_j),
+            ("aero", e.aero_j),
+        ] {
+            assert!(v >= -1e-6, "{which:?}: {name} loss is {v} J");
+        }
+    }
+}
+
+#[test]
+fn terminal_voltage_follows_eq_2_across_soc() {
+    let p = paper();
+    let plant = Plant::new(p.clone());
+    let b = &p.battery;
+    for i in 0..=20 {
+        let x = i as f64 / 20.0;
+        let want = b.nominal_voltage_v * (1.0 - b.alpha * (1.0 - x) / (1.0 - b.beta * (1.0 - x)));
+        assert!((plant.open_circuit_voltage_v(x) - want).abs() < 1e-9);
+    }
+    // and in a run: terminal = eq. (2) at the sample's SOC minus the series drop
+    let (r, _) = run(PaperRun::Synergy, &p);
+    for x in r.samples.iter().skip(1).step_by(50) {
+        let v_oc = plant.open_circuit_voltage_v(x.soc_pct / 100.0);
+        let want = v_oc - b.series_resistance_ohm * x.battery_current_a;
+        assert!((x.battery_voltage_v - want).abs() < 0.05, "t {}: {} vs {want}", x.time_s, x.battery_voltage_v);
+    }
+}
+
+#[test]
+fn mg_no_load_speed_matches_eq_1() {
+    // Decouple the carrier from the engine (no converter torque, no clutch)
+    // and hold the ring: the MG spins the sun and carrier with nothing but
+    // its own damping γ and the bearings as load.
+    let mut p = paper();
+    for c in p.torque_converter.capacity_nm_s2_per_rad2.iter_mut() {
+        *c = 0.0;
+    }
+    p.battery.capacity_ah = 1e6; // SOC (and so V) stays put
+    let act = Actuators {
+        sun_band_force_n: 0.0,
+        ring_band_force_n: 8000.0,
+        throttle_pct: 0.0,
+        mg_switch: MgSwitch::Forward,
+        lockup_force_n: 0.0,
+    };
+    let r = run_open_loop(&p, &act, &Environment::default(), 20.0, 0.1).unwrap();
+    let last = r.samples.last().unwrap();
+    let m = &p.motor_generator;
+    let xi = p.psd.ring_to_sun_ratio;
+    let v = r.plant.open_circuit_voltage_v(last.soc_pct / 100.0);
+    let k = m.torque_constant_nm_per_a;
+    let r_loop = m.armature_resistance_ohm + p.battery.series_resistance_ohm;
+    // Steady state of eq. (1): k (V − k ω)/R = γ ω + c ω + c ω_c (1/(1+ξ)) reflected to the sun.
+    let c = p.psd.bearing_damping_nm_s_per_rad;
+    let load = m.damping_nm_s_per_rad + c + c / ((1.0 + xi) * (1.0 + xi));
+    let want = rad_s_to_rpm(k * v / (k * k + r_loop * load));
+    assert!((last.mg_speed_rpm - want).abs() < 1e-3 * want, "{} vs {want}", last.mg_speed_rpm);
+}
+
+#[test]
+fn coast_down_matches_road_load() {
+    // Propeller shaft cut (no stiffness): body and wheels coast alone.
+    let mut p = paper();
+    p.driveline.propeller_shaft_stiffness_nm_per_rad = 1e-9;
+    p.driveline.propeller_shaft_damping_nm_s_per_rad = 0.0;
+    let mut plant = Plant::new(p.clone());
+    let v0 = 25.0;
+    let r = p.wheel.dynamic_radius_m;
+    let mut st: State = *plant.state();
+    st.v[BODY] = v0;
+    st.v[REAR] = v0 / r;
+    st.v[FRONT] = v0 / r;
+    plant.set_state(st).unwrap();
+    let env = Environment::default();
+    // let the tyre slips settle, then measure dV/dt over 0.2 s
+    for _ in 0..200 {
+        plant.advance(&Actuators::SAFE, &env).unwrap();
+    }
+    let (t0, va) = (plant.state().time_s, plant.state().v[BODY]);
+    for _ in 0..200 {
+        plant.advance(&Actuators::SAFE, &env).unwrap();
+    }
+    let (t1, vb) = (plant.state().time_s, plant.state().v[BODY]);
+    let measured = (vb - va) / (t1 - t0);
+    let vm = 0.5 * (va + vb);
+    let veh = &p.vehicle;
+    let aero = 0.5 * veh.air_density_kg_m3 * veh.drag_coefficient * veh.frontal_area_m2 * vm * vm;
+    let rolling = p.tyre.rolling_resistance_coefficient * veh.mass_kg * veh.gravity_m_s2;
+    let bearings = 2.0 * p.driveline.wheel_bearing_damping_nm_s_per_rad * (vm / r) / r;
+    let j_wheels = 4.0 * p.wheel.inertia_kg_m2 + p.driveline.final_drive_inertia_kg_m2;
+    let m_eff = veh.mass_kg + j_wheels / (r * r);
+    let expected = -(aero + rolling + bearings) / m_eff;
+    assert!((measured - expected).abs() < 0.01 * expected.abs(), "measured {measured} vs road load {expected}");
+    let _ = RING;
+}
+
+#[test]
+fn halving_the_step_changes_settled_speeds_by_under_half_a_percent() {
+    for which in PaperRun::ALL {
+        let p1 = paper();
+        let mut p2 = paper();
+        p2.solver.substeps = 2;
+        let (_, a) = run(which, &p1);
+        let (_, b) = run(which, &p2);
+        for (name, x, y) in [
+            ("engine", a.settled_engine_speed_rpm, b.settled_engine_speed_rpm),
+            ("MG", a.settled_mg_speed_rpm, b.settled_mg_speed_rpm),
+            ("vehicle", a.final_vehicle_speed_kph, b.final_vehicle_speed_kph),
+        ] {
+            let scale = x.abs().max(1.0);
+            assert!((x - y).abs() / scale < 0.005, "{which:?} {name}: {x} vs {y}");
+        }
+    }
+}
+
+#[test]
+fn stiff_band_and_standstill_tyres_stay_stable() {
+    // A tiny threshold speed makes eq. (8) nearly a step; the car starts at rest.
+    let mut p = paper();
+    p.sun_band.threshold_speed_rad_s = 1e-4;
+    p.ring_band.threshold_speed_rad_s = 1e-4;
+    p.tyre.slip_speed_floor_m_s = 0.01;
+    for which in PaperRun::ALL {
+        let r = run_open_loop(&p, &which.actuators(), &Environment::default(), 5.0, 0.01).unwrap();
+        for x in &r.samples {
+            assert!(x.engine_speed_rpm.is_finite() && x.engine_speed_rpm < 8000.0, "{which:?} {x:?}");
+            assert!(x.vehicle_speed_kph.abs() < 300.0, "{which:?} {x:?}");
+        }
+    }
+}
