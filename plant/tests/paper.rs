@@ -1,3 +1,4 @@
+#![allow(clippy::field_reassign_with_default)]
 //! The paper's results (MODEL.md §5) and the analytical checks, open loop.
 use hev_plant::model::{BODY, FRONT, REAR, RING, State};
 use hev_plant::runs::{PaperRun, RunResult, Summary, run_open_loop, summarise};

@@ -1,0 +1,116 @@
+//! Calibration: every threshold of the control logic, as a record the
+//! firmware stores (postcard, with a version and a CRC).
+use serde::{Deserialize, Serialize};
+
+/// Every threshold of the controller. Defaults are the values the rig's
+/// scenarios were calibrated with.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Calibration {
+    /// Length of the control task.
+    pub task_period_ms: u16,
+    /// Time budget of one step; a longer step counts as a missed deadline.
+    pub step_budget_us: u32,
+    /// Below this vehicle speed the car counts as standing (ring band allowed).
+    pub standstill_speed_kph: f32,
+    /// AUTO: at or below this throttle at standstill, charge.
+    pub charge_throttle_max_pct: f32,
+    /// AUTO: at or above this throttle, Synergy (if the SOC allows).
+    pub synergy_throttle_min_pct: f32,
+    /// Hysteresis on the throttle thresholds.
+    pub throttle_hysteresis_pct: f32,
+    /// No charging at or above this SOC.
+    pub soc_ceiling_pct: f32,
+    /// No motoring at or below this SOC.
+    pub soc_floor_pct: f32,
+    /// Hysteresis on the SOC limits.
+    pub soc_hysteresis_pct: f32,
+    /// AUTO: least time in a mode before the next change.
+    pub min_dwell_ms: u32,
+    /// Sun band force for ICE only (holds the sun against the engine).
+    pub sun_band_apply_n: f32,
+    /// Ring band force for Charging (holds the car).
+    pub ring_band_apply_n: f32,
+    /// Converter lock-up force in Charging.
+    pub lockup_apply_n: f32,
+    /// Band force ramp rate, apply and release.
+    pub band_ramp_n_per_s: f32,
+    /// A band counts as released below this force (commanded and reported).
+    pub band_released_n: f32,
+    /// Engine over-speed: throttle cut above, restored below the hysteresis.
+    pub overspeed_rpm: f32,
+    /// Engine over-speed hysteresis.
+    pub overspeed_hysteresis_rpm: f32,
+    /// Missed cycles before a supervised message times out.
+    pub timeout_cycles: u8,
+    /// Largest counter jump accepted (E2E MaxDeltaCounter).
+    pub e2e_max_delta: u8,
+    /// Good frames must flow this long before a failed input counts as good again.
+    pub recovery_debounce_ms: u32,
+    /// SOC the AUTO strategy aims for (reported in ECU_Status).
+    pub soc_target_pct: f32,
+}
+
+impl Default for Calibration {
+    fn default() -> Self {
+        Calibration {
+            task_period_ms: 10,
+            step_budget_us: 1000,
+            standstill_speed_kph: 1.0,
+            charge_throttle_max_pct: 8.0,
+            synergy_throttle_min_pct: 20.0,
+            throttle_hysteresis_pct: 2.0,
+            soc_ceiling_pct: 90.0,
+            soc_floor_pct: 25.0,
+            soc_hysteresis_pct: 2.0,
+            min_dwell_ms: 500,
+            sun_band_apply_n: 2000.0,
+            ring_band_apply_n: 3000.0,
+            lockup_apply_n: 4000.0,
+            band_ramp_n_per_s: 20_000.0,
+            band_released_n: 64.0,
+            overspeed_rpm: 6500.0,
+            overspeed_hysteresis_rpm: 300.0,
+            timeout_cycles: 3,
+            e2e_max_delta: 2,
+            recovery_debounce_ms: 200,
+            soc_target_pct: 60.0,
+        }
+    }
+}
+
+impl Calibration {
+    /// A calibration whose values make no sense is refused at load (and the
+    /// defaults used instead).
+    pub fn is_plausible(&self) -> bool {
+        let finite = [
+            self.standstill_speed_kph,
+            self.charge_throttle_max_pct,
+            self.synergy_throttle_min_pct,
+            self.throttle_hysteresis_pct,
+            self.soc_ceiling_pct,
+            self.soc_floor_pct,
+            self.soc_hysteresis_pct,
+            self.sun_band_apply_n,
+            self.ring_band_apply_n,
+            self.lockup_apply_n,
+            self.band_ramp_n_per_s,
+            self.band_released_n,
+            self.overspeed_rpm,
+            self.overspeed_hysteresis_rpm,
+            self.soc_target_pct,
+        ]
+        .iter()
+        .all(|v| v.is_finite() && *v >= 0.0);
+        finite
+            && self.task_period_ms > 0
+            && self.timeout_cycles > 0
+            && self.e2e_max_delta > 0
+            && self.e2e_max_delta <= 14
+            && self.soc_floor_pct < self.soc_ceiling_pct
+            && self.charge_throttle_max_pct < self.synergy_throttle_min_pct
+            && self.sun_band_apply_n <= 8000.0
+            && self.ring_band_apply_n <= 8000.0
+            && self.lockup_apply_n <= 8000.0
+            && self.band_ramp_n_per_s > 0.0
+    }
+}

@@ -1,0 +1,821 @@
+//! HEV controller firmware: the mode logic of the paper's Table 1
+//! (Charging, ICE only, Synergy), with the interlocks and input supervision
+//! of a real powertrain controller.
+//!
+//! Sans-IO, as smoltcp: [`Ecu::receive`] takes a frame that arrived and
+//! [`Ecu::step`] runs the 10 ms task at the time it is given, returning the
+//! frames to send. Nothing here reads a clock or touches hardware; the
+//! [`driver`] module runs the core over any `embedded_can` device, a clock
+//! and a malfunction lamp pin.
+//!
+//! Nothing that arrives on the bus can make it panic: every frame is
+//! length-, ID-, E2E- and range-checked before a value is used, and the
+//! crate denies `unwrap`, `expect`, `panic!` and slice indexing.
+#![no_std]
+#![deny(unsafe_code)]
+#![warn(missing_docs)]
+#![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing, clippy::unreachable)]
+
+pub mod calibration;
+pub mod driver;
+pub mod faults;
+pub mod storage;
+
+use hev_protocol::e2e::{E2eReceiver, E2eSender};
+use hev_protocol::messages::{
+    DriverCommand, DriverCommandKeyOn, DriverCommandManualMgSwitch, DriverCommandModeRequest, EcuActuatorCommand,
+    EcuActuatorCommandCmdActiveMode, EcuActuatorCommandMgSwitchCmd, EcuStatus, EcuStatusActiveMode, EcuSyncAck,
+    PlantBattery, PlantBrakes, PlantEngine, PlantSync, PlantVehicle,
+};
+use hev_protocol::{Message, MessageSpec};
+use serde::{Deserialize, Serialize};
+
+pub use calibration::Calibration;
+use faults::{Dtc, FaultMemory, FreezeFrame};
+
+/// The controller's operating mode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Mode {
+    /// After reset, until every supervised input is good.
+    Startup,
+    /// Key off: everything released.
+    Standby,
+    /// Table 1: sun band off, ring band on, MG generating (forward).
+    Charging,
+    /// Table 1: sun band on, ring band off, MG grounded.
+    IceOnly,
+    /// Table 1: both bands off, MG motoring (reverse).
+    Synergy,
+    /// The driver's sliders, through the interlocks.
+    Manual,
+    /// An input failed: bands released, MG grounded, throttle to idle.
+    Safe,
+}
+
+impl Mode {
+    fn status(self) -> EcuStatusActiveMode {
+        match self {
+            Mode::Startup => EcuStatusActiveMode::Startup,
+            Mode::Standby => EcuStatusActiveMode::Standby,
+            Mode::Charging => EcuStatusActiveMode::Charging,
+            Mode::IceOnly => EcuStatusActiveMode::IceOnly,
+            Mode::Synergy => EcuStatusActiveMode::Synergy,
+            Mode::Manual => EcuStatusActiveMode::Manual,
+            Mode::Safe => EcuStatusActiveMode::Safe,
+        }
+    }
+
+    fn command(self) -> EcuActuatorCommandCmdActiveMode {
+        EcuActuatorCommandCmdActiveMode::from_raw(self.status().raw())
+    }
+}
+
+/// The MG switch as the controller commands it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MgSwitch {
+    /// Terminals shorted through the armature.
+    Grounded,
+    /// On the battery, generating above its no-load speed.
+    Forward,
+    /// On the battery, reversed: motoring backwards.
+    Reverse,
+}
+
+impl MgSwitch {
+    fn wire(self) -> EcuActuatorCommandMgSwitchCmd {
+        match self {
+            MgSwitch::Grounded => EcuActuatorCommandMgSwitchCmd::Grounded,
+            MgSwitch::Forward => EcuActuatorCommandMgSwitchCmd::Forward,
+            MgSwitch::Reverse => EcuActuatorCommandMgSwitchCmd::Reverse,
+        }
+    }
+}
+
+/// What the controller commands, in physical units (before encoding).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Command {
+    /// Sun-side band BB2.
+    pub sun_band_force_n: f32,
+    /// Ring-side band BB1.
+    pub ring_band_force_n: f32,
+    /// Converter lock-up clutch.
+    pub lockup_force_n: f32,
+    /// Engine throttle.
+    pub throttle_pct: f32,
+    /// MG switch.
+    pub mg_switch: MgSwitch,
+}
+
+impl Command {
+    /// Bands released, MG grounded, throttle to idle.
+    pub const SAFE: Command = Command {
+        sun_band_force_n: 0.0,
+        ring_band_force_n: 0.0,
+        lockup_force_n: 0.0,
+        throttle_pct: 0.0,
+        mg_switch: MgSwitch::Grounded,
+    };
+}
+
+/// Supervised inputs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Input {
+    /// DRIVER_Command.
+    Driver = 0,
+    /// PLANT_Engine.
+    Engine = 1,
+    /// PLANT_Vehicle.
+    Vehicle = 2,
+    /// PLANT_Battery.
+    Battery = 3,
+    /// PLANT_Brakes.
+    Brakes = 4,
+}
+
+const INPUTS: usize = 5;
+const INPUT_LIST: [Input; INPUTS] = [Input::Driver, Input::Engine, Input::Vehicle, Input::Battery, Input::Brakes];
+
+impl Input {
+    fn spec(self) -> &'static MessageSpec {
+        match self {
+            Input::Driver => DriverCommand::SPEC,
+            Input::Engine => PlantEngine::SPEC,
+            Input::Vehicle => PlantVehicle::SPEC,
+            Input::Battery => PlantBattery::SPEC,
+            Input::Brakes => PlantBrakes::SPEC,
+        }
+    }
+
+    fn from_id(id: u16) -> Option<Input> {
+        INPUT_LIST.into_iter().find(|i| i.spec().id == id)
+    }
+
+    fn is_plant(self) -> bool {
+        !matches!(self, Input::Driver)
+    }
+}
+
+/// State of one supervised input.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InputStatus {
+    /// Nothing good received yet (or recovering: good frames for less than the debounce time).
+    NotYetValid,
+    /// Good frames within the timeout.
+    Valid,
+    /// No good frame within `timeout_cycles` cycles.
+    TimedOut,
+    /// The last frame failed its E2E or range check.
+    Failed,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Supervisor {
+    e2e: E2eReceiver,
+    status: InputStatus,
+    last_ok_ms: Option<u32>,
+    good_since_ms: Option<u32>,
+    rejected: u32,
+}
+
+impl Supervisor {
+    const fn new(max_delta: u8) -> Self {
+        Supervisor {
+            e2e: E2eReceiver::new(max_delta),
+            status: InputStatus::NotYetValid,
+            last_ok_ms: None,
+            good_since_ms: None,
+            rejected: 0,
+        }
+    }
+}
+
+/// Counters of what arrived, for diagnostics.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RxCounters {
+    /// Frames accepted.
+    pub accepted: u32,
+    /// Frames refused by E2E (CRC, counter).
+    pub e2e_rejected: u32,
+    /// Frames refused by a DBC range check.
+    pub range_rejected: u32,
+    /// Frames with a wrong DLC for their ID.
+    pub dlc_rejected: u32,
+    /// IDs this controller does not read.
+    pub ignored: u32,
+}
+
+/// Last good values of the inputs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Values {
+    throttle_pct: f32,
+    request: DriverCommandModeRequest,
+    key_on: bool,
+    manual_sun_n: f32,
+    manual_ring_n: f32,
+    manual_mg: MgSwitch,
+    engine_rpm: f32,
+    vehicle_kph: f32,
+    soc_pct: f32,
+    sun_applied_n: f32,
+    ring_applied_n: f32,
+}
+
+/// Frames one step sends.
+pub type Outbox = heapless::Vec<Message, 4>;
+
+/// The controller.
+pub struct Ecu {
+    cal: Calibration,
+    faults: FaultMemory,
+    faults_dirty: bool,
+    sup: [Supervisor; INPUTS],
+    values: Values,
+    mode: Mode,
+    mode_since_ms: u32,
+    cmd: Command,
+    last_step_ms: Option<u32>,
+    step_count: u32,
+    overspeed: bool,
+    request_rejected: bool,
+    sync_tick: Option<u32>,
+    sync_rx: E2eReceiver,
+    tx_cmd: E2eSender,
+    tx_status: E2eSender,
+    tx_sync: E2eSender,
+    deadline_misses: u32,
+    counters: RxCounters,
+}
+
+fn set_f32<T>(r: Result<T, hev_protocol::SignalError>) {
+    // Every value is clamped into its DBC range before it is written; a
+    // refusal here cannot happen and must not stop the task.
+    let _ = r;
+}
+
+impl Ecu {
+    /// A controller with a calibration and the fault memory it found in
+    /// storage.
+    pub fn new(cal: Calibration, faults: FaultMemory) -> Self {
+        let cal = if cal.is_plausible() { cal } else { Calibration::default() };
+        let sup = [Supervisor::new(cal.e2e_max_delta); INPUTS];
+        Ecu {
+            cal,
+            faults,
+            faults_dirty: false,
+            sup,
+            values: Values {
+                throttle_pct: 0.0,
+                request: DriverCommandModeRequest::Auto,
+                key_on: false,
+                manual_sun_n: 0.0,
+                manual_ring_n: 0.0,
+                manual_mg: MgSwitch::Grounded,
+                engine_rpm: 0.0,
+                vehicle_kph: 0.0,
+                soc_pct: 0.0,
+                sun_applied_n: 0.0,
+                ring_applied_n: 0.0,
+            },
+            mode: Mode::Startup,
+            mode_since_ms: 0,
+            cmd: Command::SAFE,
+            last_step_ms: None,
+            step_count: 0,
+            overspeed: false,
+            request_rejected: false,
+            sync_tick: None,
+            sync_rx: E2eReceiver::new(14),
+            tx_cmd: E2eSender::new(),
+            tx_status: E2eSender::new(),
+            tx_sync: E2eSender::new(),
+            deadline_misses: 0,
+            counters: RxCounters::default(),
+        }
+    }
+
+    /// Loads calibration and fault memory from storage: a missing, corrupt
+    /// or old-version block falls back to defaults and sets a DTC.
+    pub fn from_storage<S: storage::Storage>(s: &mut S, now_ms: u32) -> Self {
+        let cal: Result<Calibration, _> = storage::load(s, storage::Block::Calibration, CALIBRATION_VERSION);
+        let faults: Result<FaultMemory, _> =
+            storage::load(s, storage::Block::FaultMemory, faults::FAULT_MEMORY_VERSION);
+        let (cal_ok, cal) = match cal {
+            Ok(c) if c.is_plausible() => (true, c),
+            Ok(_) => (false, Calibration::default()),
+            Err(storage::RecordError::Storage(storage::StorageError::Empty)) => (true, Calibration::default()),
+            Err(_) => (false, Calibration::default()),
+        };
+        let (fm_ok, fm) = match faults {
+            Ok(f) => (true, f),
+            Err(storage::RecordError::Storage(storage::StorageError::Empty)) => (true, FaultMemory::default()),
+            Err(_) => (false, FaultMemory::default()),
+        };
+        let mut ecu = Ecu::new(cal, fm);
+        if !cal_ok {
+            ecu.set_dtc(Dtc::CalibrationInvalid, now_ms, 0);
+        }
+        if !fm_ok {
+            ecu.set_dtc(Dtc::FaultMemoryInvalid, now_ms, 0);
+        }
+        ecu
+    }
+
+    /// The calibration in use.
+    pub fn calibration(&self) -> &Calibration {
+        &self.cal
+    }
+
+    /// The fault memory.
+    pub fn faults(&self) -> &FaultMemory {
+        &self.faults
+    }
+
+    /// Whether the fault memory changed since the last call (store it then).
+    pub fn take_faults_dirty(&mut self) -> bool {
+        core::mem::replace(&mut self.faults_dirty, false)
+    }
+
+    /// Current mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// Current (ramped, interlocked) command.
+    pub fn command(&self) -> &Command {
+        &self.cmd
+    }
+
+    /// Status of a supervised input.
+    pub fn input_status(&self, i: Input) -> InputStatus {
+        self.sup.get(i as usize).map(|s| s.status).unwrap_or(InputStatus::NotYetValid)
+    }
+
+    /// The last stored E2E counter of an input (moves only on accepted frames).
+    pub fn input_counter(&self, i: Input) -> Option<u8> {
+        self.sup.get(i as usize).and_then(|s| s.e2e.last_counter())
+    }
+
+    /// Receive counters.
+    pub fn counters(&self) -> &RxCounters {
+        &self.counters
+    }
+
+    /// Whether the malfunction indicator lamp is lit.
+    pub fn mil_on(&self) -> bool {
+        self.faults.any_active()
+    }
+
+    /// Steps that overran their budget.
+    pub fn deadline_misses(&self) -> u32 {
+        self.deadline_misses
+    }
+
+    /// The driver reports a step that took `elapsed_us`.
+    pub fn report_step_time(&mut self, now_ms: u32, elapsed_us: u32) {
+        if elapsed_us > self.cal.step_budget_us {
+            self.deadline_misses = self.deadline_misses.saturating_add(1);
+            self.set_dtc(Dtc::DeadlineMiss, now_ms, 0);
+        }
+    }
+
+    /// When the next step is due.
+    pub fn poll_at(&self) -> u32 {
+        match self.last_step_ms {
+            Some(t) => t.wrapping_add(self.cal.task_period_ms as u32),
+            None => 0,
+        }
+    }
+
+    /// Takes a frame off the bus: any ID, any length, any bytes.
+    pub fn receive(&mut self, now_ms: u32, id: u16, extended: bool, data: &[u8]) {
+        if extended {
+            self.counters.ignored = self.counters.ignored.saturating_add(1);
+            return;
+        }
+        if id == PlantSync::ID {
+            if let (Ok(m), Some(cfg)) = (PlantSync::from_bytes(data), PlantSync::SPEC.e2e)
+                && self.sync_rx.check(cfg.data_id, m.as_bytes()).is_ok()
+            {
+                self.sync_tick = Some(m.sync_tick());
+            }
+            return;
+        }
+        let Some(input) = Input::from_id(id) else {
+            self.counters.ignored = self.counters.ignored.saturating_add(1);
+            return;
+        };
+        let spec = input.spec();
+        let Ok(raw) = <[u8; 8]>::try_from(data) else {
+            self.counters.dlc_rejected = self.counters.dlc_rejected.saturating_add(1);
+            self.reject(input, now_ms);
+            return;
+        };
+        let e2e_ok = match (spec.e2e, self.sup.get_mut(input as usize)) {
+            (Some(cfg), Some(s)) => s.e2e.check(cfg.data_id, &raw).is_ok(),
+            _ => false,
+        };
+        if !e2e_ok {
+            self.counters.e2e_rejected = self.counters.e2e_rejected.saturating_add(1);
+            self.reject(input, now_ms);
+            return;
+        }
+        if spec.check_ranges(&raw).is_err() {
+            self.counters.range_rejected = self.counters.range_rejected.saturating_add(1);
+            self.reject(input, now_ms);
+            return;
+        }
+        self.counters.accepted = self.counters.accepted.saturating_add(1);
+        self.take_values(input, &raw);
+        let debounce = self.cal.recovery_debounce_ms;
+        if let Some(s) = self.sup.get_mut(input as usize) {
+            s.last_ok_ms = Some(now_ms);
+            if s.status != InputStatus::Valid {
+                let since = *s.good_since_ms.get_or_insert(now_ms);
+                if now_ms.wrapping_sub(since) >= debounce {
+                    s.status = InputStatus::Valid;
+                    s.good_since_ms = None;
+                }
+            }
+        }
+    }
+
+    fn reject(&mut self, input: Input, now_ms: u32) {
+        if let Some(s) = self.sup.get_mut(input as usize) {
+            s.rejected = s.rejected.saturating_add(1);
+            s.status = InputStatus::Failed;
+            s.good_since_ms = None;
+        }
+        let dtc = if input.is_plant() { Dtc::PlantE2e } else { Dtc::DriverE2e };
+        self.set_dtc(dtc, now_ms, input.spec().id);
+    }
+
+    fn take_values(&mut self, input: Input, raw: &[u8; 8]) {
+        let v = &mut self.values;
+        match input {
+            Input::Driver => {
+                if let Ok(m) = DriverCommand::from_bytes(raw) {
+                    v.throttle_pct = m.throttle_pedal_pct();
+                    v.request = m.mode_request();
+                    v.key_on = m.key_on() == DriverCommandKeyOn::On;
+                    v.manual_sun_n = m.manual_sun_band_force_n();
+                    v.manual_ring_n = m.manual_ring_band_force_n();
+                    v.manual_mg = match m.manual_mg_switch() {
+                        DriverCommandManualMgSwitch::Forward => MgSwitch::Forward,
+                        DriverCommandManualMgSwitch::Reverse => MgSwitch::Reverse,
+                        _ => MgSwitch::Grounded,
+                    };
+                }
+            }
+            Input::Engine => {
+                if let Ok(m) = PlantEngine::from_bytes(raw) {
+                    v.engine_rpm = m.engine_speed_rpm();
+                }
+            }
+            Input::Vehicle => {
+                if let Ok(m) = PlantVehicle::from_bytes(raw) {
+                    v.vehicle_kph = m.vehicle_speed_kph();
+                }
+            }
+            Input::Battery => {
+                if let Ok(m) = PlantBattery::from_bytes(raw) {
+                    v.soc_pct = m.battery_soc_pct();
+                }
+            }
+            Input::Brakes => {
+                if let Ok(m) = PlantBrakes::from_bytes(raw) {
+                    v.sun_applied_n = m.sun_band_force_n();
+                    v.ring_applied_n = m.ring_band_force_n();
+                }
+            }
+        }
+    }
+
+    fn freeze(&self, now_ms: u32, can_id: u16) -> FreezeFrame {
+        FreezeFrame {
+            time_ms: now_ms,
+            mode: self.mode,
+            engine_speed_rpm: self.values.engine_rpm,
+            vehicle_speed_kph: self.values.vehicle_kph,
+            soc_pct: self.values.soc_pct,
+            throttle_pct: self.values.throttle_pct,
+            can_id,
+        }
+    }
+
+    fn set_dtc(&mut self, dtc: Dtc, now_ms: u32, can_id: u16) {
+        let ff = self.freeze(now_ms, can_id);
+        if self.faults.set(dtc, ff) {
+            self.faults_dirty = true;
+        }
+    }
+
+    fn heal_dtc(&mut self, dtc: Dtc) {
+        if self.faults.heal(dtc) {
+            self.faults_dirty = true;
+        }
+    }
+
+    /// Runs the control task at `now_ms`; returns the frames to send.
+    pub fn step(&mut self, now_ms: u32) -> Outbox {
+        let dt_ms = match self.last_step_ms {
+            Some(t) => now_ms.wrapping_sub(t).min(100),
+            None => self.cal.task_period_ms as u32,
+        };
+        self.last_step_ms = Some(now_ms);
+        self.step_count = self.step_count.wrapping_add(1);
+        self.supervise(now_ms);
+        let mode = self.decide_mode(now_ms);
+        if mode != self.mode {
+            self.mode = mode;
+            self.mode_since_ms = now_ms;
+        }
+        let target = self.target(mode);
+        self.apply(target, dt_ms as f32 / 1000.0, now_ms);
+        self.outbox()
+    }
+
+    fn supervise(&mut self, now_ms: u32) {
+        let cycles = self.cal.timeout_cycles as u32;
+        let mut timed_out = [false; INPUTS];
+        for (i, s) in self.sup.iter_mut().enumerate() {
+            let spec = INPUT_LIST.get(i).map(|x| x.spec());
+            let cycle = spec.map(|s| s.cycle_time_ms as u32).unwrap_or(10);
+            let timeout = cycle * cycles;
+            let stale = match s.last_ok_ms {
+                Some(t) => now_ms.wrapping_sub(t) > timeout,
+                // Never received: time out once the first timeout has passed since start.
+                None => now_ms > timeout + 1000,
+            };
+            if stale && s.status != InputStatus::TimedOut {
+                s.status = InputStatus::TimedOut;
+                s.good_since_ms = None;
+                s.e2e.reset();
+                if let Some(t) = timed_out.get_mut(i) {
+                    *t = true;
+                }
+            }
+        }
+        for (i, t) in timed_out.iter().enumerate() {
+            if *t {
+                let input = INPUT_LIST.get(i).copied().unwrap_or(Input::Driver);
+                let dtc = if input.is_plant() { Dtc::PlantTimeout } else { Dtc::DriverTimeout };
+                self.set_dtc(dtc, now_ms, input.spec().id);
+            }
+        }
+        // Heal DTCs whose inputs are all good again.
+        let all = |f: &dyn Fn(Input) -> bool| {
+            INPUT_LIST.into_iter().filter(|i| f(*i)).all(|i| self.input_status(i) == InputStatus::Valid)
+        };
+        let driver_ok = all(&|i| !i.is_plant());
+        let plant_ok = all(&|i| i.is_plant());
+        if driver_ok {
+            self.heal_dtc(Dtc::DriverTimeout);
+            self.heal_dtc(Dtc::DriverE2e);
+        }
+        if plant_ok {
+            self.heal_dtc(Dtc::PlantTimeout);
+            self.heal_dtc(Dtc::PlantE2e);
+        }
+    }
+
+    fn all_inputs_valid(&self) -> bool {
+        self.sup.iter().all(|s| s.status == InputStatus::Valid)
+    }
+
+    fn standstill(&self) -> bool {
+        self.values.vehicle_kph.abs() < self.cal.standstill_speed_kph
+    }
+
+    fn mode_allowed(&self, m: Mode) -> bool {
+        let v = &self.values;
+        match m {
+            Mode::Charging => self.standstill() && v.soc_pct < self.cal.soc_ceiling_pct,
+            Mode::Synergy => v.soc_pct > self.cal.soc_floor_pct,
+            _ => true,
+        }
+    }
+
+    fn auto_choice(&self) -> Mode {
+        let c = &self.cal;
+        let v = &self.values;
+        let cur = self.mode;
+        let h = c.throttle_hysteresis_pct;
+        let hs = c.soc_hysteresis_pct;
+        let charge = if cur == Mode::Charging {
+            self.standstill() && v.throttle_pct <= c.charge_throttle_max_pct + h && v.soc_pct < c.soc_ceiling_pct
+        } else {
+            self.standstill() && v.throttle_pct <= c.charge_throttle_max_pct && v.soc_pct < c.soc_ceiling_pct - hs
+        };
+        let synergy = if cur == Mode::Synergy {
+            v.throttle_pct >= c.synergy_throttle_min_pct - h && v.soc_pct > c.soc_floor_pct
+        } else {
+            v.throttle_pct >= c.synergy_throttle_min_pct && v.soc_pct > c.soc_floor_pct + hs
+        };
+        if charge {
+            Mode::Charging
+        } else if synergy {
+            Mode::Synergy
+        } else {
+            Mode::IceOnly
+        }
+    }
+
+    fn decide_mode(&mut self, now_ms: u32) -> Mode {
+        self.request_rejected = false;
+        if !self.all_inputs_valid() {
+            let any_fault = self.sup.iter().any(|s| matches!(s.status, InputStatus::TimedOut | InputStatus::Failed));
+            return if self.mode == Mode::Startup && !any_fault { Mode::Startup } else { Mode::Safe };
+        }
+        if !self.values.key_on {
+            return Mode::Standby;
+        }
+        let wanted = match self.values.request {
+            DriverCommandModeRequest::Manual => return Mode::Manual,
+            DriverCommandModeRequest::Charging => Some(Mode::Charging),
+            DriverCommandModeRequest::IceOnly => Some(Mode::IceOnly),
+            DriverCommandModeRequest::Synergy => Some(Mode::Synergy),
+            DriverCommandModeRequest::Auto | DriverCommandModeRequest::Unknown(_) => None,
+        };
+        let candidate = match wanted {
+            Some(m) if self.mode_allowed(m) => m,
+            Some(_) => {
+                self.request_rejected = true;
+                self.auto_choice()
+            }
+            None => self.auto_choice(),
+        };
+        let in_table1 = matches!(self.mode, Mode::Charging | Mode::IceOnly | Mode::Synergy);
+        let dwell_over = now_ms.wrapping_sub(self.mode_since_ms) >= self.cal.min_dwell_ms;
+        if in_table1 && candidate != self.mode && !dwell_over && self.mode_allowed(self.mode) && wanted.is_none() {
+            self.mode
+        } else {
+            candidate
+        }
+    }
+
+    fn target(&self, mode: Mode) -> Command {
+        let c = &self.cal;
+        let v = &self.values;
+        let throttle = v.throttle_pct;
+        match mode {
+            Mode::Startup | Mode::Standby | Mode::Safe => Command::SAFE,
+            Mode::Charging => Command {
+                sun_band_force_n: 0.0,
+                ring_band_force_n: c.ring_band_apply_n,
+                lockup_force_n: c.lockup_apply_n,
+                throttle_pct: throttle,
+                mg_switch: MgSwitch::Forward,
+            },
+            Mode::IceOnly => Command {
+                sun_band_force_n: c.sun_band_apply_n,
+                ring_band_force_n: 0.0,
+                lockup_force_n: 0.0,
+                throttle_pct: throttle,
+                mg_switch: MgSwitch::Grounded,
+            },
+            Mode::Synergy => Command {
+                sun_band_force_n: 0.0,
+                ring_band_force_n: 0.0,
+                lockup_force_n: 0.0,
+                throttle_pct: throttle,
+                mg_switch: MgSwitch::Reverse,
+            },
+            Mode::Manual => Command {
+                sun_band_force_n: v.manual_sun_n,
+                ring_band_force_n: v.manual_ring_n,
+                lockup_force_n: 0.0,
+                throttle_pct: throttle,
+                mg_switch: v.manual_mg,
+            },
+        }
+    }
+
+    /// The interlocks, then the ramps: what is actually commanded.
+    fn apply(&mut self, mut t: Command, dt_s: f32, now_ms: u32) {
+        let c = self.cal;
+        let v = self.values;
+        let released = c.band_released_n;
+        // No charging above the ceiling, no motoring below the floor.
+        if (t.mg_switch == MgSwitch::Forward && v.soc_pct >= c.soc_ceiling_pct)
+            || (t.mg_switch == MgSwitch::Reverse && v.soc_pct <= c.soc_floor_pct)
+        {
+            t.mg_switch = MgSwitch::Grounded;
+        }
+        // The ring band only at standstill.
+        if !self.standstill() {
+            t.ring_band_force_n = 0.0;
+        }
+        // Never both bands: one is applied only once the other is released
+        // (commanded and as the plant reports it).
+        let sun_held = self.cmd.sun_band_force_n > released || v.sun_applied_n > released;
+        let ring_held = self.cmd.ring_band_force_n > released || v.ring_applied_n > released;
+        let want_sun = t.sun_band_force_n > released;
+        let want_ring = t.ring_band_force_n > released;
+        if want_sun && want_ring {
+            // Only MANUAL can ask for both: keep the one already applied.
+            self.request_rejected = true;
+            if sun_held {
+                t.ring_band_force_n = 0.0;
+            } else if ring_held {
+                t.sun_band_force_n = 0.0;
+            } else {
+                t.sun_band_force_n = 0.0;
+                t.ring_band_force_n = 0.0;
+            }
+        }
+        if t.sun_band_force_n > released && ring_held {
+            t.sun_band_force_n = 0.0;
+        }
+        if t.ring_band_force_n > released && sun_held {
+            t.ring_band_force_n = 0.0;
+        }
+        // Engine over-speed: throttle cut, restored below the hysteresis.
+        if v.engine_rpm > c.overspeed_rpm {
+            if !self.overspeed {
+                self.overspeed = true;
+                self.set_dtc(Dtc::EngineOverspeed, now_ms, PlantEngine::ID);
+            }
+        } else if v.engine_rpm < c.overspeed_rpm - c.overspeed_hysteresis_rpm && self.overspeed {
+            self.overspeed = false;
+            self.heal_dtc(Dtc::EngineOverspeed);
+        }
+        if self.overspeed {
+            t.throttle_pct = 0.0;
+        }
+        // Ramps, and the DBC ranges.
+        let step = c.band_ramp_n_per_s * dt_s;
+        let ramp = |from: f32, to: f32| {
+            let to = clamp(to, 0.0, 8000.0);
+            if to > from { (from + step).min(to) } else { (from - step).max(to) }
+        };
+        let mut next = Command {
+            sun_band_force_n: ramp(self.cmd.sun_band_force_n, t.sun_band_force_n),
+            ring_band_force_n: ramp(self.cmd.ring_band_force_n, t.ring_band_force_n),
+            lockup_force_n: ramp(self.cmd.lockup_force_n, t.lockup_force_n),
+            throttle_pct: clamp(t.throttle_pct, 0.0, 100.0),
+            mg_switch: t.mg_switch,
+        };
+        // The ramp can never produce both: a band still above `released` on
+        // its way down keeps the other at zero (checked above), and this
+        // holds the invariant against any calibration.
+        if next.sun_band_force_n > released && next.ring_band_force_n > released {
+            next.ring_band_force_n = 0.0;
+        }
+        self.cmd = next;
+    }
+
+    fn outbox(&mut self) -> Outbox {
+        let mut out = Outbox::new();
+        let c = self.cmd;
+        let mut m = EcuActuatorCommand::new();
+        set_f32(m.set_sun_band_force_cmd_n(c.sun_band_force_n));
+        set_f32(m.set_ring_band_force_cmd_n(c.ring_band_force_n));
+        set_f32(m.set_lockup_clutch_force_cmd_n(c.lockup_force_n));
+        set_f32(m.set_engine_throttle_cmd_pct(c.throttle_pct));
+        set_f32(m.set_mg_switch_cmd(c.mg_switch.wire()));
+        set_f32(m.set_cmd_active_mode(self.mode.command()));
+        let mut msg = Message::from(m);
+        msg.protect(&mut self.tx_cmd);
+        let _ = out.push(msg);
+        if let Some(tick) = self.sync_tick.take() {
+            let mut a = EcuSyncAck::new();
+            set_f32(a.set_sync_tick_echo(tick));
+            let mut msg = Message::from(a);
+            msg.protect(&mut self.tx_sync);
+            let _ = out.push(msg);
+        }
+        let status_every = (EcuStatus::SPEC.cycle_time_ms as u32 / self.cal.task_period_ms.max(1) as u32).max(1);
+        if self.step_count % status_every == 1 || status_every == 1 {
+            let _ = out.push(self.status_message());
+        }
+        out
+    }
+
+    fn status_message(&mut self) -> Message {
+        let f = &self.faults;
+        let mut s = EcuStatus::new();
+        set_f32(s.set_active_mode(self.mode.status()));
+        s.set_mil_on(f.any_active());
+        s.set_fault_driver_timeout(f.is_active(Dtc::DriverTimeout));
+        s.set_fault_driver_e2e(f.is_active(Dtc::DriverE2e));
+        s.set_fault_plant_timeout(f.is_active(Dtc::PlantTimeout));
+        s.set_fault_plant_e2e(f.is_active(Dtc::PlantE2e));
+        s.set_fault_engine_overspeed(f.is_active(Dtc::EngineOverspeed));
+        s.set_fault_calibration(f.is_active(Dtc::CalibrationInvalid));
+        s.set_fault_request_rejected(self.request_rejected);
+        s.set_fault_deadline_miss(f.is_active(Dtc::DeadlineMiss));
+        set_f32(s.set_dtc_count(f.records.len().min(255) as u8));
+        set_f32(s.set_deadline_miss_count(self.deadline_misses.min(255) as u8));
+        set_f32(s.set_soc_target_pct(clamp(self.cal.soc_target_pct, 0.0, 100.0)));
+        let mut msg = Message::from(s);
+        msg.protect(&mut self.tx_status);
+        msg
+    }
+}
+
+fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
+    if x.is_nan() { lo } else { x.clamp(lo, hi) }
+}
+
+/// Layout version of the calibration record.
+pub const CALIBRATION_VERSION: u16 = 1;

@@ -1,0 +1,153 @@
+//! Non-volatile records: postcard payloads framed with a magic, a version
+//! and a CRC-32, behind a small trait (a flash page on a chip, a file on
+//! Linux, RAM in tests).
+use serde::{Serialize, de::DeserializeOwned};
+
+/// Which record.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Block {
+    /// The calibration.
+    Calibration,
+    /// The fault memory.
+    FaultMemory,
+}
+
+/// What went wrong reading or writing a block.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StorageError {
+    /// Nothing stored yet.
+    Empty,
+    /// The device failed.
+    Device,
+    /// The record does not fit the buffer or the device.
+    TooLarge,
+}
+
+/// A record store: one slot per [`Block`].
+pub trait Storage {
+    /// Reads a block into `buf`, returning its length.
+    fn read(&mut self, block: Block, buf: &mut [u8]) -> Result<usize, StorageError>;
+    /// Replaces a block.
+    fn write(&mut self, block: Block, data: &[u8]) -> Result<(), StorageError>;
+}
+
+/// Why a record could not be used.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RecordError {
+    /// Reading failed.
+    Storage(StorageError),
+    /// Not a record of ours (bad magic or too short).
+    Format,
+    /// Written by another layout version.
+    Version {
+        /// Version found.
+        found: u16,
+        /// Version this firmware reads.
+        expected: u16,
+    },
+    /// CRC mismatch: the bytes are corrupt.
+    Crc,
+    /// postcard could not decode or encode the payload.
+    Payload,
+}
+
+const MAGIC: [u8; 2] = *b"HV";
+const HEADER: usize = 4;
+const TRAILER: usize = 4;
+
+/// CRC-32 (IEEE 802.3, reflected, as zlib).
+pub fn crc32(data: &[u8]) -> u32 {
+    let mut crc = 0xFFFF_FFFFu32;
+    for &b in data {
+        crc ^= b as u32;
+        for _ in 0..8 {
+            crc = if crc & 1 != 0 { (crc >> 1) ^ 0xEDB8_8320 } else { crc >> 1 };
+        }
+    }
+    !crc
+}
+
+/// Frames `value` as `MAGIC | version (LE) | postcard | crc32 (LE)` into
+/// `buf`; returns the used part.
+pub fn encode_record<'b, T: Serialize>(value: &T, version: u16, buf: &'b mut [u8]) -> Result<&'b [u8], RecordError> {
+    let too_small = RecordError::Storage(StorageError::TooLarge);
+    let room = buf.len().checked_sub(HEADER + TRAILER).ok_or(too_small)?;
+    let [v0, v1] = version.to_le_bytes();
+    buf.get_mut(..HEADER).ok_or(too_small)?.copy_from_slice(&[MAGIC[0], MAGIC[1], v0, v1]);
+    let body = buf.get_mut(HEADER..HEADER + room).ok_or(too_small)?;
+    let n = postcard::to_slice(value, body).map_err(|_| RecordError::Payload)?.len();
+    let total = HEADER + n;
+    let crc = crc32(buf.get(..total).ok_or(RecordError::Payload)?);
+    buf.get_mut(total..total + TRAILER).ok_or(RecordError::Payload)?.copy_from_slice(&crc.to_le_bytes());
+    buf.get(..total + TRAILER).ok_or(RecordError::Payload)
+}
+
+/// Checks and decodes a record written by [`encode_record`].
+pub fn decode_record<T: DeserializeOwned>(bytes: &[u8], version: u16) -> Result<T, RecordError> {
+    let split = bytes.len().checked_sub(TRAILER).filter(|n| *n >= HEADER).ok_or(RecordError::Format)?;
+    let (framed, crc_bytes) = bytes.split_at(split);
+    let (Some(magic), Some(v), Some(payload)) = (framed.get(..2), framed.get(2..HEADER), framed.get(HEADER..)) else {
+        return Err(RecordError::Format);
+    };
+    if magic != MAGIC {
+        return Err(RecordError::Format);
+    }
+    let crc = crc_bytes.try_into().map(u32::from_le_bytes).map_err(|_| RecordError::Format)?;
+    if crc32(framed) != crc {
+        return Err(RecordError::Crc);
+    }
+    let found = v.try_into().map(u16::from_le_bytes).map_err(|_| RecordError::Format)?;
+    if found != version {
+        return Err(RecordError::Version { found, expected: version });
+    }
+    postcard::from_bytes(payload).map_err(|_| RecordError::Payload)
+}
+
+/// Reads and decodes a block.
+pub fn load<S: Storage, T: DeserializeOwned>(s: &mut S, block: Block, version: u16) -> Result<T, RecordError> {
+    let mut buf = [0u8; RECORD_CAPACITY];
+    let n = s.read(block, &mut buf).map_err(RecordError::Storage)?;
+    decode_record(buf.get(..n).ok_or(RecordError::Format)?, version)
+}
+
+/// Encodes and writes a block.
+pub fn store<S: Storage, T: Serialize>(s: &mut S, block: Block, version: u16, value: &T) -> Result<(), RecordError> {
+    let mut buf = [0u8; RECORD_CAPACITY];
+    let bytes = encode_record(value, version, &mut buf)?;
+    s.write(block, bytes).map_err(RecordError::Storage)
+}
+
+/// Largest record, bytes (a 1 KiB flash page).
+pub const RECORD_CAPACITY: usize = 1024;
+
+/// A RAM store: for tests, and for a chip without flash emulation.
+#[derive(Clone, Debug, Default)]
+pub struct RamStorage {
+    /// Stored calibration bytes.
+    pub calibration: heapless::Vec<u8, RECORD_CAPACITY>,
+    /// Stored fault memory bytes.
+    pub faults: heapless::Vec<u8, RECORD_CAPACITY>,
+}
+
+impl Storage for RamStorage {
+    fn read(&mut self, block: Block, buf: &mut [u8]) -> Result<usize, StorageError> {
+        let src = match block {
+            Block::Calibration => &self.calibration,
+            Block::FaultMemory => &self.faults,
+        };
+        if src.is_empty() {
+            return Err(StorageError::Empty);
+        }
+        buf.get_mut(..src.len()).ok_or(StorageError::TooLarge)?.copy_from_slice(src);
+        Ok(src.len())
+    }
+
+    fn write(&mut self, block: Block, data: &[u8]) -> Result<(), StorageError> {
+        let dst = match block {
+            Block::Calibration => &mut self.calibration,
+            Block::FaultMemory => &mut self.faults,
+        };
+        dst.clear();
+        dst.extend_from_slice(data).map_err(|_| StorageError::TooLarge)
+    }
+}

@@ -1,0 +1,149 @@
+//! The driver loop over an embedded-can device, a clock and the MIL pin
+//! (embedded-hal-mock).
+mod common;
+
+use std::cell::Cell;
+use std::collections::VecDeque;
+use std::rc::Rc;
+
+use embedded_can::{Frame, Id, StandardId};
+use embedded_hal_mock::eh1::digital::{Mock as PinMock, State, Transaction};
+use hev_ecu::driver::{Clock, EcuDriver};
+use hev_ecu::{Calibration, Ecu, faults::FaultMemory};
+use hev_protocol::messages::*;
+
+#[derive(Clone, Debug)]
+struct F {
+    id: Id,
+    data: Vec<u8>,
+}
+
+impl Frame for F {
+    fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
+        (data.len() <= 8).then(|| F { id: id.into(), data: data.to_vec() })
+    }
+    fn new_remote(_: impl Into<Id>, _: usize) -> Option<Self> {
+        None
+    }
+    fn is_extended(&self) -> bool {
+        matches!(self.id, Id::Extended(_))
+    }
+    fn is_remote_frame(&self) -> bool {
+        false
+    }
+    fn id(&self) -> Id {
+        self.id
+    }
+    fn dlc(&self) -> usize {
+        self.data.len()
+    }
+    fn data(&self) -> &[u8] {
+        &self.data
+    }
+}
+
+#[derive(Default)]
+struct FakeCan {
+    rx: VecDeque<F>,
+    tx: Vec<F>,
+}
+
+impl embedded_can::nb::Can for FakeCan {
+    type Frame = F;
+    type Error = embedded_can::ErrorKind;
+    fn transmit(&mut self, f: &F) -> nb::Result<Option<F>, Self::Error> {
+        self.tx.push(f.clone());
+        Ok(None)
+    }
+    fn receive(&mut self) -> nb::Result<F, Self::Error> {
+        self.rx.pop_front().ok_or(nb::Error::WouldBlock)
+    }
+}
+
+struct FakeClock(Rc<Cell<u64>>);
+impl Clock for FakeClock {
+    fn now_us(&mut self) -> u64 {
+        self.0.get()
+    }
+}
+
+/// Records what the controller does with its lamp.
+#[derive(Default)]
+struct RecordingPin(Vec<bool>);
+impl embedded_hal::digital::ErrorType for RecordingPin {
+    type Error = core::convert::Infallible;
+}
+impl embedded_hal::digital::OutputPin for RecordingPin {
+    fn set_low(&mut self) -> Result<(), Self::Error> {
+        self.0.push(false);
+        Ok(())
+    }
+    fn set_high(&mut self) -> Result<(), Self::Error> {
+        self.0.push(true);
+        Ok(())
+    }
+}
+
+fn driver_frame(tx: &mut hev_protocol::e2e::E2eSender) -> F {
+    let mut m = DriverCommand::new();
+    m.set_key_on(DriverCommandKeyOn::On).unwrap();
+    F { id: Id::Standard(StandardId::new(DriverCommand::ID).unwrap()), data: common::encode(m, tx).to_vec() }
+}
+
+#[test]
+fn steps_every_10_ms_and_lights_the_lamp_when_the_plant_is_silent() {
+    let time = Rc::new(Cell::new(0u64));
+    let ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+    let mut d = EcuDriver::new(ecu, FakeCan::default(), FakeClock(time.clone()), RecordingPin::default());
+    let mut tx = hev_protocol::e2e::E2eSender::new();
+    let mut steps = 0;
+    while steps < 150 {
+        time.set(time.get() + 1000);
+        if time.get().is_multiple_of(20_000) {
+            let f = driver_frame(&mut tx);
+            d.can().rx.push_back(f);
+            d.can().rx.push_back(F { id: Id::Standard(StandardId::new(0x555).unwrap()), data: vec![1, 2] });
+        }
+        if d.poll().stepped {
+            steps += 1;
+        }
+        assert!(time.get() < 2_000_000);
+    }
+    let (ecu, can, pin) = d.into_parts();
+    assert!((1_490_000..=1_510_000).contains(&time.get()), "150 steps in 1.5 s: {}", time.get());
+    let first_on = pin.0.iter().position(|x| *x).expect("lamp lit");
+    // a plant frame is due within 3 cycles once the 1 s start-up grace is over
+    assert!((100..=106).contains(&first_on), "lamp lit at step {first_on}");
+    assert!(pin.0[first_on..].iter().all(|x| *x), "stays lit while the DTC is active");
+    assert!(ecu.faults().is_active(hev_ecu::faults::Dtc::PlantTimeout));
+    let ids: Vec<u16> = can
+        .tx
+        .iter()
+        .map(|f| match f.id {
+            Id::Standard(s) => s.as_raw(),
+            _ => 0,
+        })
+        .collect();
+    assert_eq!(ids.iter().filter(|i| **i == EcuActuatorCommand::ID).count(), 150);
+    assert_eq!(ids.iter().filter(|i| **i == EcuStatus::ID).count(), 15, "status every 100 ms");
+}
+
+#[test]
+fn lamp_is_driven_through_embedded_hal() {
+    // A corrupt calibration at power-up: DTC active from the first step.
+    let mut s = hev_ecu::storage::RamStorage::default();
+    hev_ecu::storage::Storage::write(&mut s, hev_ecu::storage::Block::Calibration, b"not a record").unwrap();
+    let ecu = Ecu::from_storage(&mut s, 0);
+    let time = Rc::new(Cell::new(0u64));
+    let pin =
+        PinMock::new(&[Transaction::set(State::High), Transaction::set(State::High), Transaction::set(State::High)]);
+    let mut d = EcuDriver::new(ecu, FakeCan::default(), FakeClock(time.clone()), pin);
+    let mut steps = 0;
+    while steps < 3 {
+        time.set(time.get() + 1000);
+        if d.poll().stepped {
+            steps += 1;
+        }
+    }
+    d.into_parts().2.done();
+}
