@@ -1,0 +1,92 @@
+//! ECU and plant in one process, over an in-process bus carrying the same
+//! encoded frames as vcan0 would, with the scenario as the DRIVER node.
+use std::io::Write;
+
+use hev_ecu::{Calibration, Ecu, Mode, faults::FaultMemory};
+use hev_plant::runs::RunResult;
+use hev_plant::{Sample, VehicleParams};
+use hev_protocol::Message;
+use hev_protocol::e2e::E2eSender;
+use hev_protocol::messages::*;
+
+use crate::candump;
+use crate::plant_node::PlantNode;
+use crate::scenario::Scenario;
+
+/// A closed-loop run.
+pub struct ClosedLoop {
+    /// Samples every 10 ms and the plant at the end.
+    pub result: RunResult,
+    /// The ECU's mode at each sample.
+    pub modes: Vec<Mode>,
+    /// Frames that crossed the bus.
+    pub frames: u64,
+    /// The ECU at the end.
+    pub ecu: Ecu,
+}
+
+fn driver_frames(sc: &Scenario, t_ms: u64, tx: &mut [E2eSender; 2]) -> Vec<Message> {
+    let mut out = Vec::new();
+    if t_ms.is_multiple_of(DriverCommand::SPEC.cycle_time_ms as u64) {
+        let mut m = DriverCommand::new();
+        let _ = m.set_throttle_pedal_pct(sc.throttle_at(t_ms as f64 / 1000.0) as f32);
+        let _ = m.set_mode_request(DriverCommandModeRequest::from_raw(sc.mode_code().unwrap_or(0)));
+        let _ = m.set_key_on(DriverCommandKeyOn::On);
+        let mut msg: Message = m.into();
+        msg.protect(&mut tx[0]);
+        out.push(msg);
+    }
+    if t_ms.is_multiple_of(DriverEnvironment::SPEC.cycle_time_ms as u64) {
+        let mut m = DriverEnvironment::new();
+        let _ = m.set_road_grade_pct(sc.grade_pct as f32);
+        let _ = m.set_wind_speed_mps(sc.wind_speed_mps as f32);
+        let mut msg: Message = m.into();
+        msg.protect(&mut tx[1]);
+        out.push(msg);
+    }
+    out
+}
+
+/// Runs a scenario; `log` receives every frame as a candump line.
+pub fn run(sc: &Scenario, params: &VehicleParams, mut log: Option<&mut dyn Write>) -> Result<ClosedLoop, String> {
+    let step_ms = (params.solver.step_s * 1000.0).round() as u64;
+    if step_ms == 0 || 10 % step_ms != 0 {
+        return Err(format!("closed loop needs a plant step that divides 10 ms; solver.step_s is {}", params.solver.step_s));
+    }
+    let mut plant = PlantNode::new(params.clone(), sc.initial_soc_pct);
+    let mut ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+    let mut drv_tx = [E2eSender::new(); 2];
+    let total_ms = (sc.duration_s * 1000.0).round() as u64;
+    let mut samples: Vec<Sample> = vec![plant.plant.sample()];
+    let mut modes = vec![ecu.mode()];
+    let mut frames = 0u64;
+    let mut t = 0u64;
+    while t < total_ms {
+        // 10 ms: the frames due now go on the bus, every node sees every frame.
+        let mut bus: Vec<Message> = driver_frames(sc, t, &mut drv_tx);
+        bus.extend(plant.frames_due(t));
+        for m in &bus {
+            let id = m.spec().id;
+            ecu.receive(t as u32, id, false, m.as_bytes());
+            plant.receive(t, id, m.as_bytes());
+        }
+        let out = ecu.step(t as u32);
+        for m in &out {
+            plant.receive(t, m.spec().id, m.as_bytes());
+        }
+        if let Some(w) = log.as_deref_mut() {
+            for m in bus.iter().chain(out.iter()) {
+                let line = candump::format_line(t * 1000, "vcan0", m.spec().id as u32, false, m.as_bytes());
+                writeln!(w, "{line}").map_err(|e| format!("trace: {e}"))?;
+            }
+        }
+        frames += (bus.len() + out.len()) as u64;
+        for _ in 0..(10 / step_ms) {
+            t += step_ms;
+            plant.advance(t).map_err(|e| format!("plant at {t} ms: {e}"))?;
+        }
+        samples.push(plant.plant.sample());
+        modes.push(ecu.mode());
+    }
+    Ok(ClosedLoop { result: RunResult { samples, plant: plant.plant }, modes, frames, ecu })
+}

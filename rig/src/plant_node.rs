@@ -1,0 +1,181 @@
+//! The plant as a node on the bus: takes ECU_ActuatorCommand and
+//! DRIVER_Environment (E2E-checked), sends its frames at their DBC cycle
+//! times, and applies safe actuator defaults when the ECU goes quiet.
+use hev_plant::{Actuators, Environment, MgSwitch, Plant, VehicleParams};
+use hev_protocol::Message;
+use hev_protocol::e2e::{E2eReceiver, E2eSender};
+use hev_protocol::messages::*;
+
+/// No ECU command for this long: safe defaults.
+pub const COMMAND_TIMEOUT_MS: u64 = 100;
+
+/// The plant node.
+pub struct PlantNode {
+    /// The physics.
+    pub plant: Plant,
+    act: Actuators,
+    env: Environment,
+    last_cmd_ms: Option<u64>,
+    rx_cmd: E2eReceiver,
+    rx_env: E2eReceiver,
+    tx: [E2eSender; 9],
+    /// Frames refused (E2E, DLC, range).
+    pub rejected: u64,
+    /// Whether the safe defaults are in force.
+    pub safe_defaults: bool,
+}
+
+fn set<T, E>(r: Result<T, E>) {
+    let _ = r;
+}
+
+fn clampf(x: f64, lo: f64, hi: f64) -> f32 {
+    if x.is_finite() { x.clamp(lo, hi) as f32 } else { 0.0 }
+}
+
+impl PlantNode {
+    /// A plant node for a vehicle.
+    pub fn new(params: VehicleParams, initial_soc_pct: f64) -> Self {
+        let mut plant = Plant::new(params);
+        plant.set_soc(initial_soc_pct / 100.0);
+        PlantNode {
+            plant,
+            act: Actuators::SAFE,
+            env: Environment::default(),
+            last_cmd_ms: None,
+            rx_cmd: E2eReceiver::new(3),
+            rx_env: E2eReceiver::new(3),
+            tx: [E2eSender::new(); 9],
+            rejected: 0,
+            safe_defaults: true,
+        }
+    }
+
+    /// The actuator values in force.
+    pub fn actuators(&self) -> &Actuators {
+        &self.act
+    }
+
+    /// A frame from the bus.
+    pub fn receive(&mut self, now_ms: u64, id: u16, data: &[u8]) {
+        match id {
+            EcuActuatorCommand::ID => {
+                let Ok(m) = EcuActuatorCommand::from_bytes(data) else {
+                    self.rejected += 1;
+                    return;
+                };
+                let ok = EcuActuatorCommand::SPEC.e2e.is_some_and(|c| self.rx_cmd.check(c.data_id, m.as_bytes()).is_ok())
+                    && EcuActuatorCommand::SPEC.check_ranges(m.as_bytes()).is_ok();
+                if !ok {
+                    self.rejected += 1;
+                    return;
+                }
+                self.act = Actuators {
+                    sun_band_force_n: m.sun_band_force_cmd_n() as f64,
+                    ring_band_force_n: m.ring_band_force_cmd_n() as f64,
+                    throttle_pct: m.engine_throttle_cmd_pct() as f64,
+                    mg_switch: match m.mg_switch_cmd() {
+                        EcuActuatorCommandMgSwitchCmd::Forward => MgSwitch::Forward,
+                        EcuActuatorCommandMgSwitchCmd::Reverse => MgSwitch::Reverse,
+                        _ => MgSwitch::Grounded,
+                    },
+                    lockup_force_n: m.lockup_clutch_force_cmd_n() as f64,
+                };
+                self.last_cmd_ms = Some(now_ms);
+                self.safe_defaults = false;
+            }
+            DriverEnvironment::ID => {
+                let Ok(m) = DriverEnvironment::from_bytes(data) else {
+                    self.rejected += 1;
+                    return;
+                };
+                if DriverEnvironment::SPEC.e2e.is_some_and(|c| self.rx_env.check(c.data_id, m.as_bytes()).is_ok()) {
+                    self.env = Environment { grade_pct: m.road_grade_pct() as f64, wind_speed_mps: m.wind_speed_mps() as f64 };
+                } else {
+                    self.rejected += 1;
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// Advances the physics by one solver step (1 ms by default).
+    pub fn advance(&mut self, now_ms: u64) -> Result<(), hev_plant::StepError> {
+        let stale = self.last_cmd_ms.is_none_or(|t| now_ms.saturating_sub(t) > COMMAND_TIMEOUT_MS);
+        if stale {
+            self.act = Actuators::SAFE;
+            self.safe_defaults = true;
+            self.rx_cmd.reset();
+        }
+        self.plant.advance(&self.act, &self.env)
+    }
+
+    /// The frames due at `now_ms` (a multiple of 10).
+    pub fn frames_due(&mut self, now_ms: u64) -> Vec<Message> {
+        let s = self.plant.sample();
+        let o = *self.plant.outputs();
+        let mut out: Vec<Message> = Vec::new();
+        let due = |spec: &hev_protocol::MessageSpec| spec.cycle_time_ms > 0 && now_ms % spec.cycle_time_ms as u64 == 0;
+        if due(PlantEngine::SPEC) {
+            let mut m = PlantEngine::new();
+            set(m.set_engine_speed_rpm(clampf(s.engine_speed_rpm, 0.0, 16000.0)));
+            set(m.set_engine_torque_nm(clampf(s.engine_torque_nm, -1000.0, 1000.0)));
+            set(m.set_turbine_speed_rpm(clampf(s.turbine_speed_rpm, -8000.0, 8000.0)));
+            out.push(m.into());
+            let mut m = PlantMotorGenerator::new();
+            set(m.set_mg_speed_rpm(clampf(s.mg_speed_rpm, -16000.0, 16000.0)));
+            set(m.set_mg_torque_nm(clampf(s.mg_torque_nm, -3000.0, 3000.0)));
+            set(m.set_mg_current_a(clampf(s.mg_current_a, -3000.0, 3000.0)));
+            out.push(m.into());
+            let mut m = PlantBattery::new();
+            set(m.set_battery_voltage_v(clampf(s.battery_voltage_v, 0.0, 600.0)));
+            set(m.set_battery_current_a(clampf(s.battery_current_a, -3000.0, 3000.0)));
+            set(m.set_battery_soc_pct(clampf(s.soc_pct, 0.0, 100.0)));
+            out.push(m.into());
+            let mut m = PlantPsd::new();
+            set(m.set_sun_speed_rpm(clampf(s.sun_speed_rpm, -16000.0, 16000.0)));
+            set(m.set_carrier_speed_rpm(clampf(s.carrier_speed_rpm, -16000.0, 16000.0)));
+            set(m.set_ring_speed_rpm(clampf(s.ring_speed_rpm, -16000.0, 16000.0)));
+            out.push(m.into());
+            let mut m = PlantVehicle::new();
+            set(m.set_vehicle_speed_kph(clampf(s.vehicle_speed_kph, -300.0, 300.0)));
+            set(m.set_wheel_speed_rear_rpm(clampf(s.rear_wheel_speed_rpm, -8000.0, 8000.0)));
+            set(m.set_wheel_speed_front_rpm(clampf(s.front_wheel_speed_rpm, -8000.0, 8000.0)));
+            out.push(m.into());
+        }
+        if due(PlantBrakes::SPEC) {
+            let mut m = PlantBrakes::new();
+            set(m.set_sun_band_torque_nm(clampf(o.sun_band_torque_nm, -3000.0, 3000.0)));
+            set(m.set_ring_band_torque_nm(clampf(o.ring_band_torque_nm, -3000.0, 3000.0)));
+            set(m.set_sun_band_force_n(clampf(s.sun_band_force_n, 0.0, 8000.0)));
+            set(m.set_ring_band_force_n(clampf(s.ring_band_force_n, 0.0, 8000.0)));
+            out.push(m.into());
+        }
+        if due(PlantEnergy::SPEC) {
+            let mut m = PlantEnergy::new();
+            set(m.set_fuel_rate_g_per_s(clampf(s.fuel_rate_g_per_s, 0.0, 65.0)));
+            set(m.set_fuel_used_g(s.fuel_used_g.clamp(0.0, 4e7)));
+            out.push(m.into());
+            let mut m = PlantTrip::new();
+            set(m.set_distance_m(s.distance_m.clamp(0.0, 4e7)));
+            set(m.set_slip_rear_pct(clampf(s.slip_rear * 100.0, -100.0, 100.0)));
+            out.push(m.into());
+            let mut m = PlantStatus::new();
+            set(m.set_sim_time_s(s.time_s.clamp(0.0, 4e6)));
+            set(m.set_actuator_source(if self.safe_defaults {
+                PlantStatusActuatorSource::SafeDefaults
+            } else {
+                PlantStatusActuatorSource::Ecu
+            }));
+            out.push(m.into());
+        }
+        // one alive counter per message: PLANT_* IDs are 0x300..=0x308
+        for m in out.iter_mut() {
+            let slot = m.spec().id.wrapping_sub(PlantEngine::ID) as usize;
+            if let Some(tx) = self.tx.get_mut(slot) {
+                m.protect(tx);
+            }
+        }
+        out
+    }
+}

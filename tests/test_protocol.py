@@ -1,0 +1,131 @@
+"""The Rust side of the DBC checked against independent peers: cantools
+(DBC parsing, encoding, decoding), crccheck (CRC-8 SAE J1850) and
+python-can (candump log reading)."""
+import json
+import logging
+import random
+import subprocess
+import warnings
+
+import can
+import cantools
+from crccheck.crc import Crc8SaeJ1850
+
+from conftest import DBC
+
+RANDOM_VALUES_PER_MESSAGE = 300
+
+
+def p11_crc(data_id: int, payload: bytes) -> int:
+    """AUTOSAR E2E Profile 11, DataIDMode BOTH, written from the PRS with an
+    independent CRC library: Crc_CalculateCRC8 (SAE J1850) chained over the
+    data ID's low byte, high byte and bytes 1..7, then XOR 0xFF."""
+    def crc_calculate_crc8(data, start_value):  # IsFirstCall = FALSE
+        return Crc8SaeJ1850.calc(data, initvalue=start_value ^ 0xFF)
+
+    crc = crc_calculate_crc8(bytes([data_id & 0xFF]), 0xFF)
+    crc = crc_calculate_crc8(bytes([data_id >> 8]), crc)
+    crc = crc_calculate_crc8(payload[1:], crc)
+    return crc ^ 0xFF
+
+
+def test_cantools_parses_the_dbc_without_warnings(caplog):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with caplog.at_level(logging.WARNING):
+            db = cantools.database.load_file(str(DBC), strict=True)
+    assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
+    assert len(db.messages) == 15
+    for m in db.messages:
+        assert m.cycle_time is not None and m.cycle_time > 0, m.name
+        assert m.dbc.attributes["E2EDataId"].value > 0, m.name
+        assert m.comment, m.name
+        for s in m.signals:
+            assert s.comment, f"{m.name}.{s.name} has no comment"
+            assert s.minimum is not None and s.maximum is not None
+
+
+def test_prs_profile11_example_with_an_independent_crc():
+    assert p11_crc(0x123, bytes(8)) == 0xCC
+    assert p11_crc(0x123, bytes([0, 1, 0, 0, 0, 0, 0, 0])) == 0x91
+
+
+def random_value(sig, rng):
+    if sig.choices:
+        return rng.choice(list(sig.choices.values()))
+    lo, hi = sig.minimum, sig.maximum
+    raw_lo = round((lo - sig.offset) / sig.scale)
+    raw_hi = round((hi - sig.offset) / sig.scale)
+    raw = rng.randint(int(raw_lo), int(raw_hi))
+    v = raw * sig.scale + sig.offset
+    return min(max(v, lo), hi)
+
+
+def test_rust_decodes_what_cantools_encodes(hev, db):
+    rng = random.Random(1234)
+    lines, expected = [], []
+    for m in db.messages:
+        for _ in range(RANDOM_VALUES_PER_MESSAGE):
+            values = {s.name: random_value(s, rng) for s in m.signals}
+            data = m.encode(values, strict=True)
+            lines.append(f"(1.000000) vcan0 {m.frame_id:03X}#{data.hex().upper()}")
+            expected.append((m, data, values))
+    out = subprocess.run([hev, "decode", "--json"], input="\n".join(lines), capture_output=True, text=True, check=True)
+    rows = [json.loads(x) for x in out.stdout.splitlines()]
+    assert len(rows) == len(expected)
+    for row, (m, data, values) in zip(rows, expected):
+        assert row["name"] == m.name and row["id"] == m.frame_id
+        back = m.decode(data, decode_choices=True)
+        for name, want in back.items():
+            got = row["signals"][name]
+            if isinstance(want, str) or hasattr(want, "name"):
+                assert got == str(want), (m.name, name, got, want)
+            else:
+                sig = m.get_signal_by_name(name)
+                assert abs(got - float(want)) <= abs(sig.scale) * 1e-6 + 1e-9, (m.name, name, got, want)
+
+
+def test_cantools_and_python_can_read_the_rigs_trace(hev, db, tmp_path):
+    subprocess.run([hev, "run", "synergy", "--out", str(tmp_path), "--log"], check=True, capture_output=True)
+    trace = tmp_path / "synergy.log"
+    ours = subprocess.run([hev, "decode", "--json", str(trace)], capture_output=True, text=True, check=True)
+    rows = [json.loads(x) for x in ours.stdout.splitlines()]
+    msgs = list(can.LogReader(str(trace)))
+    assert len(msgs) == len(rows) > 10000
+    for msg, row in zip(msgs[::7], rows[::7]):
+        m = db.get_message_by_frame_id(msg.arbitration_id)
+        assert m.name == row["name"]
+        decoded = m.decode(msg.data, decode_choices=True, scaling=True)
+        for name, v in decoded.items():
+            got = row["signals"][name]
+            if isinstance(v, (int, float)) and not hasattr(v, "name"):
+                assert abs(got - v) <= abs(m.get_signal_by_name(name).scale) * 1e-6 + 1e-9, (m.name, name)
+            else:
+                assert got == str(v)
+        # every frame the rig sends carries a valid Profile 11 CRC
+        data_id = m.dbc.attributes["E2EDataId"].value
+        assert msg.data[0] == p11_crc(data_id, bytes(msg.data)), m.name
+        # and cantools re-encodes it to the same bytes
+        assert m.encode(m.decode(msg.data, decode_choices=False), strict=True, scaling=True) == bytes(msg.data)
+        assert "e2e_error" not in row and "range_error" not in row
+
+
+def test_decoder_reports_bad_input_without_crashing(hev):
+    lines = [
+        "(1.000000) vcan0 7FF#00",  # unknown ID
+        "(1.000000) vcan0 00000300#0000000000000000",  # extended, same number as PLANT_Engine
+        "(1.000000) vcan0 300#0000",  # wrong DLC
+        "garbage",
+        "(1.000000) vcan0 300#0000000000000000",  # bad CRC
+        "(1.000000) vcan0 100#0000FF0F00000000",  # throttle out of range
+    ]
+    out = subprocess.run([hev, "decode", "--json"], input="\n".join(lines), capture_output=True, text=True)
+    assert out.returncode == 0
+    rows = [json.loads(x) for x in out.stdout.splitlines()]
+    assert len(rows) == 6
+    assert "unknown ID" in rows[0]["error"]
+    assert "extended" in rows[1]["error"]
+    assert "2 data bytes" in rows[2]["error"]
+    assert "expected '('" in rows[3]["error"]
+    assert "CRC" in rows[4]["e2e_error"]
+    assert "ThrottlePedal" in rows[5]["range_error"]
