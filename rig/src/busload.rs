@@ -31,7 +31,13 @@ pub fn rows() -> Vec<Row> {
         .filter(|m| m.cycle_time_ms > 0)
         .map(|m| {
             let bits = frame_bits_worst_case(m.dlc);
-            Row { name: m.name, id: m.id, cycle_ms: m.cycle_time_ms, bits, bits_per_s: bits as f64 * 1000.0 / m.cycle_time_ms as f64 }
+            Row {
+                name: m.name,
+                id: m.id,
+                cycle_ms: m.cycle_time_ms,
+                bits,
+                bits_per_s: bits as f64 * 1000.0 / m.cycle_time_ms as f64,
+            }
         })
         .collect()
 }

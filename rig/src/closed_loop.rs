@@ -51,7 +51,10 @@ fn driver_frames(sc: &Scenario, t_ms: u64, tx: &mut [E2eSender; 2]) -> Vec<Messa
 pub fn run(sc: &Scenario, params: &VehicleParams, mut log: Option<&mut dyn Write>) -> Result<ClosedLoop, String> {
     let step_ms = (params.solver.step_s * 1000.0).round() as u64;
     if step_ms == 0 || 10 % step_ms != 0 {
-        return Err(format!("closed loop needs a plant step that divides 10 ms; solver.step_s is {}", params.solver.step_s));
+        return Err(format!(
+            "closed loop needs a plant step that divides 10 ms; solver.step_s is {}",
+            params.solver.step_s
+        ));
     }
     let mut plant = PlantNode::new(params.clone(), sc.initial_soc_pct);
     let mut ecu = Ecu::new(Calibration::default(), FaultMemory::default());

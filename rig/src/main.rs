@@ -93,7 +93,10 @@ fn run(which: &str, out: &PathBuf, log: bool, vehicle: Option<PathBuf>, sets: &[
         eprintln!("hev: {}: {e}", out.display());
         return ExitCode::FAILURE;
     }
-    println!("{:<14} {:>9} {:>9} {:>10} {:>9} {:>12} {:>9} {:>8}  modes", "run", "engine", "MG", "vehicle", "SOC", "fuel", "g/kWh", "km/L");
+    println!(
+        "{:<14} {:>9} {:>9} {:>10} {:>9} {:>12} {:>9} {:>8}  modes",
+        "run", "engine", "MG", "vehicle", "SOC", "fuel", "g/kWh", "km/L"
+    );
     for name in names {
         let sc = match Scenario::load(&name) {
             Ok(s) => s,
@@ -246,7 +249,12 @@ fn decode(file: Option<PathBuf>, json: bool) -> ExitCode {
                 let raw = s.get_raw(bytes);
                 match s.choice(raw) {
                     Some(name) => line.push_str(&format!(" {}={name}", s.name)),
-                    None => line.push_str(&format!(" {}={}{}", s.name, s.get_physical(bytes), if s.unit.is_empty() { String::new() } else { format!("{}", s.unit) })),
+                    None => line.push_str(&format!(
+                        " {}={}{}",
+                        s.name,
+                        s.get_physical(bytes),
+                        if s.unit.is_empty() { String::new() } else { s.unit.to_string() }
+                    )),
                 }
             }
             if let Some(Err(e)) = &e2e_status {

@@ -64,8 +64,9 @@ impl PlantNode {
                     self.rejected += 1;
                     return;
                 };
-                let ok = EcuActuatorCommand::SPEC.e2e.is_some_and(|c| self.rx_cmd.check(c.data_id, m.as_bytes()).is_ok())
-                    && EcuActuatorCommand::SPEC.check_ranges(m.as_bytes()).is_ok();
+                let ok =
+                    EcuActuatorCommand::SPEC.e2e.is_some_and(|c| self.rx_cmd.check(c.data_id, m.as_bytes()).is_ok())
+                        && EcuActuatorCommand::SPEC.check_ranges(m.as_bytes()).is_ok();
                 if !ok {
                     self.rejected += 1;
                     return;
@@ -90,7 +91,8 @@ impl PlantNode {
                     return;
                 };
                 if DriverEnvironment::SPEC.e2e.is_some_and(|c| self.rx_env.check(c.data_id, m.as_bytes()).is_ok()) {
-                    self.env = Environment { grade_pct: m.road_grade_pct() as f64, wind_speed_mps: m.wind_speed_mps() as f64 };
+                    self.env =
+                        Environment { grade_pct: m.road_grade_pct() as f64, wind_speed_mps: m.wind_speed_mps() as f64 };
                 } else {
                     self.rejected += 1;
                 }
@@ -115,7 +117,9 @@ impl PlantNode {
         let s = self.plant.sample();
         let o = *self.plant.outputs();
         let mut out: Vec<Message> = Vec::new();
-        let due = |spec: &hev_protocol::MessageSpec| spec.cycle_time_ms > 0 && now_ms % spec.cycle_time_ms as u64 == 0;
+        let due = |spec: &hev_protocol::MessageSpec| {
+            spec.cycle_time_ms > 0 && now_ms.is_multiple_of(spec.cycle_time_ms as u64)
+        };
         if due(PlantEngine::SPEC) {
             let mut m = PlantEngine::new();
             set(m.set_engine_speed_rpm(clampf(s.engine_speed_rpm, 0.0, 16000.0)));

@@ -68,7 +68,9 @@ impl Scenario {
         }
         let p = Path::new(name_or_path);
         let text = std::fs::read_to_string(p).map_err(|e| {
-            format!("{name_or_path}: not a built-in scenario (engine-drive, recharge, synergy) and not a readable file: {e}")
+            format!(
+                "{name_or_path}: not a built-in scenario (engine-drive, recharge, synergy) and not a readable file: {e}"
+            )
         })?;
         Self::parse(&text, name_or_path)
     }
