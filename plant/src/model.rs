@@ -380,7 +380,8 @@ impl Plant {
 
     /// Potential energy in the propeller shaft.
     pub fn spring_energy_j(&self) -> f64 {
-        0.5 * self.params.driveline.propeller_shaft_stiffness_nm_per_rad * self.state.shaft_twist_rad.powi(2)
+        0.5 * self.params.driveline.propeller_shaft_stiffness_nm_per_rad
+            * (self.state.shaft_twist_rad * self.state.shaft_twist_rad)
     }
 
     /// Energy balance residual: sources − (Δstored + losses), joules.
@@ -388,8 +389,9 @@ impl Plant {
         let e = &self.energy;
         let v0 = Vec6::from(self.initial.v);
         let ke0 = 0.5 * v0.dot(&(self.d.mass * v0));
-        let pe0 =
-            0.5 * self.params.driveline.propeller_shaft_stiffness_nm_per_rad * self.initial.shaft_twist_rad.powi(2);
+        let pe0 = 0.5
+            * self.params.driveline.propeller_shaft_stiffness_nm_per_rad
+            * (self.initial.shaft_twist_rad * self.initial.shaft_twist_rad);
         e.engine_j + e.battery_chemical_j
             - (self.kinetic_energy_j() - ke0)
             - (self.spring_energy_j() - pe0)
