@@ -109,6 +109,16 @@ impl VehicleParams {
     }
 }
 
+/// The vehicle a command line asks for: a file, or the built-in paper
+/// vehicle, with `section.key=value` overrides applied and validated.
+pub fn load_vehicle(path: Option<&Path>, sets: &[String]) -> Result<VehicleParams, LoadError> {
+    let (base, file) = match path {
+        Some(p) => (VehicleParams::from_toml_file(p)?, p.to_path_buf()),
+        None => (VehicleParams::paper(), PathBuf::from("<built-in paper.toml>")),
+    };
+    base.with_overrides(sets, &file)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

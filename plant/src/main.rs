@@ -3,8 +3,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use hev_plant::Environment;
 use hev_plant::runs::{self, PaperRun};
-use hev_plant::{Environment, VehicleParams};
 
 #[derive(Parser)]
 #[command(
@@ -46,20 +46,10 @@ fn main() -> ExitCode {
         eprintln!("hev-plant: unknown run {run:?}; expected engine-drive, recharge or synergy");
         return ExitCode::from(2);
     };
-    let (base, file) = match &vehicle {
-        Some(path) => match VehicleParams::from_toml_file(path) {
-            Ok(p) => (p, path.clone()),
-            Err(e) => {
-                eprintln!("hev-plant: {e}");
-                return ExitCode::from(2);
-            }
-        },
-        None => (VehicleParams::paper(), PathBuf::from("<built-in paper.toml>")),
-    };
     if let Some(xi) = ring_sun_ratio {
         sets.push(format!("psd.ring_to_sun_ratio={xi:?}"));
     }
-    let params = match base.with_overrides(&sets, &file) {
+    let params = match hev_plant::load::load_vehicle(vehicle.as_deref(), &sets) {
         Ok(p) => p,
         Err(e) => {
             eprintln!("hev-plant: {e}");

@@ -5,7 +5,6 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use hev_plant::VehicleParams;
 use hev_plant::runs::{summarise, write_csv};
 use hev_protocol::{DecodeError, Message, e2e};
 use hev_rig::{busload, candump, closed_loop, scenario::Scenario};
@@ -67,17 +66,7 @@ fn main() -> ExitCode {
 }
 
 fn run(which: &str, out: &PathBuf, log: bool, vehicle: Option<PathBuf>, sets: &[String]) -> ExitCode {
-    let (base, file) = match &vehicle {
-        Some(p) => match VehicleParams::from_toml_file(p) {
-            Ok(v) => (v, p.clone()),
-            Err(e) => {
-                eprintln!("hev: {e}");
-                return ExitCode::from(2);
-            }
-        },
-        None => (VehicleParams::paper(), PathBuf::from("<built-in paper.toml>")),
-    };
-    let params = match base.with_overrides(sets, &file) {
+    let params = match hev_plant::load::load_vehicle(vehicle.as_deref(), sets) {
         Ok(p) => p,
         Err(e) => {
             eprintln!("hev: {e}");
