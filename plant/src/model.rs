@@ -190,6 +190,25 @@ pub struct State {
     pub time_s: f64,
 }
 
+impl State {
+    /// Whether every value is finite (the invariant of [`Plant::step`]).
+    pub fn is_finite(&self) -> bool {
+        self.v.iter().all(|x| x.is_finite())
+            && [
+                self.shaft_twist_rad,
+                self.sun_band_force_n,
+                self.ring_band_force_n,
+                self.lockup_force_n,
+                self.soc,
+                self.fuel_used_g,
+                self.distance_m,
+                self.time_s,
+            ]
+            .iter()
+            .all(|x| x.is_finite())
+    }
+}
+
 /// Everything a step computed that is not state: the signals on the bus.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 #[allow(missing_docs)]
@@ -401,17 +420,7 @@ impl Plant {
     /// Replaces the state (e.g. a coast-down that starts at speed); refuses a
     /// state with a non-finite value. Energy accounts restart from it.
     pub fn set_state(&mut self, state: State) -> Result<(), StepError> {
-        let finite = state.v.iter().all(|x| x.is_finite())
-            && [
-                state.shaft_twist_rad,
-                state.sun_band_force_n,
-                state.ring_band_force_n,
-                state.lockup_force_n,
-                state.soc,
-            ]
-            .iter()
-            .all(|x| x.is_finite());
-        if !finite {
+        if !state.is_finite() {
             return Err(StepError::NotFinite);
         }
         self.state = state;
@@ -799,18 +808,7 @@ impl Plant {
         next.fuel_used_g = s0.fuel_used_g + fuel_rate * dt_s;
         next.distance_m = s0.distance_m + vm[BODY] * dt_s;
         next.time_s = s0.time_s + dt_s;
-        let finite = next.v.iter().all(|x| x.is_finite())
-            && [
-                next.shaft_twist_rad,
-                next.soc,
-                next.fuel_used_g,
-                next.distance_m,
-                next.sun_band_force_n,
-                next.ring_band_force_n,
-            ]
-            .iter()
-            .all(|x| x.is_finite());
-        if !finite {
+        if !next.is_finite() {
             return Err(StepError::NotFinite);
         }
         let out = Outputs {
