@@ -6,7 +6,7 @@ mod common;
 use common::{Bench, encode};
 use hev_ecu::faults::{Dtc, FaultMemory};
 use hev_ecu::storage::{self, Block, RamStorage, Storage};
-use hev_ecu::{CALIBRATION_VERSION, Calibration, Ecu, Input, InputStatus, MgSwitch, Mode};
+use hev_ecu::{CALIBRATION_VERSION, Calibration, Ecu, Input, InputStatus, Mode};
 use hev_protocol::e2e::E2eSender;
 use hev_protocol::messages::*;
 
@@ -353,5 +353,4 @@ fn status_frame_carries_mode_and_faults() {
     assert_eq!(status.active_mode(), EcuStatusActiveMode::Safe);
     assert!(status.fault_plant_timeout() && status.mil_on());
     assert!(status.dtc_count() >= 1);
-    let _ = MgSwitch::Grounded;
 }

@@ -772,7 +772,6 @@ impl Plant {
         let w_sun_mid = g_sun.dot(&vm);
         let i_arm = i_arm0 + di_dw * (w_sun_mid - w_sun);
         let i_b = polarity * i_arm;
-        let mg_mech = pw(&Lin { df: mg_lin.df * 0.5, ..mg_lin });
         e.battery_chemical_j += v_oc * i_b * dt_s;
         e.armature_loss_j += i_arm * i_arm * mg.armature_resistance_ohm * dt_s;
         if polarity != 0.0 {
@@ -780,8 +779,7 @@ impl Plant {
         }
         e.damping_loss_j += mg.damping_nm_s_per_rad * w_sun_mid * w_sun_mid * dt_s;
         // Balance of the machine (k_t = k_v): V_oc I_b = I² R + T ω + γ ω²,
-        // so mg_mech is accounted for by the three lines above.
-        let _ = mg_mech;
+        // so its mechanical power is accounted for by the lines above.
         e.sun_band_loss_j -= pw(&sun_band);
         e.lockup_clutch_loss_j -= pw(&lockup);
         e.ring_band_loss_j -= pw(&ring_band);

@@ -1,6 +1,6 @@
 #![allow(clippy::field_reassign_with_default)]
 //! The paper's results (MODEL.md §5) and the analytical checks, open loop.
-use hev_plant::model::{BODY, FRONT, REAR, RING, State};
+use hev_plant::model::{BODY, FRONT, REAR, State};
 use hev_plant::runs::{PaperRun, RunResult, Summary, run_open_loop, summarise};
 use hev_plant::units::rad_s_to_rpm;
 use hev_plant::{Actuators, Environment, MgSwitch, Plant, VehicleParams};
@@ -194,7 +194,6 @@ fn coast_down_matches_road_load() {
     let m_eff = veh.mass_kg + j_wheels / (r * r);
     let expected = -(aero + rolling + bearings) / m_eff;
     assert!((measured - expected).abs() < 0.01 * expected.abs(), "measured {measured} vs road load {expected}");
-    let _ = RING;
 }
 
 #[test]
