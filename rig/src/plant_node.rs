@@ -112,7 +112,7 @@ impl PlantNode {
         self.plant.advance(&self.act, &self.env)
     }
 
-    /// The frames due at `now_ms` (a multiple of 10).
+    /// The frames due at `now_ms` (a multiple of 10), each at its own DBC cycle time.
     pub fn frames_due(&mut self, now_ms: u64) -> Vec<Message> {
         let s = self.plant.sample();
         let o = *self.plant.outputs();
@@ -126,21 +126,29 @@ impl PlantNode {
             set(m.set_engine_torque_nm(clampf(s.engine_torque_nm, -1000.0, 1000.0)));
             set(m.set_turbine_speed_rpm(clampf(s.turbine_speed_rpm, -8000.0, 8000.0)));
             out.push(m.into());
+        }
+        if due(PlantMotorGenerator::SPEC) {
             let mut m = PlantMotorGenerator::new();
             set(m.set_mg_speed_rpm(clampf(s.mg_speed_rpm, -16000.0, 16000.0)));
             set(m.set_mg_torque_nm(clampf(s.mg_torque_nm, -3000.0, 3000.0)));
             set(m.set_mg_current_a(clampf(s.mg_current_a, -3000.0, 3000.0)));
             out.push(m.into());
+        }
+        if due(PlantBattery::SPEC) {
             let mut m = PlantBattery::new();
             set(m.set_battery_voltage_v(clampf(s.battery_voltage_v, 0.0, 600.0)));
             set(m.set_battery_current_a(clampf(s.battery_current_a, -3000.0, 3000.0)));
             set(m.set_battery_soc_pct(clampf(s.soc_pct, 0.0, 100.0)));
             out.push(m.into());
+        }
+        if due(PlantPsd::SPEC) {
             let mut m = PlantPsd::new();
             set(m.set_sun_speed_rpm(clampf(s.sun_speed_rpm, -16000.0, 16000.0)));
             set(m.set_carrier_speed_rpm(clampf(s.carrier_speed_rpm, -16000.0, 16000.0)));
             set(m.set_ring_speed_rpm(clampf(s.ring_speed_rpm, -16000.0, 16000.0)));
             out.push(m.into());
+        }
+        if due(PlantVehicle::SPEC) {
             let mut m = PlantVehicle::new();
             set(m.set_vehicle_speed_kph(clampf(s.vehicle_speed_kph, -300.0, 300.0)));
             set(m.set_wheel_speed_rear_rpm(clampf(s.rear_wheel_speed_rpm, -8000.0, 8000.0)));
@@ -160,10 +168,14 @@ impl PlantNode {
             set(m.set_fuel_rate_g_per_s(clampf(s.fuel_rate_g_per_s, 0.0, 65.0)));
             set(m.set_fuel_used_g(s.fuel_used_g.clamp(0.0, 4e7)));
             out.push(m.into());
+        }
+        if due(PlantTrip::SPEC) {
             let mut m = PlantTrip::new();
             set(m.set_distance_m(s.distance_m.clamp(0.0, 4e7)));
             set(m.set_slip_rear_pct(clampf(s.slip_rear * 100.0, -100.0, 100.0)));
             out.push(m.into());
+        }
+        if due(PlantStatus::SPEC) {
             let mut m = PlantStatus::new();
             set(m.set_sim_time_s(s.time_s.clamp(0.0, 4e6)));
             set(m.set_actuator_source(if self.safe_defaults {
@@ -181,5 +193,27 @@ impl PlantNode {
             }
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_plant_frame_is_sent_at_its_dbc_cycle_time() {
+        let mut node = PlantNode::new(VehicleParams::paper(), 50.0);
+        let mut counts = std::collections::HashMap::<u16, u64>::new();
+        for t in (0..1000).step_by(10) {
+            for m in node.frames_due(t) {
+                *counts.entry(m.spec().id).or_default() += 1;
+            }
+        }
+        for spec in hev_protocol::MESSAGES
+            .iter()
+            .filter(|s| s.transmitter == "PLANT" && s.send_type == hev_protocol::signal::SendType::Cyclic)
+        {
+            assert_eq!(counts.get(&spec.id).copied(), Some(1000 / spec.cycle_time_ms as u64), "{}", spec.name);
+        }
     }
 }
