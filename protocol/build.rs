@@ -207,7 +207,7 @@ fn generate(dbc: &Dbc) -> String {
             }
             writeln!(
                 sig_specs,
-                "    SignalSpec {{ message: \"{}\", name: \"{}\", start_bit: {}, size: {}, signed: {}, factor: {}, offset: {}, min: {}, max: {}, unit: \"{}\", choices: &[{}], comment: \"{}\" }},",
+                "    SignalSpec {{ message: \"{}\", name: \"{}\", start_bit: {}, size: {}, signed: {}, factor: {}, offset: {}, min: {}, max: {}, unit: \"{}\", choices: &[{}], comment: if cfg!(feature = \"comments\") {{ \"{}\" }} else {{ \"\" }} }},",
                 msg.name, s.name, s.start_bit, s.size, signed, lit(s.factor), lit(s.offset), lit(min), lit(max),
                 esc(&s.unit), choice_lits.join(", "), esc(sig_comment)
             )
@@ -322,7 +322,7 @@ fn generate(dbc: &Dbc) -> String {
         let send = if send_type == 1 { "SendType::Event" } else { "SendType::Cyclic" };
         writeln!(
             o,
-            "/// Layout of `{name}` (ID {raw_id:#x}).\npub static {spec_name}: MessageSpec = MessageSpec {{\n    name: \"{name}\",\n    id: {raw_id:#x},\n    dlc: 8,\n    transmitter: \"{transmitter}\",\n    cycle_time_ms: {cycle},\n    send_type: {send},\n    e2e: {e2e},\n    comment: \"{comment}\",\n    signals: &[\n{sig_specs}    ],\n}};\n",
+            "/// Layout of `{name}` (ID {raw_id:#x}).\npub static {spec_name}: MessageSpec = MessageSpec {{\n    name: \"{name}\",\n    id: {raw_id:#x},\n    dlc: 8,\n    transmitter: \"{transmitter}\",\n    cycle_time_ms: {cycle},\n    send_type: {send},\n    e2e: {e2e},\n    comment: if cfg!(feature = \"comments\") {{ \"{comment}\" }} else {{ \"\" }},\n    signals: &[\n{sig_specs}    ],\n}};\n",
             name = msg.name,
             comment = esc(comment),
         )

@@ -85,6 +85,39 @@ def test_rust_decodes_what_cantools_encodes(hev, db):
                 assert abs(got - float(want)) <= abs(sig.scale) * 1e-6 + 1e-9, (m.name, name, got, want)
 
 
+def test_rust_encodes_what_cantools_encodes_byte_for_byte(hev, db):
+    rng = random.Random(4321)
+    requests, expected = [], []
+    for m in db.messages:
+        for _ in range(RANDOM_VALUES_PER_MESSAGE):
+            values = {s.name: random_value(s, rng) for s in m.signals}
+            expected.append(m.encode(values, strict=True))
+            requests.append(json.dumps({"name": m.name, "signals": {k: (str(v) if isinstance(v, str) or hasattr(v, "name") else v) for k, v in values.items()}}))
+    out = subprocess.run([hev, "encode"], input="\n".join(requests), capture_output=True, text=True, check=True)
+    lines = out.stdout.splitlines()
+    assert len(lines) == len(expected)
+    for line, want, req in zip(lines, expected, requests):
+        data = bytes.fromhex(line.split("#", 1)[1])
+        assert data == want, (req, data.hex(), want.hex())
+
+
+def test_encoder_refuses_bad_values_with_a_reason(hev):
+    reqs = [
+        {"name": "DRIVER_Command", "signals": {"ThrottlePedal": 100.5}},
+        {"name": "DRIVER_Command", "signals": {"ModeRequest": "TURBO"}},
+        {"name": "NOPE", "signals": {}},
+        {"name": "DRIVER_Command", "signals": {"Nope": 1}},
+    ]
+    out = subprocess.run([hev, "encode"], input="\n".join(map(json.dumps, reqs)) + "\nnot json", capture_output=True, text=True)
+    assert out.returncode == 0
+    lines = out.stdout.splitlines()
+    assert "ThrottlePedal: 100.5 outside [0, 100]" in lines[0]
+    assert "TURBO" in lines[1]
+    assert "no message" in lines[2]
+    assert "no signal" in lines[3]
+    assert lines[4].startswith("line 5:")
+
+
 def test_cantools_and_python_can_read_the_rigs_trace(hev, db, tmp_path):
     subprocess.run([hev, "run", "synergy", "--out", str(tmp_path), "--log"], check=True, capture_output=True)
     trace = tmp_path / "synergy.log"

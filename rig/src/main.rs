@@ -44,6 +44,22 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Encodes JSON lines `{"name": MESSAGE, "signals": {SIGNAL: value or choice name}}`
+    /// (stdin) into candump lines, with the DBC's range checks; signals left
+    /// out are 0. E2E fields are written as given (no protection added).
+    Encode,
+    /// Runs the ECU firmware on a SocketCAN interface (e.g. vcan0), real time.
+    Ecu {
+        /// The interface.
+        #[arg(long)]
+        can: String,
+        /// Stops after this long (default: runs until killed).
+        #[arg(long)]
+        duration_s: Option<f64>,
+        /// Folder for the calibration and fault memory records.
+        #[arg(long, default_value = "ecu-nvm")]
+        storage: PathBuf,
+    },
     /// Bus load of the DBC's schedule at 500 kbit/s and 1 Mbit/s.
     Busload,
 }
@@ -52,6 +68,38 @@ fn main() -> ExitCode {
     match Cli::parse().cmd {
         Cmd::Run { scenario, out, log, vehicle, sets } => run(&scenario, &out, log, vehicle, &sets),
         Cmd::Decode { file, json } => decode(file, json),
+        Cmd::Encode => encode(),
+        Cmd::Ecu { can, duration_s, storage } => {
+            let duration = match duration_s {
+                Some(d) if d.is_finite() && d > 0.0 => Some(std::time::Duration::from_secs_f64(d)),
+                Some(d) => {
+                    eprintln!("hev ecu: --duration-s must be a positive number, is {d}");
+                    return ExitCode::from(2);
+                }
+                None => None,
+            };
+            match hev_rig::ecu_host::run(&can, &storage, duration) {
+                Ok(r) => {
+                    println!(
+                        "hev ecu on {can}: {} steps, {} frames in, {} out ({} refused), mode {:?}, {} DTCs, step lateness p50 {} us p99 {} us max {} us",
+                        r.steps,
+                        r.received,
+                        r.sent,
+                        r.send_failed,
+                        r.mode,
+                        r.dtcs,
+                        r.lateness_us.0,
+                        r.lateness_us.1,
+                        r.lateness_us.2
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("hev ecu: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
         Cmd::Busload => {
             println!("{:<22} {:>5} {:>6} {:>5} {:>9}", "message", "id", "cycle", "bits", "bit/s");
             for r in busload::rows() {
@@ -258,6 +306,68 @@ fn decode(file: Option<PathBuf>, json: bool) -> ExitCode {
     let _ = out.flush();
     if bad > 0 {
         eprintln!("hev decode: {bad} line(s) not decoded");
+    }
+    ExitCode::SUCCESS
+}
+
+fn encode_one(v: &serde_json::Value) -> Result<(u16, [u8; 8]), String> {
+    let name = v.get("name").and_then(|n| n.as_str()).ok_or("no \"name\"")?;
+    let spec = hev_protocol::MESSAGES
+        .iter()
+        .find(|m| m.name == name)
+        .ok_or_else(|| format!("no message {name:?} in the DBC"))?;
+    let signals = v.get("signals").and_then(|s| s.as_object()).ok_or("no \"signals\" object")?;
+    let mut data = [0u8; 8];
+    for (sig_name, value) in signals {
+        let sig = spec.signal(sig_name).ok_or_else(|| format!("{name} has no signal {sig_name:?}"))?;
+        match value {
+            serde_json::Value::String(choice) => {
+                let raw = sig
+                    .choices
+                    .iter()
+                    .find(|(_, n)| n == choice)
+                    .map(|(r, _)| *r)
+                    .ok_or_else(|| format!("{name}.{sig_name}: no value {choice:?} in its value table"))?;
+                sig.set_raw_checked(&mut data, raw).map_err(|e| e.to_string())?;
+            }
+            serde_json::Value::Number(n) => {
+                let x = n.as_f64().ok_or_else(|| format!("{name}.{sig_name}: not a number"))?;
+                sig.set_physical(&mut data, x).map_err(|e| e.to_string())?;
+            }
+            other => return Err(format!("{name}.{sig_name}: {other} is neither a number nor a value name")),
+        }
+    }
+    Ok((spec.id, data))
+}
+
+fn encode() -> ExitCode {
+    let stdout = io::stdout();
+    let mut out = BufWriter::new(stdout.lock());
+    let mut bad = 0u64;
+    for (n, line) in io::stdin().lock().lines().enumerate() {
+        let Ok(line) = line else {
+            bad += 1;
+            let _ = writeln!(out, "line {}: not UTF-8", n + 1);
+            continue;
+        };
+        if line.trim().is_empty() {
+            continue;
+        }
+        let result =
+            serde_json::from_str::<serde_json::Value>(&line).map_err(|e| e.to_string()).and_then(|v| encode_one(&v));
+        match result {
+            Ok((id, data)) => {
+                let _ = writeln!(out, "{}", candump::format_line(0, "vcan0", id as u32, false, &data));
+            }
+            Err(e) => {
+                bad += 1;
+                let _ = writeln!(out, "line {}: {e}", n + 1);
+            }
+        }
+    }
+    let _ = out.flush();
+    if bad > 0 {
+        eprintln!("hev encode: {bad} line(s) not encoded");
     }
     ExitCode::SUCCESS
 }
