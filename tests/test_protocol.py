@@ -9,24 +9,15 @@ import warnings
 
 import can
 import cantools
-from crccheck.crc import Crc8SaeJ1850
 
+import p11
 from conftest import DBC
 
 RANDOM_VALUES_PER_MESSAGE = 300
 
 
 def p11_crc(data_id: int, payload: bytes) -> int:
-    """AUTOSAR E2E Profile 11, DataIDMode BOTH, written from the PRS with an
-    independent CRC library: Crc_CalculateCRC8 (SAE J1850) chained over the
-    data ID's low byte, high byte and bytes 1..7, then XOR 0xFF."""
-    def crc_calculate_crc8(data, start_value):  # IsFirstCall = FALSE
-        return Crc8SaeJ1850.calc(data, initvalue=start_value ^ 0xFF)
-
-    crc = crc_calculate_crc8(bytes([data_id & 0xFF]), 0xFF)
-    crc = crc_calculate_crc8(bytes([data_id >> 8]), crc)
-    crc = crc_calculate_crc8(payload[1:], crc)
-    return crc ^ 0xFF
+    return p11.crc(data_id, payload)
 
 
 def test_cantools_parses_the_dbc_without_warnings(caplog):

@@ -1,0 +1,148 @@
+"""Tests on a real SocketCAN bus (vcan0): run by `ci/vcan-vm`, on real vcan
+or in the VM. They never skip: without vcan0 they fail."""
+import os
+import pathlib
+import subprocess
+import sys
+import threading
+import time
+
+import can
+import cantools
+import pytest
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))
+import p11  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+HEV = ROOT / "target" / "release" / "hev"
+DB = cantools.database.load_file(str(ROOT / "dbc" / "hev.dbc"), strict=True)
+CHANNEL = os.environ.get("HEV_CAN", "vcan0")
+
+
+def open_bus():
+    try:
+        return can.interface.Bus(interface="socketcan", channel=CHANNEL, receive_own_messages=False)
+    except Exception as e:  # noqa: BLE001
+        pytest.fail(f"no SocketCAN interface {CHANNEL} ({e}): run these tests with ci/vcan-vm")
+
+
+@pytest.fixture
+def bus():
+    b = open_bus()
+    yield b
+    b.shutdown()
+
+
+class Restbus:
+    """Plays the plant and the driver for the ECU: every frame the ECU acts on,
+    at its DBC cycle time, with a real Profile 11 counter and CRC. Records
+    what the ECU sends, decoded with cantools."""
+
+    PLANT = ["PLANT_Engine", "PLANT_Vehicle", "PLANT_Battery", "PLANT_Brakes"]
+
+    def __init__(self, bus):
+        self.bus = bus
+        self.values = {
+            "ThrottlePedal": 0.0,
+            "ModeRequest": "AUTO",
+            "KeyOn": "ON",
+            "EngineSpeed": 800.0,
+            "VehicleSpeed": 0.0,
+            "BatterySoc": 50.0,
+        }
+        self.plant_on = True
+        self.driver_on = True
+        self.corrupt = set()  # message names sent with a bad CRC
+        self.counters = {}
+        self.rx = []  # (time, name, decoded)
+        self.lock = threading.Lock()
+        self.stop = threading.Event()
+        self.threads = [threading.Thread(target=self._send, daemon=True), threading.Thread(target=self._recv, daemon=True)]
+        for t in self.threads:
+            t.start()
+
+    def frame(self, name):
+        m = DB.get_message_by_name(name)
+        sig = {}
+        for s in m.signals:
+            if s.name in self.values:
+                sig[s.name] = self.values[s.name]
+            elif s.choices:
+                sig[s.name] = list(s.choices.values())[0]
+            else:
+                sig[s.name] = 0
+        data = m.encode(sig, strict=True)
+        c = self.counters.get(name, 0)
+        self.counters[name] = (c + 1) % 15
+        data = p11.protect(m.dbc.attributes["E2EDataId"].value, c, data)
+        if name in self.corrupt:
+            data = bytes([data[0] ^ 0x5A]) + data[1:]
+        return can.Message(arbitration_id=m.frame_id, is_extended_id=False, data=data)
+
+    def _send(self):
+        t0 = time.monotonic()
+        k = 0
+        while not self.stop.is_set():
+            k += 1
+            ms = k * 10
+            names = []
+            if self.plant_on:
+                names += [n for n in self.PLANT if ms % DB.get_message_by_name(n).cycle_time == 0]
+            if self.driver_on and ms % 20 == 0:
+                names.append("DRIVER_Command")
+            for n in names:
+                self.bus.send(self.frame(n))
+            delay = t0 + ms / 1000 - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+
+    def _recv(self):
+        while not self.stop.is_set():
+            msg = self.bus.recv(0.1)
+            if msg is None or msg.arbitration_id not in (0x200, 0x210):
+                continue
+            m = DB.get_message_by_frame_id(msg.arbitration_id)
+            with self.lock:
+                self.rx.append((time.monotonic(), m.name, m.decode(msg.data, decode_choices=True)))
+
+    def last(self, name="ECU_ActuatorCommand"):
+        with self.lock:
+            for t, n, d in reversed(self.rx):
+                if n == name:
+                    return d
+        return None
+
+    def wait_for(self, pred, timeout=5.0, name="ECU_ActuatorCommand"):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            d = self.last(name)
+            if d is not None and pred(d):
+                return d
+            time.sleep(0.01)
+        raise AssertionError(f"timed out; last {name}: {self.last(name)}")
+
+    def close(self):
+        self.stop.set()
+        for t in self.threads:
+            t.join(1)
+
+
+@pytest.fixture
+def ecu(tmp_path):
+    if not HEV.exists():
+        pytest.fail(f"{HEV} is not built: cargo build --release -p hev-rig")
+    p = subprocess.Popen([str(HEV), "ecu", "--can", CHANNEL, "--storage", str(tmp_path / "nvm")], stderr=subprocess.PIPE, text=True)
+    time.sleep(0.2)
+    assert p.poll() is None, p.stderr.read()
+    yield p
+    p.terminate()
+    p.wait(5)
+
+
+@pytest.fixture
+def restbus(bus, ecu):
+    r = Restbus(bus)
+    yield r
+    r.close()
+    assert ecu.poll() is None, "the ECU died"
