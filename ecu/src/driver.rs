@@ -76,26 +76,35 @@ where
         // Drain the receive queue; a receive error is counted as nothing
         // received (the bus tells again with the next frame).
         for _ in 0..256 {
-            match self.can.receive() {
-                Ok(f) => {
-                    let now = self.now_ms();
-                    let (id, ext) = match f.id() {
-                        Id::Standard(s) => (s.as_raw(), false),
-                        Id::Extended(_) => (0, true),
-                    };
-                    if !f.is_remote_frame() {
-                        self.ecu.receive(now, id, ext, f.data());
-                    }
-                    poll.received += 1;
-                }
-                Err(_) => break,
+            if !self.receive_one() {
+                break;
             }
+            poll.received += 1;
         }
         let now = self.now_ms();
         if now.wrapping_sub(self.ecu.poll_at()) as i32 >= 0 {
             poll = self.run_step(now, poll);
         }
         poll
+    }
+
+    /// Takes one frame off the bus into the controller; false if none was
+    /// waiting (or the device failed).
+    pub fn receive_one(&mut self) -> bool {
+        match self.can.receive() {
+            Ok(f) => {
+                let now = self.now_ms();
+                let (id, ext) = match f.id() {
+                    Id::Standard(s) => (s.as_raw(), false),
+                    Id::Extended(_) => (0, true),
+                };
+                if !f.is_remote_frame() {
+                    self.ecu.receive(now, id, ext, f.data());
+                }
+                true
+            }
+            Err(_) => false,
+        }
     }
 
     /// Runs one step now (lockstep drivers call this on each sync tick).

@@ -53,6 +53,11 @@ pub enum Mode {
 }
 
 impl Mode {
+    /// The DBC's name for the mode (ActiveMode's value table).
+    pub fn name(self) -> &'static str {
+        self.status().name().unwrap_or("?")
+    }
+
     fn status(self) -> EcuStatusActiveMode {
         match self {
             Mode::Startup => EcuStatusActiveMode::Startup,
@@ -363,6 +368,11 @@ impl Ecu {
     /// Whether the malfunction indicator lamp is lit.
     pub fn mil_on(&self) -> bool {
         self.faults.any_active()
+    }
+
+    /// The lockstep tick received and not yet answered (PLANT_Sync).
+    pub fn sync_pending(&self) -> Option<u32> {
+        self.sync_tick
     }
 
     /// Steps that overran their budget.

@@ -25,7 +25,8 @@ pub struct ClosedLoop {
     pub ecu: Ecu,
 }
 
-fn driver_frames(sc: &Scenario, t_ms: u64, tx: &mut [E2eSender; 2]) -> Vec<Message> {
+/// The DRIVER node's frames due at `t_ms` for a scenario.
+pub fn driver_frames(sc: &Scenario, t_ms: u64, tx: &mut [E2eSender; 2]) -> Vec<Message> {
     let mut out = Vec::new();
     if t_ms.is_multiple_of(DriverCommand::SPEC.cycle_time_ms as u64) {
         let mut m = DriverCommand::new();

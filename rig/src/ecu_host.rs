@@ -97,49 +97,101 @@ pub struct EcuRunReport {
     pub dtcs: usize,
 }
 
-/// Runs the ECU on a SocketCAN interface for `duration` (forever if None).
-pub fn run(iface: &str, storage_dir: &Path, duration: Option<Duration>) -> Result<EcuRunReport, String> {
+/// Simulated time for lockstep: the time of the last sync tick.
+#[derive(Clone, Default)]
+pub struct SimClock(pub std::rc::Rc<std::cell::Cell<u64>>);
+
+impl Clock for SimClock {
+    fn now_us(&mut self) -> u64 {
+        self.0.get()
+    }
+}
+
+fn open(iface: &str, lockstep: bool) -> Result<CanSocket, String> {
     let socket = CanSocket::open(iface).map_err(|e| format!("cannot open CAN interface {iface}: {e}"))?;
-    socket.set_nonblocking(true).map_err(|e| format!("{iface}: cannot set non-blocking: {e}"))?;
+    if lockstep {
+        // Block up to 1 ms for a frame: no busy loop, and the sync frame is
+        // answered as soon as it arrives.
+        socket.set_read_timeout(Duration::from_millis(1)).map_err(|e| format!("{iface}: {e}"))?;
+    } else {
+        socket.set_nonblocking(true).map_err(|e| format!("{iface}: cannot set non-blocking: {e}"))?;
+    }
+    Ok(socket)
+}
+
+fn percentiles(mut v: Vec<u64>) -> (u64, u64, u64) {
+    v.sort_unstable();
+    let pct = |q: f64| v.get(((v.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0);
+    (pct(0.5), pct(0.99), v.last().copied().unwrap_or(0))
+}
+
+/// Runs the ECU on a SocketCAN interface for `duration` of wall time
+/// (forever if None). Real time: the 10 ms task on absolute deadlines.
+/// Lockstep: one step per PLANT_Sync, at the tick's simulated time.
+pub fn run(
+    iface: &str,
+    storage_dir: &Path,
+    duration: Option<Duration>,
+    lockstep: bool,
+) -> Result<EcuRunReport, String> {
+    let socket = open(iface, lockstep)?;
     std::fs::create_dir_all(storage_dir).map_err(|e| format!("{}: {e}", storage_dir.display()))?;
     let mut storage = FileStorage(storage_dir.to_path_buf());
     let ecu = Ecu::from_storage(&mut storage, 0);
-    let period = Duration::from_millis(ecu.calibration().task_period_ms as u64);
     let start = Instant::now();
-    let mut driver = EcuDriver::new(ecu, socket, WallClock(start), LoggedLamp::default());
+    let over = |start: Instant| duration.is_some_and(|d| start.elapsed() >= d);
     let (mut steps, mut received, mut sent, mut send_failed) = (0u64, 0u64, 0u64, 0u64);
     let mut lateness = Vec::new();
-    let mut next = start;
-    loop {
-        let now = Instant::now();
-        if duration.is_some_and(|d| now.duration_since(start) >= d) {
-            break;
-        }
-        let p = driver.poll();
-        received += p.received as u64;
-        if p.stepped {
-            steps += 1;
-            sent += p.sent as u64;
-            send_failed += p.send_failed as u64;
-            lateness.push(now.saturating_duration_since(next).as_micros() as u64);
-            next += period; // absolute deadlines: no drift
-            if let Err(e) = driver.persist(&mut storage) {
-                eprintln!("hev ecu: cannot store the fault memory: {e:?}");
+    let ecu = if lockstep {
+        let sim = SimClock::default();
+        let mut driver = EcuDriver::new(ecu, socket, sim.clone(), LoggedLamp::default());
+        while !over(start) {
+            if driver.receive_one() {
+                received += 1;
+            }
+            if let Some(tick) = driver.ecu.sync_pending() {
+                let now_ms = tick.wrapping_mul(10);
+                sim.0.set(now_ms as u64 * 1000);
+                let p = driver.step_now(now_ms);
+                steps += 1;
+                sent += p.sent as u64;
+                send_failed += p.send_failed as u64;
+                if let Err(e) = driver.persist(&mut storage) {
+                    eprintln!("hev ecu: cannot store the fault memory: {e:?}");
+                }
             }
         }
-        // Wake for the next frame or deadline, whichever is first (frames
-        // are drained every 500 µs).
-        std::thread::sleep(next.saturating_duration_since(Instant::now()).min(Duration::from_micros(500)));
-    }
-    lateness.sort_unstable();
-    let pct = |q: f64| lateness.get(((lateness.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0);
-    let (ecu, _, _) = driver.into_parts();
+        driver.into_parts().0
+    } else {
+        let period = Duration::from_millis(ecu.calibration().task_period_ms as u64);
+        let mut driver = EcuDriver::new(ecu, socket, WallClock(start), LoggedLamp::default());
+        let mut next = start;
+        while !over(start) {
+            let now = Instant::now();
+            let p = driver.poll();
+            received += p.received as u64;
+            if p.stepped {
+                steps += 1;
+                sent += p.sent as u64;
+                send_failed += p.send_failed as u64;
+                lateness.push(now.saturating_duration_since(next).as_micros() as u64);
+                next += period; // absolute deadlines: no drift
+                if let Err(e) = driver.persist(&mut storage) {
+                    eprintln!("hev ecu: cannot store the fault memory: {e:?}");
+                }
+            }
+            // Wake for the next frame or deadline, whichever is first
+            // (frames are drained every 500 µs).
+            std::thread::sleep(next.saturating_duration_since(Instant::now()).min(Duration::from_micros(500)));
+        }
+        driver.into_parts().0
+    };
     Ok(EcuRunReport {
         steps,
         received,
         sent,
         send_failed,
-        lateness_us: (pct(0.5), pct(0.99), lateness.last().copied().unwrap_or(0)),
+        lateness_us: percentiles(lateness),
         mode: ecu.mode(),
         dtcs: ecu.faults().records.len(),
     })

@@ -5,5 +5,6 @@ pub mod busload;
 pub mod candump;
 pub mod closed_loop;
 pub mod ecu_host;
+pub mod plant_host;
 pub mod plant_node;
 pub mod scenario;

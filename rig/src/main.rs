@@ -59,6 +59,36 @@ enum Cmd {
         /// Folder for the calibration and fault memory records.
         #[arg(long, default_value = "ecu-nvm")]
         storage: PathBuf,
+        /// Step on each PLANT_Sync at its simulated time instead of the wall clock.
+        #[arg(long)]
+        lockstep: bool,
+    },
+    /// Runs the plant on a SocketCAN interface (e.g. vcan0) for a scenario,
+    /// playing its DRIVER node too unless --no-driver.
+    Plant {
+        /// Built-in scenario or a scenario file (its length, initial SOC, driver inputs).
+        scenario: String,
+        /// The interface.
+        #[arg(long)]
+        can: String,
+        /// Lockstep with the ECU (PLANT_Sync / ECU_SyncAck): deterministic, as fast as the ECU answers.
+        #[arg(long)]
+        lockstep: bool,
+        /// Leave the DRIVER frames to another node (console, replayed trace).
+        #[arg(long)]
+        no_driver: bool,
+        /// candump-format trace of every frame sent and received.
+        #[arg(long)]
+        log: Option<PathBuf>,
+        /// CSV of the run (every 10 ms).
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// Vehicle file (default: the paper's).
+        #[arg(long)]
+        vehicle: Option<PathBuf>,
+        /// Parameter overrides, section.key=value.
+        #[arg(long = "set")]
+        sets: Vec<String>,
     },
     /// Bus load of the DBC's schedule at 500 kbit/s and 1 Mbit/s.
     Busload,
@@ -69,7 +99,10 @@ fn main() -> ExitCode {
         Cmd::Run { scenario, out, log, vehicle, sets } => run(&scenario, &out, log, vehicle, &sets),
         Cmd::Decode { file, json } => decode(file, json),
         Cmd::Encode => encode(),
-        Cmd::Ecu { can, duration_s, storage } => {
+        Cmd::Plant { scenario, can, lockstep, no_driver, log, csv, vehicle, sets } => {
+            plant(&scenario, &can, lockstep, !no_driver, log, csv, vehicle, &sets)
+        }
+        Cmd::Ecu { can, duration_s, storage, lockstep } => {
             let duration = match duration_s {
                 Some(d) if d.is_finite() && d > 0.0 => Some(std::time::Duration::from_secs_f64(d)),
                 Some(d) => {
@@ -78,7 +111,7 @@ fn main() -> ExitCode {
                 }
                 None => None,
             };
-            match hev_rig::ecu_host::run(&can, &storage, duration) {
+            match hev_rig::ecu_host::run(&can, &storage, duration, lockstep) {
                 Ok(r) => {
                     println!(
                         "hev ecu on {can}: {} steps, {} frames in, {} out ({} refused), mode {:?}, {} DTCs, step lateness p50 {} us p99 {} us max {} us",
@@ -113,6 +146,34 @@ fn main() -> ExitCode {
     }
 }
 
+const SUMMARY_HEADER: &str =
+    "run               engine        MG    vehicle       SOC         fuel     g/kWh     km/L  modes";
+
+/// One line of the summary: settled values, Table 2's figures, the mode sequence.
+fn summary_line(name: &str, r: &hev_plant::runs::RunResult, modes: &[&str]) -> String {
+    let s = summarise(r);
+    let mut seq: Vec<&str> = Vec::new();
+    for m in modes {
+        if seq.last() != Some(m) {
+            seq.push(m);
+        }
+    }
+    let opt = |v: Option<f64>, p: usize| v.map(|x| format!("{x:.p$}")).unwrap_or_else(|| "-".into());
+    format!(
+        "{:<14} {:>5.0} rpm {:>5.0} rpm {:>6.1} km/h {:>4.1}->{:<4.1} {:>8.1} g {:>9} {:>8}  {}",
+        name,
+        s.settled_engine_speed_rpm,
+        s.settled_mg_speed_rpm,
+        s.final_vehicle_speed_kph,
+        s.soc_start_pct,
+        s.soc_end_pct,
+        s.fuel_used_g,
+        opt(s.fuel_consumption_g_per_kwh, 1),
+        opt(s.mileage_km_per_l, 2),
+        seq.join(" > ")
+    )
+}
+
 fn run(which: &str, out: &PathBuf, log: bool, vehicle: Option<PathBuf>, sets: &[String]) -> ExitCode {
     let params = match hev_plant::load::load_vehicle(vehicle.as_deref(), sets) {
         Ok(p) => p,
@@ -130,10 +191,7 @@ fn run(which: &str, out: &PathBuf, log: bool, vehicle: Option<PathBuf>, sets: &[
         eprintln!("hev: {}: {e}", out.display());
         return ExitCode::FAILURE;
     }
-    println!(
-        "{:<14} {:>9} {:>9} {:>10} {:>9} {:>12} {:>9} {:>8}  modes",
-        "run", "engine", "MG", "vehicle", "SOC", "fuel", "g/kWh", "km/L"
-    );
+    println!("{SUMMARY_HEADER}");
     for name in names {
         let sc = match Scenario::load(&name) {
             Ok(s) => s,
@@ -168,27 +226,8 @@ fn run(which: &str, out: &PathBuf, log: bool, vehicle: Option<PathBuf>, sets: &[
             return ExitCode::FAILURE;
         }
         let s = summarise(&r.result);
-        let mut seq: Vec<String> = Vec::new();
-        for m in &r.modes {
-            let n = format!("{m:?}");
-            if seq.last() != Some(&n) {
-                seq.push(n);
-            }
-        }
-        let opt = |v: Option<f64>, p: usize| v.map(|x| format!("{x:.p$}")).unwrap_or_else(|| "-".into());
-        println!(
-            "{:<14} {:>5.0} rpm {:>5.0} rpm {:>6.1} km/h {:>4.1}->{:<4.1} {:>8.1} g {:>9} {:>8}  {}",
-            sc.name,
-            s.settled_engine_speed_rpm,
-            s.settled_mg_speed_rpm,
-            s.final_vehicle_speed_kph,
-            s.soc_start_pct,
-            s.soc_end_pct,
-            s.fuel_used_g,
-            opt(s.fuel_consumption_g_per_kwh, 1),
-            opt(s.mileage_km_per_l, 2),
-            seq.join(" > ")
-        );
+        let modes: Vec<&str> = r.modes.iter().map(|m| m.name()).collect();
+        println!("{}", summary_line(&sc.name, &r.result, &modes));
         eprintln!(
             "  {}: {} frames, {:.0}x real time, energy residual {:.1e}, csv {}",
             sc.name,
@@ -368,6 +407,85 @@ fn encode() -> ExitCode {
     let _ = out.flush();
     if bad > 0 {
         eprintln!("hev encode: {bad} line(s) not encoded");
+    }
+    ExitCode::SUCCESS
+}
+
+#[allow(clippy::too_many_arguments)]
+fn plant(
+    scenario: &str,
+    can: &str,
+    lockstep: bool,
+    drive: bool,
+    log: Option<PathBuf>,
+    csv: Option<PathBuf>,
+    vehicle: Option<PathBuf>,
+    sets: &[String],
+) -> ExitCode {
+    let params = match hev_plant::load::load_vehicle(vehicle.as_deref(), sets) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("hev plant: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let sc = match Scenario::load(scenario) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("hev plant: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let mut trace = match log.as_ref().map(File::create).transpose() {
+        Ok(f) => f.map(BufWriter::new),
+        Err(e) => {
+            eprintln!("hev plant: trace: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    use hev_rig::plant_host::{PlantHostOptions, Timing, run};
+    let r = run(PlantHostOptions {
+        iface: can,
+        scenario: &sc,
+        drive,
+        timing: if lockstep { Timing::Lockstep } else { Timing::RealTime },
+        params: &params,
+        log: trace.as_mut().map(|w| w as &mut dyn Write),
+        ack_timeout: std::time::Duration::from_millis(200),
+    });
+    let r = match r {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("hev plant: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    if let Some(w) = trace.as_mut()
+        && let Err(e) = w.flush()
+    {
+        eprintln!("hev plant: trace: {e}");
+        return ExitCode::FAILURE;
+    }
+    if let Some(path) = csv
+        && let Err(e) = File::create(&path).and_then(|f| write_csv(BufWriter::new(f), &r.result.samples))
+    {
+        eprintln!("hev plant: {}: {e}", path.display());
+        return ExitCode::FAILURE;
+    }
+    let modes: Vec<&str> = r.modes.iter().map(String::as_str).collect();
+    println!("{SUMMARY_HEADER}");
+    println!("{}", summary_line(&sc.name, &r.result, &modes));
+    let speed = sc.duration_s / r.wall_s;
+    if lockstep {
+        println!(
+            "lockstep on {can}: {speed:.1}x real time, {} frames out, {} in, {} ticks unanswered, sync round trip p50 {} us p99 {} us max {} us",
+            r.frames_sent, r.frames_received, r.ack_timeouts, r.round_trip_us.0, r.round_trip_us.1, r.round_trip_us.2
+        );
+    } else {
+        println!(
+            "real time on {can}: {} frames out, {} in, tick lateness p50 {} us p99 {} us max {} us, {} deadline misses",
+            r.frames_sent, r.frames_received, r.lateness_us.0, r.lateness_us.1, r.lateness_us.2, r.deadline_misses
+        );
     }
     ExitCode::SUCCESS
 }

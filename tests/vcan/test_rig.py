@@ -1,0 +1,188 @@
+"""The rig as users run it: `hev ecu` and `hev plant` as two processes on
+vcan0, decoded with cantools; traces read by python-can and replayed with
+can-utils' canplayer and python-can; each process surviving the other."""
+import csv
+import signal
+import subprocess
+import time
+
+import can
+import pytest
+
+from conftest import CHANNEL, DB, HEV, open_bus
+
+SCENARIOS = {
+    "engine-drive": dict(engine=(1400, 1600), mode="ICE_ONLY"),
+    "recharge": dict(engine=(1000, 1200), mg=(3300 * 0.95, 3300 * 1.05), mode="CHARGING"),
+    "synergy": dict(engine=(1400, 1650), mg_negative=True, mode="SYNERGY"),
+}
+
+
+def settled(csv_path, col):
+    rows = list(csv.DictReader(open(csv_path)))
+    tail = rows[-len(rows) // 10 :]
+    return sum(float(r[col]) for r in tail) / len(tail)
+
+
+def ecu_proc(tmp_path, *extra):
+    p = subprocess.Popen([str(HEV), "ecu", "--can", CHANNEL, "--storage", str(tmp_path / "nvm"), *extra],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(0.3)
+    assert p.poll() is None, p.stderr.read()
+    return p
+
+
+def stop(p):
+    if p.poll() is None:
+        p.terminate()
+    out, err = p.communicate(timeout=10)
+    return out + err
+
+
+def modes_in(trace):
+    seq = []
+    for msg in can.LogReader(str(trace)):
+        if msg.arbitration_id == 0x200:
+            m = str(DB.get_message_by_frame_id(0x200).decode(msg.data, decode_choices=True)["CmdActiveMode"])
+            if not seq or seq[-1] != m:
+                seq.append(m)
+    return seq
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_paper_scenario_end_to_end_in_lockstep(name, tmp_path):
+    want = SCENARIOS[name]
+    ecu = ecu_proc(tmp_path, "--lockstep")
+    trace, out_csv = tmp_path / "trace.log", tmp_path / "run.csv"
+    r = subprocess.run([str(HEV), "plant", name, "--can", CHANNEL, "--lockstep", "--log", str(trace), "--csv", str(out_csv)],
+                       capture_output=True, text=True, timeout=600)
+    stop(ecu)
+    assert r.returncode == 0, r.stderr
+    print(r.stdout)
+    assert "0 ticks unanswered" in r.stdout
+    # the ECU chose the paper's mode, seen in its frames decoded by cantools
+    assert modes_in(trace)[-1] == want["mode"], modes_in(trace)
+    eng = settled(out_csv, "engine_speed_rpm")
+    assert want["engine"][0] <= eng <= want["engine"][1], eng
+    mg = settled(out_csv, "mg_speed_rpm")
+    if "mg" in want:
+        assert want["mg"][0] <= mg <= want["mg"][1], mg
+    if want.get("mg_negative"):
+        assert mg < 0
+    # same as the in-process bus (lockstep is deterministic)
+    subprocess.run([str(HEV), "run", name, "--out", str(tmp_path / "inproc")], check=True, capture_output=True)
+    ref = tmp_path / "inproc" / f"{name}.csv"
+    for col in ["engine_speed_rpm", "mg_speed_rpm", "vehicle_speed_kph", "soc_pct"]:
+        a, b = settled(out_csv, col), settled(ref, col)
+        assert abs(a - b) <= 0.005 * max(abs(b), 1.0) + 0.5, (col, a, b)
+
+
+def test_trace_is_read_by_python_can_and_replayed_by_canplayer(tmp_path):
+    ecu = ecu_proc(tmp_path, "--lockstep")
+    trace = tmp_path / "trace.log"
+    scen = tmp_path / "short.toml"
+    scen.write_text('name = "short"\nduration_s = 1.0\ninitial_soc_pct = 50.0\nmode_request = "AUTO"\n'
+                    'throttle = [[0.0, 5.0]]\ngrade_pct = 0.0\nwind_speed_mps = 0.0\n')
+    subprocess.run([str(HEV), "plant", str(scen), "--can", CHANNEL, "--lockstep", "--log", str(trace)], check=True,
+                   capture_output=True, timeout=120)
+    stop(ecu)
+    msgs = list(can.LogReader(str(trace)))
+    assert len(msgs) > 500
+    assert {m.arbitration_id for m in msgs} >= {0x080, 0x081, 0x100, 0x200, 0x300, 0x308}
+    # canplayer sends it back onto vcan0; candump -L captures the same frames
+    cap = tmp_path / "cap.log"
+    dump = subprocess.Popen(["candump", "-L", CHANNEL], stdout=open(cap, "w"))
+    time.sleep(0.3)
+    subprocess.run(["canplayer", "-I", str(trace)], check=True, timeout=60)
+    time.sleep(0.3)
+    dump.send_signal(signal.SIGINT)
+    dump.wait(5)
+    got = [(m.arbitration_id, bytes(m.data)) for m in can.LogReader(str(cap))]
+    assert got == [(m.arbitration_id, bytes(m.data)) for m in msgs]
+
+
+def test_replayed_driver_inputs_reproduce_the_run(tmp_path):
+    """A real-time run is recorded; its DRIVER frames are replayed with
+    python-can (can.MessageSync) into a fresh ECU and a plant that leaves
+    the driving to the bus: same mode sequence, settled values within tolerance."""
+    scen = tmp_path / "two-modes.toml"
+    scen.write_text('name = "two-modes"\nduration_s = 8.0\ninitial_soc_pct = 50.0\nmode_request = "AUTO"\n'
+                    'throttle = [[0.0, 5.0], [4.0, 30.0]]\ngrade_pct = 0.0\nwind_speed_mps = 0.0\n')
+    ecu = ecu_proc(tmp_path)
+    rec, rec_csv = tmp_path / "rec.log", tmp_path / "rec.csv"
+    subprocess.run([str(HEV), "plant", str(scen), "--can", CHANNEL, "--log", str(rec), "--csv", str(rec_csv)], check=True,
+                   capture_output=True, timeout=120)
+    stop(ecu)
+    inputs = tmp_path / "driver.log"
+    with open(rec) as f, open(inputs, "w") as g:
+        for line in f:
+            if " 100#" in line or " 101#" in line:
+                g.write(line)
+    ecu = ecu_proc(tmp_path / "second")
+    plant = subprocess.Popen([str(HEV), "plant", str(scen), "--can", CHANNEL, "--no-driver", "--log", str(tmp_path / "rep.log"),
+                              "--csv", str(tmp_path / "rep.csv")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    bus = open_bus()
+    for msg in can.MessageSync(can.LogReader(str(inputs))):
+        bus.send(msg)
+    bus.shutdown()
+    plant.wait(60)
+    stop(ecu)
+    assert modes_in(tmp_path / "rep.log")[-2:] == modes_in(rec)[-2:] == ["CHARGING", "SYNERGY"]
+    for col in ["engine_speed_rpm", "mg_speed_rpm", "vehicle_speed_kph"]:
+        a, b = settled(tmp_path / "rep.csv", col), settled(rec_csv, col)
+        assert abs(a - b) <= 0.03 * max(abs(b), 1.0) + 1.0, (col, a, b)
+
+
+def status_source(bus, timeout=2.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        msg = bus.recv(0.1)
+        if msg is not None and msg.arbitration_id == 0x308:
+            return str(DB.get_message_by_frame_id(0x308).decode(msg.data, decode_choices=True)["ActuatorSource"])
+    return None
+
+
+def ecu_mode(bus, timeout=2.0):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        msg = bus.recv(0.1)
+        if msg is not None and msg.arbitration_id == 0x200:
+            return str(DB.get_message_by_frame_id(0x200).decode(msg.data, decode_choices=True)["CmdActiveMode"])
+    return None
+
+
+def test_each_process_survives_the_other(tmp_path):
+    bus = open_bus()
+    ecu = ecu_proc(tmp_path)
+    plant = subprocess.Popen([str(HEV), "plant", "synergy", "--can", CHANNEL], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 5
+    while ecu_mode(bus) != "SYNERGY":
+        assert time.monotonic() < deadline, "no SYNERGY"
+    assert status_source(bus) == "ECU"
+    # kill the plant: the ECU is safe within 100 ms of its last frame
+    plant.send_signal(signal.SIGKILL)
+    plant.wait()
+    t_kill = time.monotonic()
+    while ecu_mode(bus) != "SAFE":
+        assert time.monotonic() - t_kill < 1.0
+    assert time.monotonic() - t_kill < 0.1 + 0.05, "safe within 100 ms (plus the reading of this test)"
+    # restart it: it rejoins and the ECU recovers
+    plant = subprocess.Popen([str(HEV), "plant", "synergy", "--can", CHANNEL], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 5
+    while ecu_mode(bus) != "SYNERGY":
+        assert time.monotonic() < deadline, "the ECU did not recover"
+    # kill the ECU: the plant applies its safe defaults, then resumes
+    ecu.send_signal(signal.SIGKILL)
+    ecu.wait()
+    deadline = time.monotonic() + 2
+    while status_source(bus) != "SAFE_DEFAULTS":
+        assert time.monotonic() < deadline
+    ecu = ecu_proc(tmp_path)
+    deadline = time.monotonic() + 5
+    while status_source(bus) != "ECU":
+        assert time.monotonic() < deadline, "the plant did not take the ECU back"
+    assert plant.poll() is None
+    plant.send_signal(signal.SIGTERM)
+    plant.wait(5)
+    stop(ecu)
+    bus.shutdown()
