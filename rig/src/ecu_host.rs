@@ -9,6 +9,8 @@ use hev_ecu::storage::{Block, Storage, StorageError};
 use hev_ecu::{Ecu, Mode};
 use socketcan::{CanSocket, Socket};
 
+use crate::percentiles;
+
 /// Microseconds since the runner started.
 pub struct WallClock(Instant);
 
@@ -117,12 +119,6 @@ fn open(iface: &str, lockstep: bool) -> Result<CanSocket, String> {
         socket.set_nonblocking(true).map_err(|e| format!("{iface}: cannot set non-blocking: {e}"))?;
     }
     Ok(socket)
-}
-
-fn percentiles(mut v: Vec<u64>) -> (u64, u64, u64) {
-    v.sort_unstable();
-    let pct = |q: f64| v.get(((v.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0);
-    (pct(0.5), pct(0.99), v.last().copied().unwrap_or(0))
 }
 
 /// Runs the ECU on a SocketCAN interface for `duration` of wall time

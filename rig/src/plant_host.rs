@@ -11,10 +11,10 @@ use hev_protocol::e2e::{E2eReceiver, E2eSender};
 use hev_protocol::messages::*;
 use socketcan::{CanFrame, CanSocket, Socket};
 
-use crate::candump;
 use crate::closed_loop::driver_frames;
 use crate::plant_node::PlantNode;
 use crate::scenario::Scenario;
+use crate::{candump, percentiles};
 
 /// How the plant keeps time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -67,12 +67,6 @@ pub struct PlantRun {
 
 fn to_can(m: &Message) -> Option<CanFrame> {
     CanFrame::new(StandardId::new(m.spec().id)?, m.as_bytes())
-}
-
-fn percentiles(mut v: Vec<u64>) -> (u64, u64, u64) {
-    v.sort_unstable();
-    let pct = |q: f64| v.get(((v.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0);
-    (pct(0.5), pct(0.99), v.last().copied().unwrap_or(0))
 }
 
 /// Runs the plant on the bus for the scenario's length.
