@@ -153,3 +153,24 @@ def test_decoder_reports_bad_input_without_crashing(hev):
     assert "expected '('" in rows[3]["error"]
     assert "CRC" in rows[4]["e2e_error"]
     assert "ThrottlePedal" in rows[5]["range_error"]
+
+
+def test_cantools_decode_command_and_logconvert_read_the_trace(hev, tmp_path):
+    import sys
+
+    subprocess.run([hev, "run", "recharge", "--out", str(tmp_path), "--log"], check=True, capture_output=True)
+    trace = tmp_path / "recharge.log"
+    n = sum(1 for _ in open(trace))
+    # the cantools command-line decoder (it reads candump lines)
+    out = subprocess.run([sys.executable, "-m", "cantools", "decode", str(DBC)], stdin=open(trace), capture_output=True,
+                         text=True, check=True)
+    assert out.stdout.count("ECU_ActuatorCommand(") > 1000
+    assert "CmdActiveMode: CHARGING" in out.stdout
+    assert "Unknown frame id" not in out.stdout
+    # python-can's converter to ASC and BLF, read back
+    for ext, reader in [("asc", can.ASCReader), ("blf", can.BLFReader)]:
+        dst = tmp_path / f"recharge.{ext}"
+        subprocess.run([sys.executable, "-m", "can.logconvert", str(trace), str(dst)], check=True, capture_output=True)
+        back = list(reader(str(dst)))
+        assert len(back) == n, ext
+        assert bytes(back[-1].data) == bytes(list(can.LogReader(str(trace)))[-1].data)

@@ -23,6 +23,9 @@ pub struct ClosedLoop {
     pub frames: u64,
     /// The ECU at the end.
     pub ecu: Ecu,
+    /// Real time: lateness of the 10 ms ticks behind their absolute
+    /// deadlines, µs (p50, p99, max); zeros when run as fast as possible.
+    pub lateness_us: (u64, u64, u64),
 }
 
 /// The DRIVER node's frames due at `t_ms` for a scenario.
@@ -48,8 +51,14 @@ pub fn driver_frames(sc: &Scenario, t_ms: u64, tx: &mut [E2eSender; 2]) -> Vec<M
     out
 }
 
-/// Runs a scenario; `log` receives every frame as a candump line.
-pub fn run(sc: &Scenario, params: &VehicleParams, mut log: Option<&mut dyn Write>) -> Result<ClosedLoop, String> {
+/// Runs a scenario; `log` receives every frame as a candump line. With
+/// `realtime` each 10 ms tick starts at its absolute wall-clock deadline.
+pub fn run(
+    sc: &Scenario,
+    params: &VehicleParams,
+    mut log: Option<&mut dyn Write>,
+    realtime: bool,
+) -> Result<ClosedLoop, String> {
     let step_ms = (params.solver.step_s * 1000.0).round() as u64;
     if step_ms == 0 || 10 % step_ms != 0 {
         return Err(format!(
@@ -65,7 +74,16 @@ pub fn run(sc: &Scenario, params: &VehicleParams, mut log: Option<&mut dyn Write
     let mut modes = vec![ecu.mode()];
     let mut frames = 0u64;
     let mut t = 0u64;
+    let start = std::time::Instant::now();
+    let mut lateness = Vec::new();
     while t < total_ms {
+        if realtime {
+            let deadline = start + std::time::Duration::from_millis(t);
+            if let Some(wait) = deadline.checked_duration_since(std::time::Instant::now()) {
+                std::thread::sleep(wait);
+            }
+            lateness.push(std::time::Instant::now().saturating_duration_since(deadline).as_micros() as u64);
+        }
         // 10 ms: the frames due now go on the bus, every node sees every frame.
         let mut bus: Vec<Message> = driver_frames(sc, t, &mut drv_tx);
         bus.extend(plant.frames_due(t));
@@ -92,5 +110,11 @@ pub fn run(sc: &Scenario, params: &VehicleParams, mut log: Option<&mut dyn Write
         samples.push(plant.plant.sample());
         modes.push(ecu.mode());
     }
-    Ok(ClosedLoop { result: RunResult { samples, plant: plant.plant }, modes, frames, ecu })
+    Ok(ClosedLoop {
+        result: RunResult { samples, plant: plant.plant },
+        modes,
+        frames,
+        ecu,
+        lateness_us: crate::percentiles(lateness),
+    })
 }

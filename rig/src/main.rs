@@ -29,6 +29,9 @@ enum Cmd {
         /// Writes a candump-format trace of every frame per run.
         #[arg(long)]
         log: bool,
+        /// Paces each 10 ms tick on the wall clock (absolute deadlines) and reports the jitter.
+        #[arg(long)]
+        realtime: bool,
         /// Vehicle file (default: the paper's).
         #[arg(long)]
         vehicle: Option<PathBuf>,
@@ -96,7 +99,7 @@ enum Cmd {
 
 fn main() -> ExitCode {
     match Cli::parse().cmd {
-        Cmd::Run { scenario, out, log, vehicle, sets } => run(&scenario, &out, log, vehicle, &sets),
+        Cmd::Run { scenario, out, log, realtime, vehicle, sets } => run(&scenario, &out, log, realtime, vehicle, &sets),
         Cmd::Decode { file, json } => decode(file, json),
         Cmd::Encode => encode(),
         Cmd::Plant { scenario, can, lockstep, no_driver, log, csv, vehicle, sets } => {
@@ -174,7 +177,7 @@ fn summary_line(name: &str, r: &hev_plant::runs::RunResult, modes: &[&str]) -> S
     )
 }
 
-fn run(which: &str, out: &PathBuf, log: bool, vehicle: Option<PathBuf>, sets: &[String]) -> ExitCode {
+fn run(which: &str, out: &PathBuf, log: bool, realtime: bool, vehicle: Option<PathBuf>, sets: &[String]) -> ExitCode {
     let params = match hev_plant::load::load_vehicle(vehicle.as_deref(), sets) {
         Ok(p) => p,
         Err(e) => {
@@ -212,7 +215,7 @@ fn run(which: &str, out: &PathBuf, log: bool, vehicle: Option<PathBuf>, sets: &[
             None
         };
         let t0 = std::time::Instant::now();
-        let r = match closed_loop::run(&sc, &params, trace.as_mut().map(|w| w as &mut dyn Write)) {
+        let r = match closed_loop::run(&sc, &params, trace.as_mut().map(|w| w as &mut dyn Write), realtime) {
             Ok(r) => r,
             Err(e) => {
                 eprintln!("hev: {}: {e}", sc.name);
@@ -236,6 +239,10 @@ fn run(which: &str, out: &PathBuf, log: bool, vehicle: Option<PathBuf>, sets: &[
             s.energy_residual_rel,
             csv.display()
         );
+        if realtime {
+            let (p50, p99, max) = r.lateness_us;
+            println!("  {}: real time, 10 ms tick lateness p50 {p50} us, p99 {p99} us, max {max} us", sc.name);
+        }
     }
     ExitCode::SUCCESS
 }
