@@ -43,6 +43,10 @@ class Restbus:
 
     def __init__(self, bus):
         self.bus = bus
+        # The kernel filters: this socket sees only the ECU's frames, so a
+        # flood on the bus cannot starve the restbus itself.
+        bus.set_filters([{"can_id": 0x200, "can_mask": 0x7FF, "extended": False},
+                         {"can_id": 0x210, "can_mask": 0x7FF, "extended": False}])
         self.values = {
             "ThrottlePedal": 0.0,
             "ModeRequest": "AUTO",

@@ -18,8 +18,8 @@ SCENARIOS = {
 }
 
 
-def settled(csv_path, col):
-    rows = list(csv.DictReader(open(csv_path)))
+def settled(csv_path, col, until_s=None):
+    rows = [r for r in csv.DictReader(open(csv_path)) if until_s is None or float(r["time_s"]) <= until_s + 1e-9]
     tail = rows[-len(rows) // 10 :]
     return sum(float(r[col]) for r in tail) / len(tail)
 
@@ -118,8 +118,12 @@ def test_replayed_driver_inputs_reproduce_the_run(tmp_path):
         for line in f:
             if " 100#" in line or " 101#" in line:
                 g.write(line)
+    # The replaying plant stops 0.5 s before the replay does, so the ECU never
+    # sees the driver go quiet; the runs are compared at that time.
+    short = tmp_path / "two-modes-short.toml"
+    short.write_text(scen.read_text().replace("duration_s = 8.0", "duration_s = 7.5"))
     ecu = ecu_proc(tmp_path / "second")
-    plant = subprocess.Popen([str(HEV), "plant", str(scen), "--can", CHANNEL, "--no-driver", "--log", str(tmp_path / "rep.log"),
+    plant = subprocess.Popen([str(HEV), "plant", str(short), "--can", CHANNEL, "--no-driver", "--log", str(tmp_path / "rep.log"),
                               "--csv", str(tmp_path / "rep.csv")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     bus = open_bus()
     for msg in can.MessageSync(can.LogReader(str(inputs))):
@@ -129,7 +133,7 @@ def test_replayed_driver_inputs_reproduce_the_run(tmp_path):
     stop(ecu)
     assert modes_in(tmp_path / "rep.log")[-2:] == modes_in(rec)[-2:] == ["CHARGING", "SYNERGY"]
     for col in ["engine_speed_rpm", "mg_speed_rpm", "vehicle_speed_kph"]:
-        a, b = settled(tmp_path / "rep.csv", col), settled(rec_csv, col)
+        a, b = settled(tmp_path / "rep.csv", col), settled(rec_csv, col, until_s=7.5)
         assert abs(a - b) <= 0.03 * max(abs(b), 1.0) + 1.0, (col, a, b)
 
 
