@@ -1,9 +1,8 @@
 #![allow(clippy::field_reassign_with_default)]
 //! The paper's results (MODEL.md §5) and the analytical checks, open loop.
-use hev_plant::model::{BODY, FRONT, REAR, State};
+use hev_plant::checks;
 use hev_plant::runs::{PaperRun, RunResult, Summary, run_open_loop, summarise};
-use hev_plant::units::rad_s_to_rpm;
-use hev_plant::{Actuators, Environment, MgSwitch, Plant, VehicleParams};
+use hev_plant::{Environment, Plant, VehicleParams};
 
 fn run(which: PaperRun, params: &VehicleParams) -> (RunResult, Summary) {
     let r = run_open_loop(params, &which.actuators(), &Environment::default(), which.default_duration_s(), 0.01)
@@ -76,12 +75,8 @@ fn eq_7_holds_at_every_sample() {
     for which in PaperRun::ALL {
         for xi in [2.0, 2.5] {
             let (r, _) = run(which, &with_xi(xi));
-            for x in &r.samples {
-                let lhs = (1.0 + xi) * x.carrier_speed_rpm;
-                let rhs = x.sun_speed_rpm + xi * x.ring_speed_rpm;
-                let scale = lhs.abs().max(rhs.abs()).max(1.0);
-                assert!((lhs - rhs).abs() / scale < 1e-9, "{which:?} xi {xi} t {}: {lhs} vs {rhs}", x.time_s);
-            }
+            let e = checks::eq7_max_rel_error(&r.samples, xi);
+            assert!(e < 1e-9, "{which:?} xi {xi}: {e}");
         }
     }
 }
@@ -122,78 +117,20 @@ fn terminal_voltage_follows_eq_2_across_soc() {
     }
     // and in a run: terminal = eq. (2) at the sample's SOC minus the series drop
     let (r, _) = run(PaperRun::Synergy, &p);
-    for x in r.samples.iter().skip(1).step_by(50) {
-        let v_oc = plant.open_circuit_voltage_v(x.soc_pct / 100.0);
-        let want = v_oc - b.series_resistance_ohm * x.battery_current_a;
-        assert!((x.battery_voltage_v - want).abs() < 0.05, "t {}: {} vs {want}", x.time_s, x.battery_voltage_v);
-    }
+    let e = checks::eq2_max_error_v(&p, &r.samples);
+    assert!(e < 0.05, "{e} V");
 }
 
 #[test]
 fn mg_no_load_speed_matches_eq_1() {
-    // Decouple the carrier from the engine (no converter torque, no clutch)
-    // and hold the ring: the MG spins the sun and carrier with nothing but
-    // its own damping γ and the bearings as load.
-    let mut p = paper();
-    for c in p.torque_converter.capacity_nm_s2_per_rad2.iter_mut() {
-        *c = 0.0;
-    }
-    p.battery.capacity_ah = 1e6; // SOC (and so V) stays put
-    let act = Actuators {
-        sun_band_force_n: 0.0,
-        ring_band_force_n: 8000.0,
-        throttle_pct: 0.0,
-        mg_switch: MgSwitch::Forward,
-        lockup_force_n: 0.0,
-    };
-    let r = run_open_loop(&p, &act, &Environment::default(), 20.0, 0.1).unwrap();
-    let last = r.samples.last().unwrap();
-    let m = &p.motor_generator;
-    let xi = p.psd.ring_to_sun_ratio;
-    let v = r.plant.open_circuit_voltage_v(last.soc_pct / 100.0);
-    let k = m.torque_constant_nm_per_a;
-    let r_loop = m.armature_resistance_ohm + p.battery.series_resistance_ohm;
-    // Steady state of eq. (1): k (V − k ω)/R = γ ω + c ω + c ω_c (1/(1+ξ)) reflected to the sun.
-    let c = p.psd.bearing_damping_nm_s_per_rad;
-    let load = m.damping_nm_s_per_rad + c + c / ((1.0 + xi) * (1.0 + xi));
-    let want = rad_s_to_rpm(k * v / (k * k + r_loop * load));
-    assert!((last.mg_speed_rpm - want).abs() < 1e-3 * want, "{} vs {want}", last.mg_speed_rpm);
+    let c = checks::mg_no_load_speed(&paper()).unwrap();
+    assert!(c.rel_error() < 1e-3, "{c:?}");
 }
 
 #[test]
 fn coast_down_matches_road_load() {
-    // Propeller shaft cut (no stiffness): body and wheels coast alone.
-    let mut p = paper();
-    p.driveline.propeller_shaft_stiffness_nm_per_rad = 1e-9;
-    p.driveline.propeller_shaft_damping_nm_s_per_rad = 0.0;
-    let mut plant = Plant::new(p.clone());
-    let v0 = 25.0;
-    let r = p.wheel.dynamic_radius_m;
-    let mut st: State = *plant.state();
-    st.v[BODY] = v0;
-    st.v[REAR] = v0 / r;
-    st.v[FRONT] = v0 / r;
-    plant.set_state(st).unwrap();
-    let env = Environment::default();
-    // let the tyre slips settle, then measure dV/dt over 0.2 s
-    for _ in 0..200 {
-        plant.advance(&Actuators::SAFE, &env).unwrap();
-    }
-    let (t0, va) = (plant.state().time_s, plant.state().v[BODY]);
-    for _ in 0..200 {
-        plant.advance(&Actuators::SAFE, &env).unwrap();
-    }
-    let (t1, vb) = (plant.state().time_s, plant.state().v[BODY]);
-    let measured = (vb - va) / (t1 - t0);
-    let vm = 0.5 * (va + vb);
-    let veh = &p.vehicle;
-    let aero = 0.5 * veh.air_density_kg_m3 * veh.drag_coefficient * veh.frontal_area_m2 * vm * vm;
-    let rolling = p.tyre.rolling_resistance_coefficient * veh.mass_kg * veh.gravity_m_s2;
-    let bearings = 2.0 * p.driveline.wheel_bearing_damping_nm_s_per_rad * (vm / r) / r;
-    let j_wheels = 4.0 * p.wheel.inertia_kg_m2 + p.driveline.final_drive_inertia_kg_m2;
-    let m_eff = veh.mass_kg + j_wheels / (r * r);
-    let expected = -(aero + rolling + bearings) / m_eff;
-    assert!((measured - expected).abs() < 0.01 * expected.abs(), "measured {measured} vs road load {expected}");
+    let c = checks::coast_down(&paper()).unwrap();
+    assert!(c.rel_error() < 0.01, "measured {} vs road load {}", c.simulated, c.expected);
 }
 
 #[test]
