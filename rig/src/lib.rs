@@ -7,6 +7,7 @@ pub mod closed_loop;
 pub mod ecu_host;
 pub mod plant_host;
 pub mod plant_node;
+pub mod report;
 pub mod scenario;
 
 /// p50, p99 and max of a set of samples (0 for none).

@@ -93,6 +93,19 @@ enum Cmd {
         #[arg(long = "set")]
         sets: Vec<String>,
     },
+    /// The paper's Figs. 7-9 and Table 2 from closed-loop runs, with the
+    /// analytical checks: report.html, report.md, PNG plots and CSVs.
+    Report {
+        /// Folder.
+        #[arg(long, default_value = "report")]
+        out: PathBuf,
+        /// Vehicle file (default: the paper's).
+        #[arg(long)]
+        vehicle: Option<PathBuf>,
+        /// Parameter overrides, section.key=value.
+        #[arg(long = "set")]
+        sets: Vec<String>,
+    },
     /// Bus load of the DBC's schedule at 500 kbit/s and 1 Mbit/s.
     Busload,
 }
@@ -102,6 +115,7 @@ fn main() -> ExitCode {
         Cmd::Run { scenario, out, log, realtime, vehicle, sets } => run(&scenario, &out, log, realtime, vehicle, &sets),
         Cmd::Decode { file, json } => decode(file, json),
         Cmd::Encode => encode(),
+        Cmd::Report { out, vehicle, sets } => report(&out, vehicle, &sets),
         Cmd::Plant { scenario, can, lockstep, no_driver, log, csv, vehicle, sets } => {
             plant(&scenario, &can, lockstep, !no_driver, log, csv, vehicle, &sets)
         }
@@ -493,6 +507,56 @@ fn plant(
             "real time on {can}: {} frames out, {} in, tick lateness p50 {} us p99 {} us max {} us, {} deadline misses",
             r.frames_sent, r.frames_received, r.lateness_us.0, r.lateness_us.1, r.lateness_us.2, r.deadline_misses
         );
+    }
+    ExitCode::SUCCESS
+}
+
+fn report(out: &std::path::Path, vehicle: Option<PathBuf>, sets: &[String]) -> ExitCode {
+    let params = match hev_plant::load::load_vehicle(vehicle.as_deref(), sets) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("hev report: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let bar = indicatif::ProgressBar::new(6);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{elapsed:>4} [{bar:30}] {pos}/{len} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let r = hev_rig::report::write(out, &params, |what| {
+        bar.set_message(what.to_string());
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+    let r = match r {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("hev report: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    println!("report: {}", r.dir.join("report.html").display());
+    for (name, s) in &r.runs {
+        println!(
+            "  {name:<13} engine {:>5.0} rpm  MG {:>5.0} rpm  vehicle {:>5.1} km/h  SOC {:.1} -> {:.1} %",
+            s.settled_engine_speed_rpm,
+            s.settled_mg_speed_rpm,
+            s.final_vehicle_speed_kph,
+            s.soc_start_pct,
+            s.soc_end_pct
+        );
+    }
+    println!(
+        "  Fig. 8 MG speed: {:.0} rpm with xi = 2, {:.0} rpm with xi = 2.5 (paper: 3850)",
+        r.fig8_mg_rpm.0, r.fig8_mg_rpm.1
+    );
+    println!("  Table 2          g/kWh paper / rig     km/L paper / rig");
+    for ((n, pg, pk), (_, g, k)) in hev_rig::report::PAPER_TABLE2.iter().zip(&r.table2) {
+        println!("  {n:<14} {pg:>9.1} / {g:<9.1} {pk:>8.2} / {k:.2}");
+    }
+    for c in &r.checks {
+        println!("  check: {} -> {} (error {})", c.name, c.simulated, c.error);
     }
     ExitCode::SUCCESS
 }

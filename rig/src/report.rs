@@ -1,0 +1,487 @@
+//! `hev report`: the paper's Figs. 7-9 and Table 2 produced by the rig,
+//! beside the paper's numbers, with the analytical checks. A folder that
+//! opens with no network: report.html, report.md, PNG plots, the CSVs.
+use std::fmt::Write as _;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use hev_plant::VehicleParams;
+use hev_plant::checks::{self, Check};
+use hev_plant::runs::{Summary, summarise, write_csv};
+use plotters::prelude::*;
+
+use crate::closed_loop::{self, ClosedLoop};
+use crate::scenario::Scenario;
+
+/// The paper's Table 2.
+pub const PAPER_TABLE2: [(&str, f64, f64); 2] = [("engine-drive", 370.339, 11.676), ("synergy", 313.504, 16.653)];
+
+/// What the paper says its figures show.
+pub const PAPER_FIGURES: [(&str, &str); 3] = [
+    ("engine-drive", "Fig. 7: engine 800 → ≈1500 rpm while the vehicle accelerates to its final speed"),
+    ("recharge", "Fig. 8: engine 800 → ≈1100 rpm, MG ≈ 3850 rpm, SOC rising from 50 %"),
+    ("synergy", "Fig. 9: engine ≈1500 rpm, MG speed negative, vehicle accelerating"),
+];
+
+const CONTRADICTIONS: &str = include_str!("../../docs/contradictions.md");
+
+/// One row of the checks table.
+pub struct CheckRow {
+    /// What is checked.
+    pub name: String,
+    /// Closed form (or the bound).
+    pub expected: String,
+    /// Simulated.
+    pub simulated: String,
+    /// Error.
+    pub error: String,
+}
+
+/// What `write` produced.
+pub struct Report {
+    /// The folder.
+    pub dir: PathBuf,
+    /// Per run: name, summary.
+    pub runs: Vec<(String, Summary)>,
+    /// Table 2: (run, our g/kWh, our km/L).
+    pub table2: Vec<(String, f64, f64)>,
+    /// The checks.
+    pub checks: Vec<CheckRow>,
+    /// Fig. 8: MG speed with ξ = 2 and ξ = 2.5.
+    pub fig8_mg_rpm: (f64, f64),
+}
+
+/// Registers DejaVu Sans (Debian's fonts-dejavu-core) for the plots.
+fn register_font() -> Result<(), String> {
+    let candidates = [
+        std::env::var("HEV_FONT").unwrap_or_default(),
+        "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf".into(),
+        "/usr/share/fonts/TTF/DejaVuSans.ttf".into(),
+    ];
+    for c in candidates.iter().filter(|c| !c.is_empty()) {
+        if let Ok(bytes) = fs::read(c) {
+            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+            return plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+                .map_err(|_| format!("{c}: not a usable TrueType font"));
+        }
+    }
+    Err("no font for the plots: install fonts-dejavu-core or set HEV_FONT to a .ttf file".into())
+}
+
+fn mode_colour(m: &str) -> RGBColor {
+    match m {
+        "CHARGING" => RGBColor(44, 160, 44),
+        "ICE_ONLY" => RGBColor(31, 119, 180),
+        "SYNERGY" => RGBColor(255, 127, 14),
+        "MANUAL" => RGBColor(148, 103, 189),
+        "SAFE" => RGBColor(214, 39, 40),
+        _ => RGBColor(160, 160, 160),
+    }
+}
+
+type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
+
+fn panel(
+    area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    title: &str,
+    y_label: &str,
+    t_end: f64,
+    series: &[Series<'_>],
+) -> Result<(), String> {
+    let (mut lo, mut hi) = (f64::MAX, f64::MIN);
+    for (_, _, pts) in series {
+        for &(_, y) in pts {
+            lo = lo.min(y);
+            hi = hi.max(y);
+        }
+    }
+    if !(lo.is_finite() && hi.is_finite()) || lo > hi {
+        lo = 0.0;
+        hi = 1.0;
+    }
+    if hi - lo < 1e-9 * hi.abs().max(1.0) {
+        // a flat series (a band never applied): show it on a readable span
+        let half = (0.1 * hi.abs()).max(1.0);
+        lo -= half;
+        hi += half;
+    }
+    let pad = (hi - lo) * 0.08;
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", 18))
+        .margin(8)
+        .x_label_area_size(32)
+        .y_label_area_size(70)
+        .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
+        .map_err(|x| x.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("time (s)")
+        .y_desc(y_label)
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(|x| x.to_string())?;
+    for (name, colour, pts) in series {
+        let c = *colour;
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
+            .map_err(|x| x.to_string())?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .draw()
+        .map_err(|x| x.to_string())?;
+    Ok(())
+}
+
+/// Plots one run: speeds (Figs. 7-9), vehicle speed, SOC, battery current,
+/// band forces, and the ECU's mode as a band along the time axis.
+pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop) -> Result<(), String> {
+    let s = &r.result.samples;
+    let t_end = s.last().map(|x| x.time_s).unwrap_or(1.0).max(0.01);
+    let col = |f: fn(&hev_plant::Sample) -> f64| s.iter().map(|x| (x.time_s, f(x))).collect::<Vec<_>>();
+    let root = BitMapBackend::new(path, (1100, 1500)).into_drawing_area();
+    root.fill(&WHITE).map_err(|x| x.to_string())?;
+    let (head, body) = root.split_vertically(40);
+    head.draw(&Text::new(title.to_string(), (10, 10), ("sans-serif", 22).into_font())).map_err(|x| x.to_string())?;
+    let (body, strip) = body.split_vertically(1400);
+    let rows = body.split_evenly((5, 1));
+    panel(
+        &rows[0],
+        "Engine, MG and carrier speed",
+        "speed (rpm)",
+        t_end,
+        &[
+            ("engine", RGBColor(31, 119, 180), col(|x| x.engine_speed_rpm)),
+            ("MG (sun)", RGBColor(214, 39, 40), col(|x| x.mg_speed_rpm)),
+            ("carrier", RGBColor(127, 127, 127), col(|x| x.carrier_speed_rpm)),
+        ],
+    )?;
+    panel(
+        &rows[1],
+        "Vehicle speed",
+        "speed (km/h)",
+        t_end,
+        &[("vehicle", RGBColor(44, 160, 44), col(|x| x.vehicle_speed_kph))],
+    )?;
+    panel(&rows[2], "State of charge", "SOC (%)", t_end, &[("SOC", RGBColor(148, 103, 189), col(|x| x.soc_pct))])?;
+    panel(
+        &rows[3],
+        "Battery current (positive: discharging)",
+        "current (A)",
+        t_end,
+        &[("battery", RGBColor(140, 86, 75), col(|x| x.battery_current_a))],
+    )?;
+    panel(
+        &rows[4],
+        "Brake band forces (applied)",
+        "force (N)",
+        t_end,
+        &[
+            ("sun band BB2", RGBColor(23, 190, 207), col(|x| x.sun_band_force_n)),
+            ("ring band BB1", RGBColor(188, 189, 34), col(|x| x.ring_band_force_n)),
+        ],
+    )?;
+    // The ECU's mode along the time axis.
+    let (w, _) = strip.dim_in_pixel();
+    let x0 = 78.0;
+    let span = w as f64 - x0 - 10.0;
+    let n = r.modes.len().max(1);
+    let mut start = 0;
+    for i in 1..=n {
+        if i == n || r.modes[i].name() != r.modes[start].name() {
+            let name = r.modes[start].name();
+            let (a, b) = (x0 + span * start as f64 / n as f64, x0 + span * i as f64 / n as f64);
+            strip
+                .draw(&Rectangle::new([(a as i32, 10), (b.ceil() as i32, 40)], mode_colour(name).filled()))
+                .map_err(|x| x.to_string())?;
+            if b - a > 70.0 {
+                strip
+                    .draw(&Text::new(
+                        name.to_string(),
+                        (a as i32 + 4, 18),
+                        ("sans-serif", 14).into_font().color(&WHITE),
+                    ))
+                    .map_err(|x| x.to_string())?;
+            }
+            start = i;
+        }
+    }
+    strip.draw(&Text::new("ECU mode", (4, 18), ("sans-serif", 14).into_font())).map_err(|x| x.to_string())?;
+    root.present().map_err(|x| format!("{}: {x}", path.display()))
+}
+
+fn fmt_check(name: &str, c: &Check, unit: &str, digits: usize) -> CheckRow {
+    CheckRow {
+        name: name.into(),
+        expected: format!("{:.digits$} {unit}", c.expected),
+        simulated: format!("{:.digits$} {unit}", c.simulated),
+        error: format!("{:.2e}", c.rel_error()),
+    }
+}
+
+/// Runs the paper's scenarios closed loop and writes the report folder.
+pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str)) -> Result<Report, String> {
+    register_font()?;
+    fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut runs: Vec<(String, ClosedLoop)> = Vec::new();
+    for name in ["engine-drive", "recharge", "synergy"] {
+        progress(name);
+        let sc = Scenario::load(name)?;
+        runs.push((name.to_string(), closed_loop::run(&sc, params, None, false)?));
+    }
+    progress("recharge, xi = 2.5");
+    let mut p25 = params.clone();
+    p25.psd.ring_to_sun_ratio = 2.5;
+    let r25 = closed_loop::run(&Scenario::load("recharge")?, &p25, None, false)?;
+    progress("analytical checks");
+    let mut checks_rows = Vec::new();
+    let xi_runs = runs.iter().map(|(n, r)| (n.as_str(), r, params.psd.ring_to_sun_ratio));
+    for (name, r, xi) in xi_runs.chain(std::iter::once(("recharge-xi-2.5", &r25, 2.5))) {
+        let e = checks::eq7_max_rel_error(&r.result.samples, xi);
+        checks_rows.push(CheckRow {
+            name: format!("eq. (7), {name}: (1+ξ)ω_c = ω_s + ξω_r at every sample"),
+            expected: "0".into(),
+            simulated: format!("max residual {e:.1e}"),
+            error: format!("{e:.1e}"),
+        });
+    }
+    let nl = checks::mg_no_load_speed(params).map_err(|e| e.to_string())?;
+    checks_rows.push(fmt_check("eq. (1): MG steady no-load speed", &nl, "rpm", 1));
+    let syn = &runs[2].1;
+    let e2 = checks::eq2_max_error_v(params, &syn.result.samples);
+    checks_rows.push(CheckRow {
+        name: "eq. (2): terminal voltage across SOC (synergy run)".into(),
+        expected: "V_o(1 − α(1−x)/(1 − β(1−x))) − R·I".into(),
+        simulated: format!("max deviation {e2:.4} V"),
+        error: format!("{e2:.1e} V"),
+    });
+    let cd = checks::coast_down(params).map_err(|e| e.to_string())?;
+    checks_rows.push(fmt_check("coast-down at 25 m/s vs road load", &cd, "m/s²", 4));
+    for (name, r) in &runs {
+        let s = summarise(&r.result);
+        checks_rows.push(CheckRow {
+            name: format!("energy balance, {name}"),
+            expected: "sources = Δstored + losses".into(),
+            simulated: format!("residual {:.1e} of the sources", s.energy_residual_rel),
+            error: format!("{:.1e}", s.energy_residual_rel.abs()),
+        });
+    }
+    progress("plots");
+    let mut summaries = Vec::new();
+    for (name, r) in &runs {
+        write_csv(
+            std::io::BufWriter::new(fs::File::create(dir.join(format!("{name}.csv"))).map_err(|e| e.to_string())?),
+            &r.result.samples,
+        )
+        .map_err(|e| e.to_string())?;
+        let mut modes = String::from("time_s,ecu_mode\n");
+        let mut last = "";
+        for (x, m) in r.result.samples.iter().zip(&r.modes) {
+            if m.name() != last {
+                let _ = writeln!(modes, "{},{}", x.time_s, m.name());
+                last = m.name();
+            }
+        }
+        fs::write(dir.join(format!("{name}-modes.csv")), modes).map_err(|e| e.to_string())?;
+        let fig = PAPER_FIGURES.iter().find(|(n, _)| n == name).map(|(_, f)| *f).unwrap_or("");
+        let fig = fig.split(':').next().unwrap_or(fig);
+        plot_run(&dir.join(format!("{name}.png")), &format!("{name}, closed loop with the ECU in AUTO ({fig})"), r)?;
+        summaries.push((name.clone(), summarise(&r.result)));
+    }
+    let r25_summary = summarise(&r25.result);
+    let fig8 = (summaries[1].1.settled_mg_speed_rpm, r25_summary.settled_mg_speed_rpm);
+    let table2: Vec<(String, f64, f64)> = PAPER_TABLE2
+        .iter()
+        .map(|(n, _, _)| {
+            let s = &summaries.iter().find(|(m, _)| m == n).map(|(_, s)| *s);
+            let s = s.unwrap_or_else(|| summaries[0].1);
+            (n.to_string(), s.fuel_consumption_g_per_kwh.unwrap_or(f64::NAN), s.mileage_km_per_l.unwrap_or(f64::NAN))
+        })
+        .collect();
+    let mut t2 = String::from("run,paper_g_per_kwh,rig_g_per_kwh,paper_km_per_l,rig_km_per_l\n");
+    for ((n, pg, pk), (_, g, k)) in PAPER_TABLE2.iter().zip(&table2) {
+        let _ = writeln!(t2, "{n},{pg},{g:.1},{pk},{k:.2}");
+    }
+    fs::write(dir.join("table2.csv"), t2).map_err(|e| e.to_string())?;
+    let mut ck = String::from("check,expected,simulated,error\n");
+    for c in &checks_rows {
+        let _ = writeln!(ck, "\"{}\",\"{}\",\"{}\",{}", c.name, c.expected, c.simulated, c.error);
+    }
+    fs::write(dir.join("checks.csv"), ck).map_err(|e| e.to_string())?;
+    let report = Report { dir: dir.to_path_buf(), runs: summaries, table2, checks: checks_rows, fig8_mg_rpm: fig8 };
+    fs::write(dir.join("report.md"), markdown(&report)).map_err(|e| e.to_string())?;
+    fs::write(dir.join("report.html"), html(&report)).map_err(|e| e.to_string())?;
+    Ok(report)
+}
+
+const DEFINITIONS: &str = "Fuel consumption is the fuel mass over the energy the half shafts delivered to the driven wheels (∫ max(M_d·Ω, 0) dt), in g/kWh; mileage is the distance over the fuel volume at 745 g/L, in km/L. Both runs are 40 s from rest, 30 % throttle.";
+const DIFFERENCE: &str = "The rig's figures keep the paper's direction (Synergy better on both) but not its size: ours include the launch through the torque converter, our MG is the soft machine that Figs. 8-9 require (6.6 kW at 2000 rpm, not 25 kW), and the paper says neither over what distance nor with which definitions it measured.";
+
+fn markdown(r: &Report) -> String {
+    let mut s = String::from(
+        "# The paper's results, reproduced by the rig\n\nECU firmware and plant model closed loop on the in-process bus, the ECU choosing each mode itself (AUTO).\n\n",
+    );
+    for (name, fig) in PAPER_FIGURES {
+        let sum = r.runs.iter().find(|(n, _)| n == name).map(|(_, s)| *s);
+        let _ = writeln!(s, "## {name}\n\n{fig}.\n\n![{name}]({name}.png)\n");
+        if let Some(x) = sum {
+            let _ = writeln!(
+                s,
+                "Settled: engine {:.0} rpm, MG {:.0} rpm, carrier {:.0} rpm; final vehicle speed {:.1} km/h; SOC {:.2} → {:.2} %. Data: [{name}.csv]({name}.csv), [modes]({name}-modes.csv).\n",
+                x.settled_engine_speed_rpm,
+                x.settled_mg_speed_rpm,
+                x.settled_carrier_speed_rpm,
+                x.final_vehicle_speed_kph,
+                x.soc_start_pct,
+                x.soc_end_pct
+            );
+        }
+    }
+    let _ = writeln!(
+        s,
+        "### Fig. 8's MG speed\n\n| ring-to-sun ratio ξ | MG speed, rig | Fig. 8 |\n|---|---|---|\n| 2 (appendix) | {:.0} rpm | 3850 rpm |\n| 2.5 | {:.0} rpm | 3850 rpm |\n\nWith the ring held, eq. (7) gives MG = (1 + ξ) × carrier: 3 × 1100 = 3300 rpm with ξ = 2; Fig. 8's 3850/1100 = 3.5 means ξ = 2.5.\n",
+        r.fig8_mg_rpm.0, r.fig8_mg_rpm.1
+    );
+    let _ = writeln!(
+        s,
+        "## Table 2\n\n| run | g/kWh, paper | g/kWh, rig | km/L, paper | km/L, rig |\n|---|---|---|---|---|"
+    );
+    for ((n, pg, pk), (_, g, k)) in PAPER_TABLE2.iter().zip(&r.table2) {
+        let _ = writeln!(s, "| {n} | {pg} | {g:.1} | {pk} | {k:.2} |");
+    }
+    let _ = writeln!(
+        s,
+        "\n{DEFINITIONS}\n\n{DIFFERENCE}\n\nData: [table2.csv](table2.csv).\n\n## Analytical checks\n\n| check | expected | simulated | error |\n|---|---|---|---|"
+    );
+    for c in &r.checks {
+        let _ = writeln!(s, "| {} | {} | {} | {} |", c.name, c.expected, c.simulated, c.error);
+    }
+    let _ = writeln!(s, "\nData: [checks.csv](checks.csv).\n");
+    s.push_str(&CONTRADICTIONS.replacen("# ", "## ", 1));
+    s
+}
+
+fn esc(x: &str) -> String {
+    x.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+}
+
+/// Markdown of the contradictions, as simple HTML (headings, numbered items, bold, code).
+fn md_to_html(md: &str) -> String {
+    let inline = |l: &str| {
+        let mut out = String::new();
+        let mut bold = false;
+        let mut code = false;
+        let mut chars = esc(l).chars().peekable().collect::<Vec<_>>().into_iter().peekable();
+        while let Some(c) = chars.next() {
+            if c == '*' && chars.peek() == Some(&'*') {
+                chars.next();
+                out.push_str(if bold { "</b>" } else { "<b>" });
+                bold = !bold;
+            } else if c == '`' {
+                out.push_str(if code { "</code>" } else { "<code>" });
+                code = !code;
+            } else {
+                out.push(c);
+            }
+        }
+        out
+    };
+    let mut html = String::new();
+    let mut in_list = false;
+    let mut item = String::new();
+    let flush = |html: &mut String, item: &mut String| {
+        if !item.is_empty() {
+            let _ = write!(html, "<li>{}</li>", inline(item.trim()));
+            item.clear();
+        }
+    };
+    for line in md.lines() {
+        if let Some(h) = line.strip_prefix("# ") {
+            let _ = write!(html, "<h2>{}</h2>", inline(h));
+        } else if line.chars().next().is_some_and(|c| c.is_ascii_digit()) && line.contains(". ") {
+            flush(&mut html, &mut item);
+            if !in_list {
+                html.push_str("<ol>");
+                in_list = true;
+            }
+            item.push_str(line.split_once(". ").map(|x| x.1).unwrap_or(line));
+        } else if line.trim().is_empty() {
+            flush(&mut html, &mut item);
+            if in_list {
+                html.push_str("</ol>");
+                in_list = false;
+            }
+        } else if in_list {
+            item.push(' ');
+            item.push_str(line.trim());
+        } else {
+            let _ = write!(html, "<p>{}</p>", inline(line));
+        }
+    }
+    flush(&mut html, &mut item);
+    if in_list {
+        html.push_str("</ol>");
+    }
+    html
+}
+
+fn html(r: &Report) -> String {
+    let mut s = String::from(
+        "<!doctype html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>HEV rig: the paper's results</title><style>body{font-family:sans-serif;max-width:1150px;margin:auto;padding:1em}table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #999;padding:4px 8px;text-align:left}img{max-width:100%;border:1px solid #ccc}</style></head><body>",
+    );
+    s.push_str("<h1>The paper's results, reproduced by the rig</h1><p>ECU firmware and plant model closed loop on the in-process bus, the ECU choosing each mode itself (AUTO).</p>");
+    for (name, fig) in PAPER_FIGURES {
+        let _ = write!(s, "<h2>{name}</h2><p>{}.</p><img src=\"{name}.png\" alt=\"{name} run\">", esc(fig));
+        if let Some((_, x)) = r.runs.iter().find(|(n, _)| n == name) {
+            let _ = write!(
+                s,
+                "<p>Settled: engine {:.0} rpm, MG {:.0} rpm, carrier {:.0} rpm; final vehicle speed {:.1} km/h; SOC {:.2} → {:.2} %. Data: <a href=\"{name}.csv\">{name}.csv</a>, <a href=\"{name}-modes.csv\">modes</a>.</p>",
+                x.settled_engine_speed_rpm,
+                x.settled_mg_speed_rpm,
+                x.settled_carrier_speed_rpm,
+                x.final_vehicle_speed_kph,
+                x.soc_start_pct,
+                x.soc_end_pct
+            );
+        }
+    }
+    let _ = write!(
+        s,
+        "<h3>Fig. 8's MG speed</h3><table><tr><th>ring-to-sun ratio ξ</th><th>MG speed, rig</th><th>Fig. 8</th></tr><tr><td>2 (appendix)</td><td id=\"fig8-xi2\">{:.0} rpm</td><td>3850 rpm</td></tr><tr><td>2.5</td><td id=\"fig8-xi25\">{:.0} rpm</td><td>3850 rpm</td></tr></table><p>With the ring held, eq. (7) gives MG = (1 + ξ) × carrier: 3 × 1100 = 3300 rpm with ξ = 2; Fig. 8's 3850/1100 = 3.5 means ξ = 2.5.</p>",
+        r.fig8_mg_rpm.0, r.fig8_mg_rpm.1
+    );
+    s.push_str("<h2>Table 2</h2><table id=\"table2\"><tr><th>run</th><th>g/kWh, paper</th><th>g/kWh, rig</th><th>km/L, paper</th><th>km/L, rig</th></tr>");
+    for ((n, pg, pk), (_, g, k)) in PAPER_TABLE2.iter().zip(&r.table2) {
+        let _ = write!(
+            s,
+            "<tr><td>{n}</td><td>{pg}</td><td id=\"t2-{n}-g_per_kwh\">{g:.1}</td><td>{pk}</td><td id=\"t2-{n}-km_per_l\">{k:.2}</td></tr>"
+        );
+    }
+    let _ = write!(
+        s,
+        "</table><p>{}</p><p>{}</p><p>Data: <a href=\"table2.csv\">table2.csv</a>.</p>",
+        esc(DEFINITIONS),
+        esc(DIFFERENCE)
+    );
+    s.push_str("<h2>Analytical checks</h2><table id=\"checks\"><tr><th>check</th><th>expected</th><th>simulated</th><th>error</th></tr>");
+    for c in &r.checks {
+        let _ = write!(
+            s,
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            esc(&c.name),
+            esc(&c.expected),
+            esc(&c.simulated),
+            esc(&c.error)
+        );
+    }
+    s.push_str("</table><p>Data: <a href=\"checks.csv\">checks.csv</a>.</p>");
+    s.push_str(&md_to_html(CONTRADICTIONS));
+    // A self-check a browser runs on load: how many images decoded.
+    s.push_str("<script>window.addEventListener('load',function(){var i=document.images,ok=0;for(var k=0;k<i.length;k++){if(i[k].complete&&i[k].naturalWidth>0)ok++;}document.body.setAttribute('data-images-loaded',ok+'/'+i.length);});</script></body></html>\n");
+    s
+}
