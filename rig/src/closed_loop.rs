@@ -51,6 +51,66 @@ pub fn driver_frames(sc: &Scenario, t_ms: u64, tx: &mut [E2eSender; 2]) -> Vec<M
     out
 }
 
+/// ECU and plant on one in-process bus, advanced one 10 ms tick at a
+/// time: the frames of the tick (the plant's, the driver's given by the
+/// caller, then the ECU's) reach every node.
+pub struct Rig {
+    /// The plant node.
+    pub plant: PlantNode,
+    /// The controller.
+    pub ecu: Ecu,
+    step_ms: u64,
+    t_ms: u64,
+}
+
+impl Rig {
+    /// A rig at rest; the plant's step must divide 10 ms.
+    pub fn new(params: &VehicleParams, initial_soc_pct: f64) -> Result<Self, String> {
+        let step_ms = (params.solver.step_s * 1000.0).round() as u64;
+        if step_ms == 0 || 10 % step_ms != 0 {
+            return Err(format!(
+                "closed loop needs a plant step that divides 10 ms; solver.step_s is {}",
+                params.solver.step_s
+            ));
+        }
+        Ok(Rig {
+            plant: PlantNode::new(params.clone(), initial_soc_pct),
+            ecu: Ecu::new(Calibration::default(), FaultMemory::default()),
+            step_ms,
+            t_ms: 0,
+        })
+    }
+
+    /// Simulated time.
+    pub fn time_ms(&self) -> u64 {
+        self.t_ms
+    }
+
+    /// One 10 ms tick: the driver's frames and the plant's due ones go on
+    /// the bus, the ECU steps, the plant integrates 10 ms. Returns every
+    /// frame that crossed the bus, in order.
+    pub fn tick(&mut self, driver: Vec<Message>) -> Result<Vec<Message>, String> {
+        let t = self.t_ms;
+        let mut bus = driver;
+        bus.extend(self.plant.frames_due(t));
+        for m in &bus {
+            let id = m.spec().id;
+            self.ecu.receive(t as u32, id, false, m.as_bytes());
+            self.plant.receive(t, id, m.as_bytes());
+        }
+        let out = self.ecu.step(t as u32);
+        for m in &out {
+            self.plant.receive(t, m.spec().id, m.as_bytes());
+        }
+        bus.extend(out);
+        for _ in 0..(10 / self.step_ms) {
+            self.t_ms += self.step_ms;
+            self.plant.advance(self.t_ms).map_err(|e| format!("plant at {} ms: {e}", self.t_ms))?;
+        }
+        Ok(bus)
+    }
+}
+
 /// Runs a scenario; `log` receives every frame as a candump line. With
 /// `realtime` each 10 ms tick starts at its absolute wall-clock deadline.
 pub fn run(
@@ -59,24 +119,16 @@ pub fn run(
     mut log: Option<&mut dyn Write>,
     realtime: bool,
 ) -> Result<ClosedLoop, String> {
-    let step_ms = (params.solver.step_s * 1000.0).round() as u64;
-    if step_ms == 0 || 10 % step_ms != 0 {
-        return Err(format!(
-            "closed loop needs a plant step that divides 10 ms; solver.step_s is {}",
-            params.solver.step_s
-        ));
-    }
-    let mut plant = PlantNode::new(params.clone(), sc.initial_soc_pct);
-    let mut ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+    let mut rig = Rig::new(params, sc.initial_soc_pct)?;
     let mut drv_tx = [E2eSender::new(); 2];
     let total_ms = (sc.duration_s * 1000.0).round() as u64;
-    let mut samples: Vec<Sample> = vec![plant.plant.sample()];
-    let mut modes = vec![ecu.mode()];
+    let mut samples: Vec<Sample> = vec![rig.plant.plant.sample()];
+    let mut modes = vec![rig.ecu.mode()];
     let mut frames = 0u64;
-    let mut t = 0u64;
     let start = std::time::Instant::now();
     let mut lateness = Vec::new();
-    while t < total_ms {
+    while rig.time_ms() < total_ms {
+        let t = rig.time_ms();
         if realtime {
             let deadline = start + std::time::Duration::from_millis(t);
             if let Some(wait) = deadline.checked_duration_since(std::time::Instant::now()) {
@@ -84,37 +136,22 @@ pub fn run(
             }
             lateness.push(std::time::Instant::now().saturating_duration_since(deadline).as_micros() as u64);
         }
-        // 10 ms: the frames due now go on the bus, every node sees every frame.
-        let mut bus: Vec<Message> = driver_frames(sc, t, &mut drv_tx);
-        bus.extend(plant.frames_due(t));
-        for m in &bus {
-            let id = m.spec().id;
-            ecu.receive(t as u32, id, false, m.as_bytes());
-            plant.receive(t, id, m.as_bytes());
-        }
-        let out = ecu.step(t as u32);
-        for m in &out {
-            plant.receive(t, m.spec().id, m.as_bytes());
-        }
+        let bus = rig.tick(driver_frames(sc, t, &mut drv_tx))?;
         if let Some(w) = log.as_deref_mut() {
-            for m in bus.iter().chain(out.iter()) {
+            for m in &bus {
                 let line = candump::format_line(t * 1000, "vcan0", m.spec().id as u32, false, m.as_bytes());
                 writeln!(w, "{line}").map_err(|e| format!("trace: {e}"))?;
             }
         }
-        frames += (bus.len() + out.len()) as u64;
-        for _ in 0..(10 / step_ms) {
-            t += step_ms;
-            plant.advance(t).map_err(|e| format!("plant at {t} ms: {e}"))?;
-        }
-        samples.push(plant.plant.sample());
-        modes.push(ecu.mode());
+        frames += bus.len() as u64;
+        samples.push(rig.plant.plant.sample());
+        modes.push(rig.ecu.mode());
     }
     Ok(ClosedLoop {
-        result: RunResult { samples, plant: plant.plant },
+        result: RunResult { samples, plant: rig.plant.plant },
         modes,
         frames,
-        ecu,
+        ecu: rig.ecu,
         lateness_us: crate::percentiles(lateness),
     })
 }
