@@ -161,17 +161,22 @@ pub fn run(
     } else {
         let period = Duration::from_millis(ecu.calibration().task_period_ms as u64);
         let mut driver = EcuDriver::new(ecu, socket, WallClock(start), LoggedLamp::default());
+        // Absolute deadlines start + k × period: a late wake-up delays one
+        // step, never the schedule.
         let mut next = start;
         while !over(start) {
+            while driver.receive_one() {
+                received += 1;
+            }
             let now = Instant::now();
-            let p = driver.poll();
-            received += p.received as u64;
-            if p.stepped {
+            if now >= next {
+                let now_ms = now.duration_since(start).as_millis() as u32;
+                let p = driver.step_now(now_ms);
                 steps += 1;
                 sent += p.sent as u64;
                 send_failed += p.send_failed as u64;
-                lateness.push(now.saturating_duration_since(next).as_micros() as u64);
-                next += period; // absolute deadlines: no drift
+                lateness.push(now.duration_since(next).as_micros() as u64);
+                next += period;
                 if let Err(e) = driver.persist(&mut storage) {
                     eprintln!("hev ecu: cannot store the fault memory: {e:?}");
                 }
