@@ -4,6 +4,7 @@
 pub mod busload;
 pub mod candump;
 pub mod closed_loop;
+pub mod console;
 pub mod ecu_host;
 pub mod plant_host;
 pub mod plant_node;

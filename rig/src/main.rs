@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use hev_plant::VehicleParams;
 use hev_plant::runs::{summarise, write_csv};
 use hev_protocol::{DecodeError, Message, e2e};
 use hev_rig::{busload, candump, closed_loop, scenario::Scenario};
@@ -106,6 +107,19 @@ enum Cmd {
         #[arg(long = "set")]
         sets: Vec<String>,
     },
+    /// Drive and watch the car live in the terminal: on a SocketCAN
+    /// interface (--can vcan0), or on an in-process ECU + plant it starts.
+    Console {
+        /// The interface; without it the console starts the ECU and plant in process.
+        #[arg(long)]
+        can: Option<String>,
+        /// Writes the driver frames it sends (candump format), for replay.
+        #[arg(long)]
+        record_inputs: Option<PathBuf>,
+        /// In process: the battery's SOC at the start.
+        #[arg(long, default_value_t = 50.0)]
+        initial_soc_pct: f64,
+    },
     /// Bus load of the DBC's schedule at 500 kbit/s and 1 Mbit/s.
     Busload,
 }
@@ -115,6 +129,7 @@ fn main() -> ExitCode {
         Cmd::Run { scenario, out, log, realtime, vehicle, sets } => run(&scenario, &out, log, realtime, vehicle, &sets),
         Cmd::Decode { file, json } => decode(file, json),
         Cmd::Encode => encode(),
+        Cmd::Console { can, record_inputs, initial_soc_pct } => console(can, record_inputs, initial_soc_pct),
         Cmd::Report { out, vehicle, sets } => report(&out, vehicle, &sets),
         Cmd::Plant { scenario, can, lockstep, no_driver, log, csv, vehicle, sets } => {
             plant(&scenario, &can, lockstep, !no_driver, log, csv, vehicle, &sets)
@@ -559,4 +574,36 @@ fn report(out: &std::path::Path, vehicle: Option<PathBuf>, sets: &[String]) -> E
         println!("  check: {} -> {} (error {})", c.name, c.simulated, c.error);
     }
     ExitCode::SUCCESS
+}
+
+fn console(can: Option<String>, record_inputs: Option<PathBuf>, initial_soc_pct: f64) -> ExitCode {
+    use hev_rig::console::{self, Console, InProcessBus, SocketBus};
+    let rec = match record_inputs.as_ref().map(File::create).transpose() {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("hev console: --record-inputs: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if !(0.0..=100.0).contains(&initial_soc_pct) {
+        eprintln!("hev console: --initial-soc-pct must be in [0, 100]");
+        return ExitCode::from(2);
+    }
+    let r = match can {
+        Some(iface) => match SocketBus::open(&iface) {
+            Ok(bus) => console::run(Console::new(bus, rec)),
+            Err(e) => Err(e),
+        },
+        None => match InProcessBus::new(&VehicleParams::paper(), initial_soc_pct) {
+            Ok(bus) => console::run(Console::new(bus, rec)),
+            Err(e) => Err(e),
+        },
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("hev console: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }

@@ -1,0 +1,593 @@
+//! `hev console`: drive and watch the car live from a terminal. It is the
+//! DRIVER node (throttle, mode request, the paper's sliders in MANUAL,
+//! grade and wind) and shows the bus decoded with the DBC: the plant's
+//! signals, the ECU's mode, faults and DTCs, E2E and timeout errors, and
+//! rolling charts. On SocketCAN, or on the in-process rig it starts.
+use std::collections::{HashMap, VecDeque};
+use std::io::Write;
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use hev_plant::VehicleParams;
+use hev_protocol::Message;
+use hev_protocol::e2e::{E2eReceiver, E2eSender};
+use hev_protocol::messages::*;
+use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind};
+use ratatui::layout::{Constraint, Direction, Layout, Rect};
+use ratatui::style::{Color, Modifier, Style};
+use ratatui::symbols;
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{Axis, Block, Borders, Chart, Dataset, GraphType, Paragraph};
+use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Socket, StandardId};
+
+use crate::candump;
+use crate::closed_loop::Rig;
+
+/// Where the console's frames go and come from.
+pub trait ConsoleBus {
+    /// Sends a frame.
+    fn send(&mut self, m: &Message) -> Result<(), String>;
+    /// Frames that arrived since the last call: ID, data.
+    fn poll(&mut self) -> Result<Vec<(u16, Vec<u8>)>, String>;
+    /// A name for the title bar.
+    fn name(&self) -> String;
+}
+
+/// A SocketCAN interface.
+pub struct SocketBus {
+    socket: CanSocket,
+    iface: String,
+}
+
+impl SocketBus {
+    /// Opens an interface, non-blocking.
+    pub fn open(iface: &str) -> Result<Self, String> {
+        let socket = CanSocket::open(iface).map_err(|e| format!("cannot open CAN interface {iface}: {e}"))?;
+        socket.set_nonblocking(true).map_err(|e| format!("{iface}: {e}"))?;
+        Ok(SocketBus { socket, iface: iface.to_string() })
+    }
+}
+
+impl ConsoleBus for SocketBus {
+    fn send(&mut self, m: &Message) -> Result<(), String> {
+        let id = StandardId::new(m.spec().id).ok_or("bad ID")?;
+        let f = CanFrame::new(id, m.as_bytes()).ok_or("bad frame")?;
+        self.socket.write_frame(&f).map_err(|e| format!("{}: {e}", self.iface))
+    }
+    fn poll(&mut self) -> Result<Vec<(u16, Vec<u8>)>, String> {
+        let mut out = Vec::new();
+        for _ in 0..4096 {
+            match self.socket.read_frame() {
+                Ok(CanFrame::Data(f)) => {
+                    if let socketcan::Id::Standard(s) = f.id() {
+                        out.push((s.as_raw(), f.data().to_vec()));
+                    }
+                }
+                Ok(_) => {}
+                Err(_) => break,
+            }
+        }
+        Ok(out)
+    }
+    fn name(&self) -> String {
+        self.iface.clone()
+    }
+}
+
+/// The ECU core and the plant in this process, paced on the wall clock.
+pub struct InProcessBus {
+    rig: Rig,
+    start: Instant,
+    pending: Vec<Message>,
+}
+
+impl InProcessBus {
+    /// Starts the rig (car at rest, engine at idle).
+    pub fn new(params: &VehicleParams, initial_soc_pct: f64) -> Result<Self, String> {
+        Ok(InProcessBus { rig: Rig::new(params, initial_soc_pct)?, start: Instant::now(), pending: Vec::new() })
+    }
+}
+
+impl ConsoleBus for InProcessBus {
+    fn send(&mut self, m: &Message) -> Result<(), String> {
+        self.pending.push(*m);
+        Ok(())
+    }
+    fn poll(&mut self) -> Result<Vec<(u16, Vec<u8>)>, String> {
+        let now_ms = self.start.elapsed().as_millis() as u64;
+        let mut out = Vec::new();
+        // catch up with the wall clock (at most 1 s at once)
+        let mut n = 0;
+        while self.rig.time_ms() + 10 <= now_ms && n < 100 {
+            let bus = self.rig.tick(std::mem::take(&mut self.pending))?;
+            out.extend(bus.iter().map(|m| (m.spec().id, m.as_bytes().to_vec())));
+            n += 1;
+        }
+        Ok(out)
+    }
+    fn name(&self) -> String {
+        "in-process rig".into()
+    }
+}
+
+const MODES: [(&str, DriverCommandModeRequest); 5] = [
+    ("AUTO", DriverCommandModeRequest::Auto),
+    ("CHARGING", DriverCommandModeRequest::Charging),
+    ("ICE_ONLY", DriverCommandModeRequest::IceOnly),
+    ("SYNERGY", DriverCommandModeRequest::Synergy),
+    ("MANUAL", DriverCommandModeRequest::Manual),
+];
+
+/// What the driver sets.
+#[derive(Clone, Copy, Debug)]
+pub struct DriverInputs {
+    /// Throttle pedal.
+    pub throttle_pct: f32,
+    /// Mode request.
+    pub request: DriverCommandModeRequest,
+    /// Key.
+    pub key_on: bool,
+    /// MANUAL: sun band slider.
+    pub sun_n: f32,
+    /// MANUAL: ring band slider.
+    pub ring_n: f32,
+    /// MANUAL: MG switch.
+    pub mg: DriverCommandManualMgSwitch,
+    /// Road grade.
+    pub grade_pct: f32,
+    /// Wind.
+    pub wind_mps: f32,
+}
+
+struct Seen {
+    last: Instant,
+    msg: Message,
+    e2e: E2eReceiver,
+    e2e_errors: u64,
+    range_errors: u64,
+}
+
+/// The console's state.
+pub struct Console<B: ConsoleBus> {
+    bus: B,
+    /// The driver's inputs.
+    pub inputs: DriverInputs,
+    tx: [E2eSender; 2],
+    seen: HashMap<u16, Seen>,
+    unknown: u64,
+    last_rx: Option<Instant>,
+    history: VecDeque<(f64, f64, f64, f64, f64)>,
+    start: Instant,
+    last_cmd: Instant,
+    last_env: Instant,
+    last_hist: Instant,
+    recording: Option<(std::io::BufWriter<std::fs::File>, String)>,
+    record_inputs: Option<std::io::BufWriter<std::fs::File>>,
+    status: String,
+}
+
+fn epoch_us() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_micros() as u64).unwrap_or(0)
+}
+
+impl<B: ConsoleBus> Console<B> {
+    /// A console on a bus; `record_inputs` receives the driver frames it sends.
+    pub fn new(bus: B, record_inputs: Option<std::fs::File>) -> Self {
+        let now = Instant::now();
+        Console {
+            bus,
+            inputs: DriverInputs {
+                throttle_pct: 0.0,
+                request: DriverCommandModeRequest::Auto,
+                key_on: true,
+                sun_n: 0.0,
+                ring_n: 0.0,
+                mg: DriverCommandManualMgSwitch::Grounded,
+                grade_pct: 0.0,
+                wind_mps: 0.0,
+            },
+            tx: [E2eSender::new(); 2],
+            seen: HashMap::new(),
+            unknown: 0,
+            last_rx: None,
+            history: VecDeque::new(),
+            start: now,
+            last_cmd: now - Duration::from_secs(1),
+            last_env: now - Duration::from_secs(1),
+            last_hist: now,
+            recording: None,
+            record_inputs: record_inputs.map(std::io::BufWriter::new),
+            status: String::new(),
+        }
+    }
+
+    fn log_frame(&mut self, id: u16, data: &[u8], sent: bool) {
+        let line = candump::format_line(epoch_us(), &self.bus.name().replace(' ', "-"), id as u32, false, data);
+        if let Some((w, _)) = self.recording.as_mut() {
+            let _ = writeln!(w, "{line}");
+        }
+        if sent && let Some(w) = self.record_inputs.as_mut() {
+            let _ = writeln!(w, "{line}");
+        }
+    }
+
+    /// Starts or stops a candump-format trace of everything on the bus.
+    pub fn toggle_recording(&mut self) {
+        if let Some((mut w, name)) = self.recording.take() {
+            let _ = w.flush();
+            self.status = format!("trace saved: {name}");
+            return;
+        }
+        let name = format!("console-{}.log", epoch_us() / 1_000_000);
+        match std::fs::File::create(&name) {
+            Ok(f) => {
+                self.status = format!("recording to {name}");
+                self.recording = Some((std::io::BufWriter::new(f), name));
+            }
+            Err(e) => self.status = format!("cannot record: {e}"),
+        }
+    }
+
+    fn send_due(&mut self) -> Result<(), String> {
+        let now = Instant::now();
+        let i = self.inputs;
+        let mut out: Vec<Message> = Vec::new();
+        if now.duration_since(self.last_cmd) >= Duration::from_millis(DriverCommand::SPEC.cycle_time_ms as u64) {
+            self.last_cmd = now;
+            let mut m = DriverCommand::new();
+            let _ = m.set_throttle_pedal_pct(i.throttle_pct);
+            let _ = m.set_mode_request(i.request);
+            let _ = m.set_key_on(if i.key_on { DriverCommandKeyOn::On } else { DriverCommandKeyOn::Off });
+            let _ = m.set_manual_sun_band_force_n(i.sun_n);
+            let _ = m.set_manual_ring_band_force_n(i.ring_n);
+            let _ = m.set_manual_mg_switch(i.mg);
+            let mut msg: Message = m.into();
+            msg.protect(&mut self.tx[0]);
+            out.push(msg);
+        }
+        if now.duration_since(self.last_env) >= Duration::from_millis(DriverEnvironment::SPEC.cycle_time_ms as u64) {
+            self.last_env = now;
+            let mut m = DriverEnvironment::new();
+            let _ = m.set_road_grade_pct(i.grade_pct);
+            let _ = m.set_wind_speed_mps(i.wind_mps);
+            let mut msg: Message = m.into();
+            msg.protect(&mut self.tx[1]);
+            out.push(msg);
+        }
+        for m in &out {
+            self.bus.send(m)?;
+            self.log_frame(m.spec().id, m.as_bytes(), true);
+        }
+        Ok(())
+    }
+
+    /// Sends what is due, takes what arrived.
+    pub fn pump(&mut self) -> Result<(), String> {
+        self.send_due()?;
+        let now = Instant::now();
+        for (id, data) in self.bus.poll()? {
+            self.last_rx = Some(now);
+            self.log_frame(id, &data, false);
+            let Ok(msg) = Message::decode_standard(id, &data) else {
+                self.unknown += 1;
+                continue;
+            };
+            let spec = msg.spec();
+            let seen = self.seen.entry(id).or_insert_with(|| Seen {
+                last: now,
+                msg,
+                e2e: E2eReceiver::new(3),
+                e2e_errors: 0,
+                range_errors: 0,
+            });
+            if let Some(cfg) = spec.e2e
+                && seen.e2e.check(cfg.data_id, msg.as_bytes()).is_err()
+            {
+                seen.e2e_errors += 1;
+                continue;
+            }
+            if spec.check_ranges(msg.as_bytes()).is_err() {
+                seen.range_errors += 1;
+            }
+            seen.last = now;
+            seen.msg = msg;
+        }
+        if now.duration_since(self.last_hist) >= Duration::from_millis(100) {
+            self.last_hist = now;
+            let t = now.duration_since(self.start).as_secs_f64();
+            let get = |c: &Self, id: u16, sig: &str| c.value(id, sig).unwrap_or(f64::NAN);
+            let point = (
+                t,
+                get(self, PlantEngine::ID, "EngineSpeed"),
+                get(self, PlantMotorGenerator::ID, "MgSpeed"),
+                get(self, PlantVehicle::ID, "VehicleSpeed"),
+                get(self, PlantBattery::ID, "BatterySoc"),
+            );
+            self.history.push_back(point);
+            while self.history.front().is_some_and(|p| t - p.0 > 60.0) {
+                self.history.pop_front();
+            }
+        }
+        Ok(())
+    }
+
+    /// A message is stale when three of its cycles passed without a good frame.
+    fn fresh(&self, id: u16) -> Option<&Seen> {
+        let s = self.seen.get(&id)?;
+        let cycle = s.msg.spec().cycle_time_ms.max(10) as u64;
+        (s.last.elapsed() <= Duration::from_millis(3 * cycle + 50)).then_some(s)
+    }
+
+    /// A signal's physical value, if its message is fresh.
+    pub fn value(&self, id: u16, signal: &str) -> Option<f64> {
+        let s = self.fresh(id)?;
+        let sig = s.msg.spec().signal(signal)?;
+        Some(sig.get_physical(s.msg.as_bytes()))
+    }
+
+    fn choice(&self, id: u16, signal: &str) -> Option<&'static str> {
+        let s = self.fresh(id)?;
+        let sig = s.msg.spec().signal(signal)?;
+        sig.choice(sig.get_raw(s.msg.as_bytes()))
+    }
+
+    /// Whether nothing arrived for half a second.
+    pub fn silent(&self) -> bool {
+        self.last_rx.is_none_or(|t| t.elapsed() > Duration::from_millis(500))
+    }
+
+    /// Applies a key; false to quit.
+    pub fn key(&mut self, code: KeyCode) -> bool {
+        let i = &mut self.inputs;
+        match code {
+            KeyCode::Char('q') | KeyCode::Esc => return false,
+            KeyCode::Up => i.throttle_pct = (i.throttle_pct + 5.0).min(100.0),
+            KeyCode::Down => i.throttle_pct = (i.throttle_pct - 5.0).max(0.0),
+            KeyCode::Char('a') => i.request = DriverCommandModeRequest::Auto,
+            KeyCode::Char('c') => i.request = DriverCommandModeRequest::Charging,
+            KeyCode::Char('i') => i.request = DriverCommandModeRequest::IceOnly,
+            KeyCode::Char('s') => i.request = DriverCommandModeRequest::Synergy,
+            KeyCode::Char('m') => i.request = DriverCommandModeRequest::Manual,
+            KeyCode::Char('k') => i.key_on = !i.key_on,
+            KeyCode::Char('[') => i.sun_n = (i.sun_n - 250.0).max(0.0),
+            KeyCode::Char(']') => i.sun_n = (i.sun_n + 250.0).min(8000.0),
+            KeyCode::Char('{') => i.ring_n = (i.ring_n - 250.0).max(0.0),
+            KeyCode::Char('}') => i.ring_n = (i.ring_n + 250.0).min(8000.0),
+            KeyCode::Char('g') => {
+                i.mg = match i.mg {
+                    DriverCommandManualMgSwitch::Grounded => DriverCommandManualMgSwitch::Forward,
+                    DriverCommandManualMgSwitch::Forward => DriverCommandManualMgSwitch::Reverse,
+                    _ => DriverCommandManualMgSwitch::Grounded,
+                }
+            }
+            KeyCode::Left => i.grade_pct = (i.grade_pct - 1.0).max(-30.0),
+            KeyCode::Right => i.grade_pct = (i.grade_pct + 1.0).min(30.0),
+            KeyCode::Char('w') => i.wind_mps = (i.wind_mps - 1.0).max(-50.0),
+            KeyCode::Char('W') => i.wind_mps = (i.wind_mps + 1.0).min(50.0),
+            KeyCode::Char('r') => self.toggle_recording(),
+            _ => {}
+        }
+        true
+    }
+
+    fn fmt(&self, id: u16, sig: &str, digits: usize, unit: &str) -> String {
+        match self.value(id, sig) {
+            Some(v) => format!("{v:>8.digits$} {unit}"),
+            None => format!("{:>8} {unit}", "--"),
+        }
+    }
+
+    /// Draws one frame of the screen.
+    pub fn draw(&self, f: &mut ratatui::Frame) {
+        let area = f.area();
+        let rows = Layout::default()
+            .direction(Direction::Vertical)
+            .constraints([Constraint::Length(1), Constraint::Length(12), Constraint::Min(6), Constraint::Length(2)])
+            .split(area);
+        // title bar
+        let live = if self.silent() {
+            Span::styled(" BUS SILENT ", Style::default().fg(Color::White).bg(Color::Red).add_modifier(Modifier::BOLD))
+        } else {
+            Span::styled(" LIVE ", Style::default().fg(Color::Black).bg(Color::Green))
+        };
+        let rec = if self.recording.is_some() {
+            Span::styled(" REC ", Style::default().bg(Color::Red))
+        } else {
+            Span::raw("")
+        };
+        f.render_widget(
+            Paragraph::new(Line::from(vec![
+                Span::raw(format!("hev console on {} ", self.bus.name())),
+                live,
+                Span::raw(" "),
+                rec,
+            ])),
+            rows[0],
+        );
+        let cols = Layout::default()
+            .direction(Direction::Horizontal)
+            .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
+            .split(rows[1]);
+        // driver and ECU
+        let i = &self.inputs;
+        let req = MODES.iter().find(|(_, m)| *m == i.request).map(|(n, _)| *n).unwrap_or("?");
+        let mode =
+            self.choice(EcuStatus::ID, "ActiveMode").or_else(|| self.choice(EcuActuatorCommand::ID, "CmdActiveMode"));
+        let mut faults = Vec::new();
+        if let Some(s) = self.fresh(EcuStatus::ID) {
+            for sig in s.msg.spec().signals.iter().filter(|x| x.name.starts_with("Fault")) {
+                if sig.get_raw(s.msg.as_bytes()) != 0 {
+                    faults.push(sig.name.trim_start_matches("Fault"));
+                }
+            }
+        }
+        let e2e: u64 = self.seen.values().map(|s| s.e2e_errors).sum();
+        let stale: Vec<&str> =
+            self.seen.iter().filter(|(id, _)| self.fresh(**id).is_none()).map(|(_, s)| s.msg.spec().name).collect();
+        let mg = match i.mg {
+            DriverCommandManualMgSwitch::Forward => "FORWARD",
+            DriverCommandManualMgSwitch::Reverse => "REVERSE",
+            _ => "GROUNDED",
+        };
+        let left = vec![
+            Line::from(format!("Throttle {:>5.1} %   Request {req}", i.throttle_pct)),
+            Line::from(format!(
+                "Key {}   Grade {:+.0} %  Wind {:+.0} m/s",
+                if i.key_on { "ON" } else { "OFF" },
+                i.grade_pct,
+                i.wind_mps
+            )),
+            Line::from(format!("Man: sun {:>4.0} ring {:>4.0} N MG {mg}", i.sun_n, i.ring_n)),
+            Line::from(vec![
+                Span::raw("ECU mode "),
+                Span::styled(
+                    mode.unwrap_or("--").to_string(),
+                    Style::default().add_modifier(Modifier::BOLD).fg(Color::Yellow),
+                ),
+                Span::raw(format!(
+                    "  MIL {}",
+                    if self.value(EcuStatus::ID, "MilOn") == Some(1.0) { "ON" } else { "off" }
+                )),
+            ]),
+            Line::from(format!(
+                "Cmd: sun{} ring{}",
+                self.fmt(EcuActuatorCommand::ID, "SunBandForceCmd", 0, "N"),
+                self.fmt(EcuActuatorCommand::ID, "RingBandForceCmd", 0, "N")
+            )),
+            Line::from(format!(
+                "Cmd: MG {}  thr{}",
+                self.choice(EcuActuatorCommand::ID, "MgSwitchCmd").unwrap_or("--"),
+                self.fmt(EcuActuatorCommand::ID, "EngineThrottleCmd", 1, "%")
+            )),
+            Line::from(format!(
+                "DTCs {}  Faults {}",
+                self.value(EcuStatus::ID, "DtcCount").map(|v| format!("{v:.0}")).unwrap_or("--".into()),
+                if faults.is_empty() { "none".to_string() } else { faults.join(",") }
+            )),
+            Line::from(format!("E2E errors {e2e}  unknown IDs {}", self.unknown)),
+            Line::from(format!("Timed out: {}", if stale.is_empty() { "none".to_string() } else { stale.join(",") })),
+            Line::from(self.status.clone()),
+        ];
+        f.render_widget(
+            Paragraph::new(left).block(Block::default().borders(Borders::ALL).title("Driver / ECU")),
+            cols[0],
+        );
+        let right = vec![
+            Line::from(format!("Engine  {}", self.fmt(PlantEngine::ID, "EngineSpeed", 0, "rpm"))),
+            Line::from(format!("MG      {}", self.fmt(PlantMotorGenerator::ID, "MgSpeed", 0, "rpm"))),
+            Line::from(format!("Sun     {}", self.fmt(PlantPsd::ID, "SunSpeed", 0, "rpm"))),
+            Line::from(format!("Carrier {}", self.fmt(PlantPsd::ID, "CarrierSpeed", 0, "rpm"))),
+            Line::from(format!("Ring    {}", self.fmt(PlantPsd::ID, "RingSpeed", 0, "rpm"))),
+            Line::from(format!("Vehicle {}", self.fmt(PlantVehicle::ID, "VehicleSpeed", 1, "km/h"))),
+            Line::from(format!("SOC     {}", self.fmt(PlantBattery::ID, "BatterySoc", 2, "%"))),
+            Line::from(format!(
+                "Battery{}{}",
+                self.fmt(PlantBattery::ID, "BatteryVoltage", 1, "V"),
+                self.fmt(PlantBattery::ID, "BatteryCurrent", 1, "A")
+            )),
+            Line::from(format!("Fuel    {}", self.fmt(PlantEnergy::ID, "FuelRate", 2, "g/s"))),
+            Line::from(format!(
+                "Bands  {}{}",
+                self.fmt(PlantBrakes::ID, "SunBandForce", 0, "N"),
+                self.fmt(PlantBrakes::ID, "RingBandForce", 0, "N")
+            )),
+        ];
+        f.render_widget(Paragraph::new(right).block(Block::default().borders(Borders::ALL).title("Car")), cols[1]);
+        // rolling charts
+        self.draw_charts(f, rows[2]);
+        f.render_widget(
+            Paragraph::new(vec![
+                Line::from("Up/Down throttle  a/c/i/s/m AUTO/CHARGING/ICE/SYNERGY/MANUAL  k key"),
+                Line::from("[ ] sun band  { } ring band  g MG  Left/Right grade  w/W wind  r record  q quit"),
+            ]),
+            rows[3],
+        );
+    }
+
+    fn draw_charts(&self, f: &mut ratatui::Frame, area: Rect) {
+        let cols = Layout::default()
+            .direction(Direction::Horizontal)
+            .constraints([Constraint::Percentage(60), Constraint::Percentage(40)])
+            .split(area);
+        let t1 = self.history.back().map(|p| p.0).unwrap_or(0.0);
+        let t0 = (t1 - 60.0).max(0.0);
+        let pick = |f: fn(&(f64, f64, f64, f64, f64)) -> f64| -> Vec<(f64, f64)> {
+            self.history.iter().filter(|p| f(p).is_finite()).map(|p| (p.0, f(p))).collect()
+        };
+        let (eng, mg, veh, soc) = (pick(|p| p.1), pick(|p| p.2), pick(|p| p.3 * 20.0), pick(|p| p.4));
+        let speeds = [
+            Dataset::default()
+                .name("engine")
+                .marker(symbols::Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(Style::default().fg(Color::Cyan))
+                .data(&eng),
+            Dataset::default()
+                .name("MG")
+                .marker(symbols::Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(Style::default().fg(Color::Red))
+                .data(&mg),
+            Dataset::default()
+                .name("km/h x20")
+                .marker(symbols::Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(Style::default().fg(Color::Green))
+                .data(&veh),
+        ];
+        let (lo, hi) =
+            eng.iter().chain(&mg).chain(&veh).fold((0.0f64, 1000.0f64), |(a, b), p| (a.min(p.1), b.max(p.1)));
+        f.render_widget(
+            Chart::new(speeds.to_vec())
+                .block(Block::default().borders(Borders::ALL).title("speeds, rpm (last 60 s)"))
+                .x_axis(Axis::default().bounds([t0, t1.max(t0 + 1.0)]))
+                .y_axis(Axis::default().bounds([lo, hi]).labels([format!("{lo:.0}"), format!("{hi:.0}")])),
+            cols[0],
+        );
+        let (slo, shi) = soc.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
+        let (slo, shi) = if slo <= shi { (slo - 0.5, shi + 0.5) } else { (0.0, 100.0) };
+        f.render_widget(
+            Chart::new(vec![
+                Dataset::default()
+                    .name("SOC")
+                    .marker(symbols::Marker::Braille)
+                    .graph_type(GraphType::Line)
+                    .style(Style::default().fg(Color::Magenta))
+                    .data(&soc),
+            ])
+            .block(Block::default().borders(Borders::ALL).title("SOC, %"))
+            .x_axis(Axis::default().bounds([t0, t1.max(t0 + 1.0)]))
+            .y_axis(Axis::default().bounds([slo, shi]).labels([format!("{slo:.1}"), format!("{shi:.1}")])),
+            cols[1],
+        );
+    }
+}
+
+/// Runs the console until `q`; restores the terminal in every case.
+pub fn run<B: ConsoleBus>(mut console: Console<B>) -> Result<(), String> {
+    let mut terminal = ratatui::init();
+    let result = (|| -> Result<(), String> {
+        let mut last_draw = Instant::now() - Duration::from_secs(1);
+        loop {
+            console.pump()?;
+            if last_draw.elapsed() >= Duration::from_millis(50) {
+                terminal.draw(|f| console.draw(f)).map_err(|e| e.to_string())?;
+                last_draw = Instant::now();
+            }
+            if event::poll(Duration::from_millis(5)).map_err(|e| e.to_string())?
+                && let Event::Key(k) = event::read().map_err(|e| e.to_string())?
+                && k.kind == KeyEventKind::Press
+                && !console.key(k.code)
+            {
+                return Ok(());
+            }
+        }
+    })();
+    ratatui::restore();
+    if let Some((mut w, _)) = console.recording.take() {
+        let _ = w.flush();
+    }
+    if let Some(w) = console.record_inputs.as_mut() {
+        let _ = w.flush();
+    }
+    result
+}
