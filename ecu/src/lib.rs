@@ -239,6 +239,8 @@ pub struct Ecu {
     mode_since_ms: u32,
     cmd: Command,
     last_step_ms: Option<u32>,
+    /// Absolute schedule: first step + k × period.
+    next_due_ms: Option<u32>,
     step_count: u32,
     overspeed: bool,
     request_rejected: bool,
@@ -285,6 +287,7 @@ impl Ecu {
             mode_since_ms: 0,
             cmd: Command::SAFE,
             last_step_ms: None,
+            next_due_ms: None,
             step_count: 0,
             overspeed: false,
             request_rejected: false,
@@ -388,12 +391,10 @@ impl Ecu {
         }
     }
 
-    /// When the next step is due.
+    /// When the next step is due: on an absolute schedule (the first step
+    /// plus whole periods), so a late step does not shift the ones after it.
     pub fn poll_at(&self) -> u32 {
-        match self.last_step_ms {
-            Some(t) => t.wrapping_add(self.cal.task_period_ms as u32),
-            None => 0,
-        }
+        self.next_due_ms.unwrap_or(0)
     }
 
     /// Takes a frame off the bus: any ID, any length, any bytes.
@@ -532,6 +533,13 @@ impl Ecu {
             None => self.cal.task_period_ms as u32,
         };
         self.last_step_ms = Some(now_ms);
+        let period = self.cal.task_period_ms as u32;
+        let mut next = self.next_due_ms.map_or(now_ms, |d| d).wrapping_add(period);
+        if now_ms.wrapping_sub(next) as i32 >= 0 {
+            // more than a period behind: resume from now instead of bursting
+            next = now_ms.wrapping_add(period);
+        }
+        self.next_due_ms = Some(next);
         self.step_count = self.step_count.wrapping_add(1);
         self.supervise(now_ms);
         let mode = self.decide_mode(now_ms);

@@ -147,3 +147,15 @@ fn lamp_is_driven_through_embedded_hal() {
     }
     d.into_parts().2.done();
 }
+
+#[test]
+fn a_late_step_does_not_shift_the_schedule() {
+    let mut ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+    ecu.step(0);
+    assert_eq!(ecu.poll_at(), 10);
+    ecu.step(14); // 4 ms late
+    assert_eq!(ecu.poll_at(), 20, "still on the 10 ms grid");
+    ecu.step(20);
+    ecu.step(75); // stalled for five periods
+    assert_eq!(ecu.poll_at(), 85, "no burst of catch-up steps");
+}

@@ -159,30 +159,26 @@ pub fn run(
         }
         driver.into_parts().0
     } else {
-        let period = Duration::from_millis(ecu.calibration().task_period_ms as u64);
         let mut driver = EcuDriver::new(ecu, socket, WallClock(start), LoggedLamp::default());
-        // Absolute deadlines start + k × period: a late wake-up delays one
-        // step, never the schedule.
-        let mut next = start;
+        // The core keeps an absolute schedule (poll_at): a late wake-up
+        // delays one step, never the ones after it.
         while !over(start) {
-            while driver.receive_one() {
-                received += 1;
-            }
+            let due = start + Duration::from_millis(driver.ecu.poll_at() as u64);
             let now = Instant::now();
-            if now >= next {
-                let now_ms = now.duration_since(start).as_millis() as u32;
-                let p = driver.step_now(now_ms);
+            let p = driver.poll();
+            received += p.received as u64;
+            if p.stepped {
                 steps += 1;
                 sent += p.sent as u64;
                 send_failed += p.send_failed as u64;
-                lateness.push(now.duration_since(next).as_micros() as u64);
-                next += period;
+                lateness.push(now.saturating_duration_since(due).as_micros() as u64);
                 if let Err(e) = driver.persist(&mut storage) {
                     eprintln!("hev ecu: cannot store the fault memory: {e:?}");
                 }
             }
             // Wake for the next frame or deadline, whichever is first
             // (frames are drained every 500 µs).
+            let next = start + Duration::from_millis(driver.ecu.poll_at() as u64);
             std::thread::sleep(next.saturating_duration_since(Instant::now()).min(Duration::from_micros(500)));
         }
         driver.into_parts().0
