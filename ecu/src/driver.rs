@@ -60,6 +60,11 @@ where
         (self.clock.now_us().wrapping_sub(self.start_us) / 1000) as u32
     }
 
+    /// When the next step is due, in the clock's own microseconds.
+    pub fn deadline_us(&self) -> u64 {
+        self.start_us.wrapping_add(self.ecu.poll_at() as u64 * 1000)
+    }
+
     /// Takes the parts back: controller, device, lamp pin.
     pub fn into_parts(self) -> (Ecu, C, P) {
         (self.ecu, self.can, self.mil)

@@ -163,7 +163,7 @@ pub fn run(
         // The core keeps an absolute schedule (poll_at): a late wake-up
         // delays one step, never the ones after it.
         while !over(start) {
-            let due = start + Duration::from_millis(driver.ecu.poll_at() as u64);
+            let due = start + Duration::from_micros(driver.deadline_us());
             let now = Instant::now();
             let p = driver.poll();
             received += p.received as u64;
@@ -178,7 +178,7 @@ pub fn run(
             }
             // Wake for the next frame or deadline, whichever is first
             // (frames are drained every 500 µs).
-            let next = start + Duration::from_millis(driver.ecu.poll_at() as u64);
+            let next = start + Duration::from_micros(driver.deadline_us());
             std::thread::sleep(next.saturating_duration_since(Instant::now()).min(Duration::from_micros(500)));
         }
         driver.into_parts().0
