@@ -421,8 +421,18 @@ impl<B: ConsoleBus> Console<B> {
             }
         }
         let e2e: u64 = self.seen.values().map(|s| s.e2e_errors).sum();
-        let stale: Vec<&str> =
-            self.seen.iter().filter(|(id, _)| self.fresh(**id).is_none()).map(|(_, s)| s.msg.spec().name).collect();
+        // by CAN ID, without the node prefix: the first ones fit the box
+        let mut stale: Vec<(u16, &str)> = self
+            .seen
+            .iter()
+            .filter(|(id, _)| self.fresh(**id).is_none())
+            .map(|(id, s)| {
+                let n = s.msg.spec().name;
+                (*id, n.split_once('_').map(|x| x.1).unwrap_or(n))
+            })
+            .collect();
+        stale.sort_unstable();
+        let stale: Vec<&str> = stale.into_iter().map(|x| x.1).collect();
         let mg = match i.mg {
             DriverCommandManualMgSwitch::Forward => "FORWARD",
             DriverCommandManualMgSwitch::Reverse => "REVERSE",
@@ -464,7 +474,11 @@ impl<B: ConsoleBus> Console<B> {
                 if faults.is_empty() { "none".to_string() } else { faults.join(",") }
             )),
             Line::from(format!("E2E errors {e2e}  unknown IDs {}", self.unknown)),
-            Line::from(format!("Timed out: {}", if stale.is_empty() { "none".to_string() } else { stale.join(",") })),
+            Line::from(if stale.is_empty() {
+                "Timed out: none".to_string()
+            } else {
+                format!("Timed out ({}): {}", stale.len(), stale.join(","))
+            }),
             Line::from(self.status.clone()),
         ];
         f.render_widget(

@@ -33,7 +33,7 @@ def test_console_drives_the_processes_on_vcan0_and_shows_a_silent_bus(tmp_path):
             raise
         # the plant goes away: the console says so, the ECU is safe
         procs[1].kill()
-        wait_screen(s, lambda x: "ECU mode SAFE" in x and "PLANT_Engine" in x, timeout=10)
+        wait_screen(s, lambda x: "ECU mode SAFE" in x and "Timed out (9): Engine," in x, timeout=10)
         tmux("send-keys", "-t", s, "q")
         wait_screen(s, lambda x: "CONSOLE-EXITED rc=0" in x)
     finally:

@@ -132,9 +132,28 @@ def test_replayed_driver_inputs_reproduce_the_run(tmp_path):
     plant.wait(60)
     stop(ecu)
     assert modes_in(tmp_path / "rep.log")[-2:] == modes_in(rec)[-2:] == ["CHARGING", "SYNERGY"]
+    # The replay starts a moment after the plant: compare the runs at the same
+    # time after the ECU's switch to SYNERGY, not at the same plant time.
+    t_rec, t_rep = switch_time(rec, "SYNERGY"), switch_time(tmp_path / "rep.log", "SYNERGY")
     for col in ["engine_speed_rpm", "mg_speed_rpm", "vehicle_speed_kph"]:
-        a, b = settled(tmp_path / "rep.csv", col), settled(rec_csv, col, until_s=7.5)
-        assert abs(a - b) <= 0.03 * max(abs(b), 1.0) + 1.0, (col, a, b)
+        a, b = value_at(tmp_path / "rep.csv", col, t_rep + 2.5), value_at(rec_csv, col, t_rec + 2.5)
+        assert abs(a - b) <= 0.03 * max(abs(b), 1.0) + 1.0, (col, a, b, t_rec, t_rep)
+
+
+def switch_time(trace, to_mode):
+    """Seconds from a trace's first frame to the first ECU command in `to_mode`."""
+    t0 = None
+    for msg in can.LogReader(str(trace)):
+        t0 = msg.timestamp if t0 is None else t0
+        if msg.arbitration_id == 0x200:
+            if str(DB.get_message_by_frame_id(0x200).decode(msg.data, decode_choices=True)["CmdActiveMode"]) == to_mode:
+                return msg.timestamp - t0
+    raise AssertionError(f"no {to_mode} in {trace}")
+
+
+def value_at(csv_path, col, t_s, window_s=0.2):
+    rows = [r for r in csv.DictReader(open(csv_path)) if t_s - window_s <= float(r["time_s"]) <= t_s]
+    return sum(float(r[col]) for r in rows) / len(rows)
 
 
 def status_source(bus, timeout=2.0):
