@@ -2,6 +2,7 @@
 vcan0, decoded with cantools; traces read by python-can and replayed with
 can-utils' canplayer and python-can; each process surviving the other."""
 import csv
+import os
 import signal
 import subprocess
 import time
@@ -126,8 +127,18 @@ def test_replayed_driver_inputs_reproduce_the_run(tmp_path):
     plant = subprocess.Popen([str(HEV), "plant", str(short), "--can", CHANNEL, "--no-driver", "--log", str(tmp_path / "rep.log"),
                               "--csv", str(tmp_path / "rep.csv")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     bus = open_bus()
-    for msg in can.MessageSync(can.LogReader(str(inputs))):
-        bus.send(msg)
+    # A replayer must keep time: real-time scheduling, so that a busy
+    # (emulated) machine does not stall it past the ECU's 60 ms driver timeout.
+    old = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+    except PermissionError:
+        pass
+    try:
+        for msg in can.MessageSync(can.LogReader(str(inputs))):
+            bus.send(msg)
+    finally:
+        os.sched_setscheduler(0, old[0], old[1])
     bus.shutdown()
     plant.wait(60)
     stop(ecu)
