@@ -322,6 +322,21 @@ pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str))
 const DEFINITIONS: &str = "Fuel consumption is the fuel mass over the energy the half shafts delivered to the driven wheels (∫ max(M_d·Ω, 0) dt), in g/kWh; mileage is the distance over the fuel volume at 745 g/L, in km/L. Both runs are 40 s from rest, 30 % throttle.";
 const DIFFERENCE: &str = "The rig's figures keep the paper's direction (Synergy better on both) but not its size: ours include the launch through the torque converter, our MG is the soft machine that Figs. 8-9 require (6.6 kW at 2000 rpm, not 25 kW), and the paper says neither over what distance nor with which definitions it measured.";
 
+const FIG8_NOTE: &str = "With the ring held, eq. (7) gives MG = (1 + ξ) × carrier: 3 × 1100 = 3300 rpm with ξ = 2; Fig. 8's 3850/1100 = 3.5 means ξ = 2.5.";
+
+/// The settled values of a run, one sentence (before its data links).
+fn settled_text(x: &Summary) -> String {
+    format!(
+        "Settled: engine {:.0} rpm, MG {:.0} rpm, carrier {:.0} rpm; final vehicle speed {:.1} km/h; SOC {:.2} → {:.2} %.",
+        x.settled_engine_speed_rpm,
+        x.settled_mg_speed_rpm,
+        x.settled_carrier_speed_rpm,
+        x.final_vehicle_speed_kph,
+        x.soc_start_pct,
+        x.soc_end_pct
+    )
+}
+
 fn markdown(r: &Report) -> String {
     let mut s = String::from(
         "# The paper's results, reproduced by the rig\n\nECU firmware and plant model closed loop on the in-process bus, the ECU choosing each mode itself (AUTO).\n\n",
@@ -330,21 +345,12 @@ fn markdown(r: &Report) -> String {
         let sum = r.runs.iter().find(|(n, _)| n == name).map(|(_, s)| *s);
         let _ = writeln!(s, "## {name}\n\n{fig}.\n\n![{name}]({name}.png)\n");
         if let Some(x) = sum {
-            let _ = writeln!(
-                s,
-                "Settled: engine {:.0} rpm, MG {:.0} rpm, carrier {:.0} rpm; final vehicle speed {:.1} km/h; SOC {:.2} → {:.2} %. Data: [{name}.csv]({name}.csv), [modes]({name}-modes.csv).\n",
-                x.settled_engine_speed_rpm,
-                x.settled_mg_speed_rpm,
-                x.settled_carrier_speed_rpm,
-                x.final_vehicle_speed_kph,
-                x.soc_start_pct,
-                x.soc_end_pct
-            );
+            let _ = writeln!(s, "{} Data: [{name}.csv]({name}.csv), [modes]({name}-modes.csv).\n", settled_text(&x));
         }
     }
     let _ = writeln!(
         s,
-        "### Fig. 8's MG speed\n\n| ring-to-sun ratio ξ | MG speed, rig | Fig. 8 |\n|---|---|---|\n| 2 (appendix) | {:.0} rpm | 3850 rpm |\n| 2.5 | {:.0} rpm | 3850 rpm |\n\nWith the ring held, eq. (7) gives MG = (1 + ξ) × carrier: 3 × 1100 = 3300 rpm with ξ = 2; Fig. 8's 3850/1100 = 3.5 means ξ = 2.5.\n",
+        "### Fig. 8's MG speed\n\n| ring-to-sun ratio ξ | MG speed, rig | Fig. 8 |\n|---|---|---|\n| 2 (appendix) | {:.0} rpm | 3850 rpm |\n| 2.5 | {:.0} rpm | 3850 rpm |\n\n{FIG8_NOTE}\n",
         r.fig8_mg_rpm.0, r.fig8_mg_rpm.1
     );
     let _ = writeln!(
@@ -440,20 +446,17 @@ fn html(r: &Report) -> String {
         if let Some((_, x)) = r.runs.iter().find(|(n, _)| n == name) {
             let _ = write!(
                 s,
-                "<p>Settled: engine {:.0} rpm, MG {:.0} rpm, carrier {:.0} rpm; final vehicle speed {:.1} km/h; SOC {:.2} → {:.2} %. Data: <a href=\"{name}.csv\">{name}.csv</a>, <a href=\"{name}-modes.csv\">modes</a>.</p>",
-                x.settled_engine_speed_rpm,
-                x.settled_mg_speed_rpm,
-                x.settled_carrier_speed_rpm,
-                x.final_vehicle_speed_kph,
-                x.soc_start_pct,
-                x.soc_end_pct
+                "<p>{} Data: <a href=\"{name}.csv\">{name}.csv</a>, <a href=\"{name}-modes.csv\">modes</a>.</p>",
+                esc(&settled_text(x))
             );
         }
     }
     let _ = write!(
         s,
-        "<h3>Fig. 8's MG speed</h3><table><tr><th>ring-to-sun ratio ξ</th><th>MG speed, rig</th><th>Fig. 8</th></tr><tr><td>2 (appendix)</td><td id=\"fig8-xi2\">{:.0} rpm</td><td>3850 rpm</td></tr><tr><td>2.5</td><td id=\"fig8-xi25\">{:.0} rpm</td><td>3850 rpm</td></tr></table><p>With the ring held, eq. (7) gives MG = (1 + ξ) × carrier: 3 × 1100 = 3300 rpm with ξ = 2; Fig. 8's 3850/1100 = 3.5 means ξ = 2.5.</p>",
-        r.fig8_mg_rpm.0, r.fig8_mg_rpm.1
+        "<h3>Fig. 8's MG speed</h3><table><tr><th>ring-to-sun ratio ξ</th><th>MG speed, rig</th><th>Fig. 8</th></tr><tr><td>2 (appendix)</td><td id=\"fig8-xi2\">{:.0} rpm</td><td>3850 rpm</td></tr><tr><td>2.5</td><td id=\"fig8-xi25\">{:.0} rpm</td><td>3850 rpm</td></tr></table><p>{}</p>",
+        r.fig8_mg_rpm.0,
+        r.fig8_mg_rpm.1,
+        esc(FIG8_NOTE)
     );
     s.push_str("<h2>Table 2</h2><table id=\"table2\"><tr><th>run</th><th>g/kWh, paper</th><th>g/kWh, rig</th><th>km/L, paper</th><th>km/L, rig</th></tr>");
     for ((n, pg, pk), (_, g, k)) in PAPER_TABLE2.iter().zip(&r.table2) {
