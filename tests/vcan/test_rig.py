@@ -127,6 +127,13 @@ def test_replayed_driver_inputs_reproduce_the_run(tmp_path):
     plant = subprocess.Popen([str(HEV), "plant", str(short), "--can", CHANNEL, "--no-driver", "--log", str(tmp_path / "rep.log"),
                               "--csv", str(tmp_path / "rep.csv")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     bus = open_bus()
+    # Start the replay once the plant is on the bus (its first frame), so the
+    # replayed inputs cover its whole run however long it took to start.
+    bus.set_filters([{"can_id": 0x300, "can_mask": 0x7FF, "extended": False}])
+    deadline = time.monotonic() + 15
+    while (m := bus.recv(0.5)) is None or m.arbitration_id != 0x300:
+        assert time.monotonic() < deadline, "the plant never came on the bus"
+    bus.set_filters([{"can_id": 0x7FF, "can_mask": 0x7FF, "extended": False}])
     # A replayer must keep time: real-time scheduling, so that a busy
     # (emulated) machine does not stall it past the ECU's 60 ms driver timeout.
     old = os.sched_getscheduler(0), os.sched_getparam(0)
