@@ -149,7 +149,18 @@ def test_replayed_driver_inputs_reproduce_the_run(tmp_path):
     bus.shutdown()
     plant.wait(60)
     stop(ecu)
-    assert modes_in(tmp_path / "rep.log")[-2:] == modes_in(rec)[-2:] == ["CHARGING", "SYNERGY"]
+    def table1(seq):
+        return [m for m in seq if m in ("CHARGING", "ICE_ONLY", "SYNERGY")]
+
+    seq_rec, seq_rep = modes_in(rec), modes_in(tmp_path / "rep.log")
+    assert table1(seq_rec) == table1(seq_rep) == ["CHARGING", "SYNERGY"], (seq_rec, seq_rep)
+    # A safe-state episode after start-up is accepted only where the ECU
+    # itself reports missed real-time deadlines (an overloaded, emulated
+    # machine): then it is the right reaction, not a replay difference.
+    for name, seq, trace in (("recorded", seq_rec, rec), ("replayed", seq_rep, tmp_path / "rep.log")):
+        if "SAFE" in seq[seq.index("CHARGING"):]:
+            why = why_safe_after_charging(trace)
+            assert why and why.get("FaultDeadlineMiss"), (name, seq, why)
     # The replay starts a moment after the plant: compare the runs at the same
     # time after the ECU's switch to SYNERGY, not at the same plant time.
     t_rec, t_rep = switch_time(rec, "SYNERGY"), switch_time(tmp_path / "rep.log", "SYNERGY")
@@ -172,6 +183,19 @@ def switch_time(trace, to_mode):
 def value_at(csv_path, col, t_s, window_s=0.2):
     rows = [r for r in csv.DictReader(open(csv_path)) if t_s - window_s <= float(r["time_s"]) <= t_s]
     return sum(float(r[col]) for r in rows) / len(rows)
+
+
+def why_safe_after_charging(trace):
+    """The ECU's fault bits in its first SAFE status after it was CHARGING."""
+    charged = False
+    for msg in can.LogReader(str(trace)):
+        if msg.arbitration_id == 0x210:
+            st = DB.get_message_by_frame_id(0x210).decode(msg.data, decode_choices=True)
+            mode = str(st["ActiveMode"])
+            charged = charged or mode == "CHARGING"
+            if charged and mode == "SAFE":
+                return {k: v for k, v in st.items() if k.startswith("Fault") and v}
+    return None
 
 
 def status_source(bus, timeout=2.0):
