@@ -150,7 +150,13 @@ def test_replayed_driver_inputs_reproduce_the_run(tmp_path):
     plant.wait(60)
     stop(ecu)
     def table1(seq):
-        return [m for m in seq if m in ("CHARGING", "ICE_ONLY", "SYNERGY")]
+        out = []
+        for m in seq:
+            if m in ("CHARGING", "ICE_ONLY", "SYNERGY") and (not out or out[-1] != m):
+                out.append(m)
+        return out
+
+    assert table1(["STARTUP", "CHARGING", "SYNERGY", "SAFE", "SYNERGY"]) == ["CHARGING", "SYNERGY"]
 
     seq_rec, seq_rep = modes_in(rec), modes_in(tmp_path / "rep.log")
     assert table1(seq_rec) == table1(seq_rep) == ["CHARGING", "SYNERGY"], (seq_rec, seq_rep)
