@@ -154,6 +154,15 @@ fn generate(dbc: &Dbc) -> String {
         let data_id = attr_int(dbc, msg.id, "E2EDataId").unwrap_or(0);
         let timeout_cycles = attr_int(dbc, msg.id, "E2ETimeoutCycles").unwrap_or(3);
         let transmitter = msg.transmitter.clone().unwrap_or_default();
+        let mut rx_nodes: Vec<&str> = msg
+            .signals
+            .iter()
+            .flat_map(|s| s.receivers.iter().map(String::as_str))
+            .filter(|r| *r != "Vector__XXX")
+            .collect();
+        rx_nodes.sort_unstable();
+        rx_nodes.dedup();
+        let receivers = rx_nodes.iter().map(|r| format!("\"{r}\"")).collect::<Vec<_>>().join(", ");
         let comment = dbc.message_comment(msg.id).unwrap_or("");
         let crc_name = format!("{}_Crc", msg.name);
         let counter_name = format!("{}_Counter", msg.name);
@@ -265,6 +274,12 @@ fn generate(dbc: &Dbc) -> String {
                     let mut to_arms = String::new();
                     let mut name_arms = String::new();
                     for c in choices {
+                        if (c.id as f64) < min || (c.id as f64) > max {
+                            fail(&format!(
+                                "{}.{}: value {} ({}) is outside [{min}, {max}]",
+                                msg.name, s.name, c.id, c.description
+                            ));
+                        }
                         let v = camel(&c.description);
                         writeln!(var_defs, "    /// `{}` = {}\n    {v},", c.description, c.id).unwrap();
                         writeln!(from_arms, "            {} => Self::{v},", c.id).unwrap();
@@ -284,7 +299,9 @@ fn generate(dbc: &Dbc) -> String {
                     write!(
                         accessors,
                         "{doc}    pub fn {fname}(&self) -> {type_name} {{\n        {type_name}::from_raw({spec_ref}.{get}(&self.raw))\n    }}\n\
-                         \x20   /// Sets `{}`; an `Unknown` value outside the signal's range is refused.\n    pub fn set_{fname}(&mut self, value: {type_name}) -> Result<&mut Self, SignalError> {{\n        {spec_ref}.set_raw_checked(&mut self.raw, value.raw() as i64)?;\n        Ok(self)\n    }}\n",
+                         \x20   /// Sets `{}`. Every named value lies in the signal's range (checked when\n    /// this was generated); an `Unknown` value outside it saturates into it.\n    pub fn set_{fname}(&mut self, value: {type_name}) -> &mut Self {{\n        {spec_ref}.set_physical_saturating(&mut self.raw, value.raw() as f64);\n        self\n    }}\n\
+                         \x20   /// Sets `{}`; an `Unknown` value outside the signal's range is refused.\n    pub fn try_set_{fname}(&mut self, value: {type_name}) -> Result<&mut Self, SignalError> {{\n        {spec_ref}.set_raw_checked(&mut self.raw, value.raw() as i64)?;\n        Ok(self)\n    }}\n",
+                        s.name,
                         s.name
                     )
                     .unwrap();
@@ -303,7 +320,9 @@ fn generate(dbc: &Dbc) -> String {
                     write!(
                         accessors,
                         "{doc}    pub fn {fname}(&self) -> {ty} {{\n        {spec_ref}.{get}(&self.raw) as {ty}\n    }}\n\
-                         \x20   /// Sets `{}`, refusing a value outside its DBC range.\n    pub fn set_{fname}(&mut self, value: {ty}) -> Result<&mut Self, SignalError> {{\n        {spec_ref}.set_raw_checked(&mut self.raw, value as i64)?;\n        Ok(self)\n    }}\n",
+                         \x20   /// Sets `{}`, refusing a value outside its DBC range.\n    pub fn set_{fname}(&mut self, value: {ty}) -> Result<&mut Self, SignalError> {{\n        {spec_ref}.set_raw_checked(&mut self.raw, value as i64)?;\n        Ok(self)\n    }}\n\
+                         \x20   /// Sets `{}`, saturating into its DBC range [{min}, {max}].\n    pub fn set_{fname}_saturating(&mut self, value: {ty}) -> &mut Self {{\n        {spec_ref}.set_physical_saturating(&mut self.raw, value as f64);\n        self\n    }}\n",
+                        s.name,
                         s.name
                     )
                     .unwrap();
@@ -312,8 +331,17 @@ fn generate(dbc: &Dbc) -> String {
                     write!(
                         accessors,
                         "{doc}    pub fn {fname}(&self) -> {ty} {{\n        {spec_ref}.get_physical(&self.raw) as {ty}\n    }}\n\
-                         \x20   /// Sets `{}` (rounded to its resolution), refusing NaN and values outside its DBC range.\n    pub fn set_{fname}(&mut self, value: {ty}) -> Result<&mut Self, SignalError> {{\n        {spec_ref}.set_physical(&mut self.raw, value as f64)?;\n        Ok(self)\n    }}\n",
-                        s.name
+                         \x20   /// Sets `{}` (rounded to its resolution), refusing NaN and values outside its DBC range.\n    pub fn set_{fname}(&mut self, value: {ty}) -> Result<&mut Self, SignalError> {{\n        {spec_ref}.set_physical(&mut self.raw, value as f64)?;\n        Ok(self)\n    }}\n\
+                         \x20   /// Sets `{}`, saturating into its DBC range [{min}, {max}] (NaN: the value nearest 0).\n    pub fn set_{fname}_saturating(&mut self, value: {ty}) -> &mut Self {{\n        {spec_ref}.set_physical_saturating(&mut self.raw, value as f64);\n        self\n    }}\n\
+                         \x20   /// The least value of `{}` in the DBC.\n    pub const {upper}_MIN: {ty} = {min_lit};\n\
+                         \x20   /// The greatest value of `{}` in the DBC.\n    pub const {upper}_MAX: {ty} = {max_lit};\n",
+                        s.name,
+                        s.name,
+                        s.name,
+                        s.name,
+                        upper = fname.to_uppercase(),
+                        min_lit = lit(min),
+                        max_lit = lit(max),
                     )
                     .unwrap();
                 }
@@ -322,7 +350,7 @@ fn generate(dbc: &Dbc) -> String {
         let send = if send_type == 1 { "SendType::Event" } else { "SendType::Cyclic" };
         writeln!(
             o,
-            "/// Layout of `{name}` (ID {raw_id:#x}).\npub static {spec_name}: MessageSpec = MessageSpec {{\n    name: \"{name}\",\n    id: {raw_id:#x},\n    dlc: 8,\n    transmitter: \"{transmitter}\",\n    cycle_time_ms: {cycle},\n    send_type: {send},\n    e2e: {e2e},\n    comment: if cfg!(feature = \"comments\") {{ \"{comment}\" }} else {{ \"\" }},\n    signals: &[\n{sig_specs}    ],\n}};\n",
+            "/// Layout of `{name}` (ID {raw_id:#x}).\npub static {spec_name}: MessageSpec = MessageSpec {{\n    name: \"{name}\",\n    id: {raw_id:#x},\n    dlc: 8,\n    transmitter: \"{transmitter}\",\n    receivers: &[{receivers}],\n    cycle_time_ms: {cycle},\n    send_type: {send},\n    e2e: {e2e},\n    comment: if cfg!(feature = \"comments\") {{ \"{comment}\" }} else {{ \"\" }},\n    signals: &[\n{sig_specs}    ],\n}};\n",
             name = msg.name,
             comment = esc(comment),
         )

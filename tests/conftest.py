@@ -12,7 +12,7 @@ HEV = ROOT / "target" / "release" / "hev"
 @pytest.fixture(scope="session")
 def hev():
     if not HEV.exists():
-        subprocess.run(["cargo", "build", "--release", "-p", "hev-rig"], cwd=ROOT, check=True)
+        subprocess.run(["cargo", "build", "--release", "-p", "hev"], cwd=ROOT, check=True)
     return str(HEV)
 
 

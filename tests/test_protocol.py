@@ -100,7 +100,9 @@ def test_encoder_refuses_bad_values_with_a_reason(hev):
         {"name": "DRIVER_Command", "signals": {"Nope": 1}},
     ]
     out = subprocess.run([hev, "encode"], input="\n".join(map(json.dumps, reqs)) + "\nnot json", capture_output=True, text=True)
-    assert out.returncode == 0
+    # any refused line makes the run fail, with the count on stderr
+    assert out.returncode == 1, out
+    assert "5 line(s) not encoded" in out.stderr
     lines = out.stdout.splitlines()
     assert "ThrottlePedal: 100.5 outside [0, 100]" in lines[0]
     assert "TURBO" in lines[1]
@@ -144,10 +146,17 @@ def test_decoder_reports_bad_input_without_crashing(hev):
         "(1.000000) vcan0 100#0000FF0F00000000",  # throttle out of range
     ]
     out = subprocess.run([hev, "decode", "--json"], input="\n".join(lines), capture_output=True, text=True)
-    assert out.returncode == 0
+    # four lines are not decoded (the bad CRC and the range are flagged, not refused)
+    assert out.returncode == 1, out
+    assert "4 line(s) not decoded" in out.stderr
     rows = [json.loads(x) for x in out.stdout.splitlines()]
     assert len(rows) == 6
     assert "unknown ID" in rows[0]["error"]
+    # one bad line is enough to fail; a UTF-8 character inside the data is an error, not a panic
+    ok = subprocess.run([hev, "decode"], input="(1.000000) vcan0 7FF#00\n", capture_output=True, text=True)
+    assert ok.returncode == 1 and "1 line(s) not decoded" in ok.stderr
+    utf = subprocess.run([hev, "decode"], input="(1.000000) vcan0 123#0\u00e90\n", capture_output=True, text=True)
+    assert utf.returncode == 1 and "not hex" in utf.stdout and "panicked" not in utf.stderr, utf
     assert "extended" in rows[1]["error"]
     assert "2 data bytes" in rows[2]["error"]
     assert "expected '('" in rows[3]["error"]

@@ -20,6 +20,7 @@ pub mod calibration;
 pub mod driver;
 pub mod faults;
 pub mod storage;
+pub mod table1;
 
 use hev_protocol::e2e::{E2eReceiver, E2eSender};
 use hev_protocol::messages::{
@@ -87,7 +88,8 @@ pub enum MgSwitch {
 }
 
 impl MgSwitch {
-    fn wire(self) -> EcuActuatorCommandMgSwitchCmd {
+    /// The value ECU_ActuatorCommand.MgSwitchCmd carries.
+    pub fn wire(self) -> EcuActuatorCommandMgSwitchCmd {
         match self {
             MgSwitch::Grounded => EcuActuatorCommandMgSwitchCmd::Grounded,
             MgSwitch::Forward => EcuActuatorCommandMgSwitchCmd::Forward,
@@ -251,12 +253,6 @@ pub struct Ecu {
     tx_sync: E2eSender,
     deadline_misses: u32,
     counters: RxCounters,
-}
-
-fn set_f32<T>(r: Result<T, hev_protocol::SignalError>) {
-    // Every value is clamped into its DBC range before it is written; a
-    // refusal here cannot happen and must not stop the task.
-    let _ = r;
 }
 
 impl Ecu {
@@ -672,40 +668,13 @@ impl Ecu {
     }
 
     fn target(&self, mode: Mode) -> Command {
-        let c = &self.cal;
         let v = &self.values;
-        let throttle = v.throttle_pct;
-        match mode {
-            Mode::Startup | Mode::Standby | Mode::Safe => Command::SAFE,
-            Mode::Charging => Command {
-                sun_band_force_n: 0.0,
-                ring_band_force_n: c.ring_band_apply_n,
-                lockup_force_n: c.lockup_apply_n,
-                throttle_pct: throttle,
-                mg_switch: MgSwitch::Forward,
-            },
-            Mode::IceOnly => Command {
-                sun_band_force_n: c.sun_band_apply_n,
-                ring_band_force_n: 0.0,
-                lockup_force_n: 0.0,
-                throttle_pct: throttle,
-                mg_switch: MgSwitch::Grounded,
-            },
-            Mode::Synergy => Command {
-                sun_band_force_n: 0.0,
-                ring_band_force_n: 0.0,
-                lockup_force_n: 0.0,
-                throttle_pct: throttle,
-                mg_switch: MgSwitch::Reverse,
-            },
-            Mode::Manual => Command {
-                sun_band_force_n: v.manual_sun_n,
-                ring_band_force_n: v.manual_ring_n,
-                lockup_force_n: 0.0,
-                throttle_pct: throttle,
-                mg_switch: v.manual_mg,
-            },
-        }
+        let manual = table1::ManualSliders {
+            sun_band_force_n: v.manual_sun_n,
+            ring_band_force_n: v.manual_ring_n,
+            mg_switch: v.manual_mg,
+        };
+        table1::command(mode, &self.cal, v.throttle_pct, &manual)
     }
 
     /// The interlocks, then the ramps: what is actually commanded.
@@ -760,17 +729,30 @@ impl Ecu {
         if self.overspeed {
             t.throttle_pct = 0.0;
         }
-        // Ramps, and the DBC ranges.
+        // Ramps, within the DBC ranges of the command signals.
+        type A = EcuActuatorCommand;
         let step = c.band_ramp_n_per_s * dt_s;
-        let ramp = |from: f32, to: f32| {
-            let to = clamp(to, 0.0, 8000.0);
+        let ramp = |from: f32, to: f32, (lo, hi): (f32, f32)| {
+            let to = clamp(to, lo, hi);
             if to > from { (from + step).min(to) } else { (from - step).max(to) }
         };
         let mut next = Command {
-            sun_band_force_n: ramp(self.cmd.sun_band_force_n, t.sun_band_force_n),
-            ring_band_force_n: ramp(self.cmd.ring_band_force_n, t.ring_band_force_n),
-            lockup_force_n: ramp(self.cmd.lockup_force_n, t.lockup_force_n),
-            throttle_pct: clamp(t.throttle_pct, 0.0, 100.0),
+            sun_band_force_n: ramp(
+                self.cmd.sun_band_force_n,
+                t.sun_band_force_n,
+                (A::SUN_BAND_FORCE_CMD_N_MIN, A::SUN_BAND_FORCE_CMD_N_MAX),
+            ),
+            ring_band_force_n: ramp(
+                self.cmd.ring_band_force_n,
+                t.ring_band_force_n,
+                (A::RING_BAND_FORCE_CMD_N_MIN, A::RING_BAND_FORCE_CMD_N_MAX),
+            ),
+            lockup_force_n: ramp(
+                self.cmd.lockup_force_n,
+                t.lockup_force_n,
+                (A::LOCKUP_CLUTCH_FORCE_CMD_N_MIN, A::LOCKUP_CLUTCH_FORCE_CMD_N_MAX),
+            ),
+            throttle_pct: clamp(t.throttle_pct, A::ENGINE_THROTTLE_CMD_PCT_MIN, A::ENGINE_THROTTLE_CMD_PCT_MAX),
             mg_switch: t.mg_switch,
         };
         // The ramp can never produce both: a band still above `released` on
@@ -786,18 +768,18 @@ impl Ecu {
         let mut out = Outbox::new();
         let c = self.cmd;
         let mut m = EcuActuatorCommand::new();
-        set_f32(m.set_sun_band_force_cmd_n(c.sun_band_force_n));
-        set_f32(m.set_ring_band_force_cmd_n(c.ring_band_force_n));
-        set_f32(m.set_lockup_clutch_force_cmd_n(c.lockup_force_n));
-        set_f32(m.set_engine_throttle_cmd_pct(c.throttle_pct));
-        set_f32(m.set_mg_switch_cmd(c.mg_switch.wire()));
-        set_f32(m.set_cmd_active_mode(self.mode.command()));
+        m.set_sun_band_force_cmd_n_saturating(c.sun_band_force_n);
+        m.set_ring_band_force_cmd_n_saturating(c.ring_band_force_n);
+        m.set_lockup_clutch_force_cmd_n_saturating(c.lockup_force_n);
+        m.set_engine_throttle_cmd_pct_saturating(c.throttle_pct);
+        m.set_mg_switch_cmd(c.mg_switch.wire());
+        m.set_cmd_active_mode(self.mode.command());
         let mut msg = Message::from(m);
         msg.protect(&mut self.tx_cmd);
         let _ = out.push(msg);
         if let Some(tick) = self.sync_tick.take() {
             let mut a = EcuSyncAck::new();
-            set_f32(a.set_sync_tick_echo(tick));
+            a.set_sync_tick_echo_saturating(tick);
             let mut msg = Message::from(a);
             msg.protect(&mut self.tx_sync);
             let _ = out.push(msg);
@@ -812,7 +794,7 @@ impl Ecu {
     fn status_message(&mut self) -> Message {
         let f = &self.faults;
         let mut s = EcuStatus::new();
-        set_f32(s.set_active_mode(self.mode.status()));
+        s.set_active_mode(self.mode.status());
         s.set_mil_on(f.any_active());
         s.set_fault_driver_timeout(f.is_active(Dtc::DriverTimeout));
         s.set_fault_driver_e2e(f.is_active(Dtc::DriverE2e));
@@ -822,9 +804,9 @@ impl Ecu {
         s.set_fault_calibration(f.is_active(Dtc::CalibrationInvalid));
         s.set_fault_request_rejected(self.request_rejected);
         s.set_fault_deadline_miss(f.is_active(Dtc::DeadlineMiss));
-        set_f32(s.set_dtc_count(f.records.len().min(255) as u8));
-        set_f32(s.set_deadline_miss_count(self.deadline_misses.min(255) as u8));
-        set_f32(s.set_soc_target_pct(clamp(self.cal.soc_target_pct, 0.0, 100.0)));
+        s.set_dtc_count_saturating(f.records.len().min(255) as u8);
+        s.set_deadline_miss_count_saturating(self.deadline_misses.min(255) as u8);
+        s.set_soc_target_pct_saturating(self.cal.soc_target_pct);
         let mut msg = Message::from(s);
         msg.protect(&mut self.tx_status);
         msg

@@ -86,7 +86,7 @@ impl embedded_hal::digital::OutputPin for RecordingPin {
 
 fn driver_frame(tx: &mut hev_protocol::e2e::E2eSender) -> F {
     let mut m = DriverCommand::new();
-    m.set_key_on(DriverCommandKeyOn::On).unwrap();
+    m.set_key_on(DriverCommandKeyOn::On);
     F { id: Id::Standard(StandardId::new(DriverCommand::ID).unwrap()), data: common::encode(m, tx).to_vec() }
 }
 

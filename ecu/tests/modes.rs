@@ -260,7 +260,7 @@ fn out_of_range_values_are_refused() {
     // ThrottlePedal is 10 bits (0..102.3) with a DBC range of 0..100
     let mut m = DriverCommand::new();
     DriverCommand::SPEC.signal("ThrottlePedal").unwrap().set_raw_unchecked(m.as_bytes_mut(), 1023);
-    m.set_key_on(DriverCommandKeyOn::On).unwrap();
+    m.set_key_on(DriverCommandKeyOn::On);
     let mut tx = E2eSender::new();
     for _ in 0..9 {
         tx.protect(0, &mut [0; 8]);

@@ -112,6 +112,8 @@ pub enum StepError {
     Singular,
 }
 
+impl core::error::Error for StepError {}
+
 impl core::fmt::Display for StepError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {

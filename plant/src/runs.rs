@@ -1,74 +1,10 @@
-//! The paper's three runs, open loop: Table 1's actuator settings applied
-//! directly (no ECU), as the paper's GUI sliders would.
+//! Open-loop runs (fixed actuators, no ECU), their CSV and the figures a run
+//! is judged by (Table 2). The paper's three runs with Table 1's settings
+//! are `hev_sim::open_loop::PaperRun`.
 use std::io::{self, Write};
 
-use crate::model::{Actuators, Environment, MgSwitch, Plant, Sample, StepError};
+use crate::model::{Actuators, Environment, Plant, Sample, StepError};
 use crate::params::VehicleParams;
-
-/// One of the paper's runs.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum PaperRun {
-    /// Fig. 7: ICE only, sun band on, MG grounded, 30 % throttle.
-    EngineDrive,
-    /// Fig. 8: Charging, ring band on (vehicle held), MG forward, converter locked, 5 % throttle, SOC 50 %.
-    Recharge,
-    /// Fig. 9: Synergy, both bands off, MG reverse, 30 % throttle.
-    Synergy,
-}
-
-impl PaperRun {
-    /// All three, in the paper's order.
-    pub const ALL: [PaperRun; 3] = [PaperRun::EngineDrive, PaperRun::Recharge, PaperRun::Synergy];
-
-    /// The command-line name.
-    pub fn name(self) -> &'static str {
-        match self {
-            PaperRun::EngineDrive => "engine-drive",
-            PaperRun::Recharge => "recharge",
-            PaperRun::Synergy => "synergy",
-        }
-    }
-
-    /// From the command-line name.
-    pub fn from_name(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|r| r.name() == s)
-    }
-
-    /// Table 1's actuator settings for this run.
-    pub fn actuators(self) -> Actuators {
-        match self {
-            PaperRun::EngineDrive => Actuators {
-                sun_band_force_n: 2000.0,
-                ring_band_force_n: 0.0,
-                throttle_pct: 30.0,
-                mg_switch: MgSwitch::Grounded,
-                lockup_force_n: 0.0,
-            },
-            PaperRun::Recharge => Actuators {
-                sun_band_force_n: 0.0,
-                ring_band_force_n: 3000.0,
-                throttle_pct: 5.0,
-                mg_switch: MgSwitch::Forward,
-                lockup_force_n: 4000.0,
-            },
-            PaperRun::Synergy => Actuators {
-                sun_band_force_n: 0.0,
-                ring_band_force_n: 0.0,
-                throttle_pct: 30.0,
-                mg_switch: MgSwitch::Reverse,
-                lockup_force_n: 0.0,
-            },
-        }
-    }
-
-    /// Default length of the run.
-    pub fn default_duration_s(self) -> f64 {
-        match self {
-            PaperRun::Recharge => 20.0,
-            _ => 40.0,
-        }
-    }
-}
 
 /// A finished run: samples every `sample_every_s`, and the plant at its end.
 pub struct RunResult {

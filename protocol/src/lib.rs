@@ -11,6 +11,7 @@
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod busload;
 pub mod e2e;
 pub mod signal;
 
@@ -59,6 +60,12 @@ impl core::fmt::Display for DecodeError {
             }
         }
     }
+}
+
+/// The messages a node reads, by the DBC's receivers: what its acceptance
+/// filters let through.
+pub fn received_by(node: &str) -> impl Iterator<Item = &'static MessageSpec> + '_ {
+    MESSAGES.iter().copied().filter(move |m| m.receivers.contains(&node))
 }
 
 /// The raw number of an ID.

@@ -184,6 +184,32 @@ impl SignalSpec {
         Ok(())
     }
 
+    /// The physical range a value saturates into: the DBC's [min, max], or
+    /// the raw bits' range where the DBC gives none.
+    pub fn physical_range(&self) -> (f64, f64) {
+        if self.has_range() {
+            (self.min, self.max)
+        } else {
+            let (lo, hi) = self.bit_range();
+            let (a, b) = (lo as f64 * self.factor + self.offset, hi as f64 * self.factor + self.offset);
+            if a <= b { (a, b) } else { (b, a) }
+        }
+    }
+
+    /// Sets a physical value, saturating into the signal's range (NaN is
+    /// written as the value nearest 0), rounded to its resolution; returns
+    /// whether the value had to be saturated. For values that come out of a
+    /// model or a controller, where the wire's range is the limit.
+    pub fn set_physical_saturating(&self, data: &mut [u8; 8], value: f64) -> bool {
+        let (min, max) = self.physical_range();
+        let v = if value.is_nan() { 0.0 } else { value };
+        let clamped = v.clamp(min, max);
+        let (lo, hi) = self.bit_range();
+        let raw = libm::rint((clamped - self.offset) / self.factor).clamp(lo as f64, hi as f64);
+        self.set_raw_unchecked(data, raw as i64);
+        value.is_nan() || clamped != v
+    }
+
     fn out_of_range(&self, value: f64) -> SignalError {
         let (lo, hi) = self.bit_range();
         let (min, max) = if self.has_range() {
@@ -206,6 +232,8 @@ pub struct MessageSpec {
     pub dlc: usize,
     /// Sending node.
     pub transmitter: &'static str,
+    /// Nodes that read any of its signals (the DBC's receivers).
+    pub receivers: &'static [&'static str],
     /// `GenMsgCycleTime`.
     pub cycle_time_ms: u16,
     /// `GenMsgSendType`.

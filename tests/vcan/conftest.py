@@ -135,7 +135,7 @@ class Restbus:
 @pytest.fixture
 def ecu(tmp_path):
     if not HEV.exists():
-        pytest.fail(f"{HEV} is not built: cargo build --release -p hev-rig")
+        pytest.fail(f"{HEV} is not built: cargo build --release -p hev")
     p = subprocess.Popen([str(HEV), "ecu", "--can", CHANNEL, "--storage", str(tmp_path / "nvm")], stderr=subprocess.PIPE, text=True)
     time.sleep(0.2)
     assert p.poll() is None, p.stderr.read()

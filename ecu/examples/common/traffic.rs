@@ -20,7 +20,7 @@ pub fn traffic(steps: u32) -> Vec<Vec<(u16, [u8; 8])>> {
             if k % 2 == 0 {
                 let mut d = DriverCommand::new();
                 d.set_throttle_pedal_pct(30.0).unwrap();
-                d.set_key_on(DriverCommandKeyOn::On).unwrap();
+                d.set_key_on(DriverCommandKeyOn::On);
                 push(d.into(), &mut tx[0]);
                 push(PlantBrakes::new().into(), &mut tx[4]);
             }

@@ -87,11 +87,11 @@ impl Bench {
         let d = self.driver;
         let mut m = DriverCommand::new();
         m.set_throttle_pedal_pct(d.throttle_pct).unwrap();
-        m.set_mode_request(d.request).unwrap();
-        m.set_key_on(if d.key_on { DriverCommandKeyOn::On } else { DriverCommandKeyOn::Off }).unwrap();
+        m.set_mode_request(d.request);
+        m.set_key_on(if d.key_on { DriverCommandKeyOn::On } else { DriverCommandKeyOn::Off });
         m.set_manual_sun_band_force_n(d.sun_n).unwrap();
         m.set_manual_ring_band_force_n(d.ring_n).unwrap();
-        m.set_manual_mg_switch(d.mg).unwrap();
+        m.set_manual_mg_switch(d.mg);
         encode(m, &mut self.tx[0])
     }
 

@@ -1,6 +1,7 @@
 //! The plant as a node on the bus: takes ECU_ActuatorCommand and
 //! DRIVER_Environment (E2E-checked), sends its frames at their DBC cycle
 //! times, and applies safe actuator defaults when the ECU goes quiet.
+use embedded_can::{Frame, nb::Can};
 use hev_plant::{Actuators, Environment, MgSwitch, Plant, VehicleParams};
 use hev_protocol::Message;
 use hev_protocol::e2e::{E2eReceiver, E2eSender};
@@ -25,12 +26,26 @@ pub struct PlantNode {
     pub safe_defaults: bool,
 }
 
-fn set<T, E>(r: Result<T, E>) {
-    let _ = r;
+/// The plant's actuators for a controller command (the open-loop runs
+/// apply Table 1 through this).
+pub fn actuators_from(c: &hev_ecu::Command) -> Actuators {
+    Actuators {
+        sun_band_force_n: c.sun_band_force_n as f64,
+        ring_band_force_n: c.ring_band_force_n as f64,
+        throttle_pct: c.throttle_pct as f64,
+        mg_switch: mg_switch_from(c.mg_switch.wire()),
+        lockup_force_n: c.lockup_force_n as f64,
+    }
 }
 
-fn clampf(x: f64, lo: f64, hi: f64) -> f32 {
-    if x.is_finite() { x.clamp(lo, hi) as f32 } else { 0.0 }
+/// The switch position a command on the wire selects (an unknown value:
+/// grounded, the safe position).
+pub fn mg_switch_from(w: EcuActuatorCommandMgSwitchCmd) -> MgSwitch {
+    match w {
+        EcuActuatorCommandMgSwitchCmd::Forward => MgSwitch::Forward,
+        EcuActuatorCommandMgSwitchCmd::Reverse => MgSwitch::Reverse,
+        EcuActuatorCommandMgSwitchCmd::Grounded | EcuActuatorCommandMgSwitchCmd::Unknown(_) => MgSwitch::Grounded,
+    }
 }
 
 impl PlantNode {
@@ -75,11 +90,7 @@ impl PlantNode {
                     sun_band_force_n: m.sun_band_force_cmd_n() as f64,
                     ring_band_force_n: m.ring_band_force_cmd_n() as f64,
                     throttle_pct: m.engine_throttle_cmd_pct() as f64,
-                    mg_switch: match m.mg_switch_cmd() {
-                        EcuActuatorCommandMgSwitchCmd::Forward => MgSwitch::Forward,
-                        EcuActuatorCommandMgSwitchCmd::Reverse => MgSwitch::Reverse,
-                        _ => MgSwitch::Grounded,
-                    },
+                    mg_switch: mg_switch_from(m.mg_switch_cmd()),
                     lockup_force_n: m.lockup_clutch_force_cmd_n() as f64,
                 };
                 self.last_cmd_ms = Some(now_ms);
@@ -122,67 +133,67 @@ impl PlantNode {
         };
         if due(PlantEngine::SPEC) {
             let mut m = PlantEngine::new();
-            set(m.set_engine_speed_rpm(clampf(s.engine_speed_rpm, 0.0, 16000.0)));
-            set(m.set_engine_torque_nm(clampf(s.engine_torque_nm, -1000.0, 1000.0)));
-            set(m.set_turbine_speed_rpm(clampf(s.turbine_speed_rpm, -8000.0, 8000.0)));
+            m.set_engine_speed_rpm_saturating((s.engine_speed_rpm) as f32);
+            m.set_engine_torque_nm_saturating((s.engine_torque_nm) as f32);
+            m.set_turbine_speed_rpm_saturating((s.turbine_speed_rpm) as f32);
             out.push(m.into());
         }
         if due(PlantMotorGenerator::SPEC) {
             let mut m = PlantMotorGenerator::new();
-            set(m.set_mg_speed_rpm(clampf(s.mg_speed_rpm, -16000.0, 16000.0)));
-            set(m.set_mg_torque_nm(clampf(s.mg_torque_nm, -3000.0, 3000.0)));
-            set(m.set_mg_current_a(clampf(s.mg_current_a, -3000.0, 3000.0)));
+            m.set_mg_speed_rpm_saturating((s.mg_speed_rpm) as f32);
+            m.set_mg_torque_nm_saturating((s.mg_torque_nm) as f32);
+            m.set_mg_current_a_saturating((s.mg_current_a) as f32);
             out.push(m.into());
         }
         if due(PlantBattery::SPEC) {
             let mut m = PlantBattery::new();
-            set(m.set_battery_voltage_v(clampf(s.battery_voltage_v, 0.0, 600.0)));
-            set(m.set_battery_current_a(clampf(s.battery_current_a, -3000.0, 3000.0)));
-            set(m.set_battery_soc_pct(clampf(s.soc_pct, 0.0, 100.0)));
+            m.set_battery_voltage_v_saturating((s.battery_voltage_v) as f32);
+            m.set_battery_current_a_saturating((s.battery_current_a) as f32);
+            m.set_battery_soc_pct_saturating((s.soc_pct) as f32);
             out.push(m.into());
         }
         if due(PlantPsd::SPEC) {
             let mut m = PlantPsd::new();
-            set(m.set_sun_speed_rpm(clampf(s.sun_speed_rpm, -16000.0, 16000.0)));
-            set(m.set_carrier_speed_rpm(clampf(s.carrier_speed_rpm, -16000.0, 16000.0)));
-            set(m.set_ring_speed_rpm(clampf(s.ring_speed_rpm, -16000.0, 16000.0)));
+            m.set_sun_speed_rpm_saturating((s.sun_speed_rpm) as f32);
+            m.set_carrier_speed_rpm_saturating((s.carrier_speed_rpm) as f32);
+            m.set_ring_speed_rpm_saturating((s.ring_speed_rpm) as f32);
             out.push(m.into());
         }
         if due(PlantVehicle::SPEC) {
             let mut m = PlantVehicle::new();
-            set(m.set_vehicle_speed_kph(clampf(s.vehicle_speed_kph, -300.0, 300.0)));
-            set(m.set_wheel_speed_rear_rpm(clampf(s.rear_wheel_speed_rpm, -8000.0, 8000.0)));
-            set(m.set_wheel_speed_front_rpm(clampf(s.front_wheel_speed_rpm, -8000.0, 8000.0)));
+            m.set_vehicle_speed_kph_saturating((s.vehicle_speed_kph) as f32);
+            m.set_wheel_speed_rear_rpm_saturating((s.rear_wheel_speed_rpm) as f32);
+            m.set_wheel_speed_front_rpm_saturating((s.front_wheel_speed_rpm) as f32);
             out.push(m.into());
         }
         if due(PlantBrakes::SPEC) {
             let mut m = PlantBrakes::new();
-            set(m.set_sun_band_torque_nm(clampf(o.sun_band_torque_nm, -3000.0, 3000.0)));
-            set(m.set_ring_band_torque_nm(clampf(o.ring_band_torque_nm, -3000.0, 3000.0)));
-            set(m.set_sun_band_force_n(clampf(s.sun_band_force_n, 0.0, 8000.0)));
-            set(m.set_ring_band_force_n(clampf(s.ring_band_force_n, 0.0, 8000.0)));
+            m.set_sun_band_torque_nm_saturating((o.sun_band_torque_nm) as f32);
+            m.set_ring_band_torque_nm_saturating((o.ring_band_torque_nm) as f32);
+            m.set_sun_band_force_n_saturating((s.sun_band_force_n) as f32);
+            m.set_ring_band_force_n_saturating((s.ring_band_force_n) as f32);
             out.push(m.into());
         }
         if due(PlantEnergy::SPEC) {
             let mut m = PlantEnergy::new();
-            set(m.set_fuel_rate_g_per_s(clampf(s.fuel_rate_g_per_s, 0.0, 65.0)));
-            set(m.set_fuel_used_g(s.fuel_used_g.clamp(0.0, 4e7)));
+            m.set_fuel_rate_g_per_s_saturating((s.fuel_rate_g_per_s) as f32);
+            m.set_fuel_used_g_saturating(s.fuel_used_g);
             out.push(m.into());
         }
         if due(PlantTrip::SPEC) {
             let mut m = PlantTrip::new();
-            set(m.set_distance_m(s.distance_m.clamp(0.0, 4e7)));
-            set(m.set_slip_rear_pct(clampf(s.slip_rear * 100.0, -100.0, 100.0)));
+            m.set_distance_m_saturating(s.distance_m);
+            m.set_slip_rear_pct_saturating((s.slip_rear * 100.0) as f32);
             out.push(m.into());
         }
         if due(PlantStatus::SPEC) {
             let mut m = PlantStatus::new();
-            set(m.set_sim_time_s(s.time_s.clamp(0.0, 4e6)));
-            set(m.set_actuator_source(if self.safe_defaults {
+            m.set_sim_time_s_saturating(s.time_s);
+            m.set_actuator_source(if self.safe_defaults {
                 PlantStatusActuatorSource::SafeDefaults
             } else {
                 PlantStatusActuatorSource::Ecu
-            }));
+            });
             out.push(m.into());
         }
         // one alive counter per message: PLANT_* IDs are 0x300..=0x308
@@ -193,6 +204,72 @@ impl PlantNode {
             }
         }
         out
+    }
+}
+
+/// The plant node on a bus, as [`hev_ecu::driver::EcuDriver`] is the ECU
+/// on one: the same node whatever the bus (in-process, SocketCAN).
+pub struct PlantDriver<C: Can> {
+    /// The node.
+    pub node: PlantNode,
+    can: C,
+    /// Frames the bus would not take.
+    pub send_failed: u64,
+}
+
+impl<C: Can> PlantDriver<C> {
+    /// The node on a bus.
+    pub fn new(node: PlantNode, can: C) -> Self {
+        PlantDriver { node, can, send_failed: 0 }
+    }
+
+    /// The bus, e.g. to close it.
+    pub fn can(&mut self) -> &mut C {
+        &mut self.can
+    }
+
+    /// Sends one message; false if the bus refused it (counted).
+    pub fn transmit(&mut self, m: &Message) -> bool {
+        let ok = hev_protocol::to_frame::<C::Frame>(m).is_some_and(|f| self.can.transmit(&f).is_ok());
+        if !ok {
+            self.send_failed += 1;
+        }
+        ok
+    }
+
+    /// Sends the frames due at `now_ms`; returns how many went out.
+    pub fn transmit_due(&mut self, now_ms: u64) -> u32 {
+        let mut sent = 0;
+        for m in self.node.frames_due(now_ms) {
+            sent += self.transmit(&m) as u32;
+        }
+        sent
+    }
+
+    /// Takes one frame off the bus into the node and returns it; None if
+    /// none was waiting (or the device failed).
+    pub fn receive_one(&mut self, now_ms: u64) -> Option<C::Frame> {
+        let f = self.can.receive().ok()?;
+        if let embedded_can::Id::Standard(id) = f.id()
+            && !f.is_remote_frame()
+        {
+            self.node.receive(now_ms, id.as_raw(), f.data());
+        }
+        Some(f)
+    }
+
+    /// Takes every waiting frame; returns how many.
+    pub fn receive_all(&mut self, now_ms: u64) -> u32 {
+        let mut n = 0;
+        while self.receive_one(now_ms).is_some() {
+            n += 1;
+        }
+        n
+    }
+
+    /// Advances the physics one solver step, to `now_ms`.
+    pub fn advance(&mut self, now_ms: u64) -> Result<(), hev_plant::StepError> {
+        self.node.advance(now_ms)
     }
 }
 

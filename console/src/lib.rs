@@ -9,7 +9,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use hev_plant::VehicleParams;
 use hev_protocol::Message;
-use hev_protocol::e2e::{E2eReceiver, E2eSender};
+use hev_protocol::e2e::E2eReceiver;
 use hev_protocol::messages::*;
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind};
 use ratatui::layout::{Constraint, Direction, Layout, Rect};
@@ -17,96 +17,68 @@ use ratatui::style::{Color, Modifier, Style};
 use ratatui::symbols;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{Axis, Block, Borders, Chart, Dataset, GraphType, Paragraph};
-use socketcan::{CanFrame, CanSocket, EmbeddedFrame, Socket, StandardId};
 
-use crate::candump;
-use crate::closed_loop::Rig;
+use embedded_can::{Frame, nb::Can};
+use hev_sim::SimError;
+use hev_sim::bus::{BusFrame, Port};
+use hev_sim::candump;
+use hev_sim::closed_loop::Rig;
+pub use hev_sim::driver_node::DriverInputs;
+use hev_sim::driver_node::DriverNode;
 
-/// Where the console's frames go and come from.
-pub trait ConsoleBus {
-    /// Sends a frame.
-    fn send(&mut self, m: &Message) -> Result<(), String>;
-    /// Frames that arrived since the last call: ID, data.
-    fn poll(&mut self) -> Result<Vec<(u16, Vec<u8>)>, String>;
-    /// A name for the title bar.
-    fn name(&self) -> String;
-}
-
-/// A SocketCAN interface.
-pub struct SocketBus {
-    socket: CanSocket,
-    iface: String,
-}
-
-impl SocketBus {
-    /// Opens an interface, non-blocking.
-    pub fn open(iface: &str) -> Result<Self, String> {
-        let socket = CanSocket::open(iface).map_err(|e| format!("cannot open CAN interface {iface}: {e}"))?;
-        socket.set_nonblocking(true).map_err(|e| format!("{iface}: {e}"))?;
-        Ok(SocketBus { socket, iface: iface.to_string() })
-    }
-}
-
-impl ConsoleBus for SocketBus {
-    fn send(&mut self, m: &Message) -> Result<(), String> {
-        let id = StandardId::new(m.spec().id).ok_or("bad ID")?;
-        let f = CanFrame::new(id, m.as_bytes()).ok_or("bad frame")?;
-        self.socket.write_frame(&f).map_err(|e| format!("{}: {e}", self.iface))
-    }
-    fn poll(&mut self) -> Result<Vec<(u16, Vec<u8>)>, String> {
-        let mut out = Vec::new();
-        for _ in 0..4096 {
-            match self.socket.read_frame() {
-                Ok(CanFrame::Data(f)) => {
-                    if let socketcan::Id::Standard(s) = f.id() {
-                        out.push((s.as_raw(), f.data().to_vec()));
-                    }
-                }
-                Ok(_) => {}
-                Err(_) => break,
-            }
-        }
-        Ok(out)
-    }
-    fn name(&self) -> String {
-        self.iface.clone()
-    }
-}
-
-/// The ECU core and the plant in this process, paced on the wall clock.
+/// The ECU core and the plant in this process, paced on the wall clock:
+/// the console's end of the rig's bus. Receiving catches the rig up with
+/// the wall clock (at most 1 s at once).
 pub struct InProcessBus {
     rig: Rig,
+    port: Port,
     start: Instant,
-    pending: Vec<Message>,
 }
 
 impl InProcessBus {
     /// Starts the rig (car at rest, engine at idle).
-    pub fn new(params: &VehicleParams, initial_soc_pct: f64) -> Result<Self, String> {
-        Ok(InProcessBus { rig: Rig::new(params, initial_soc_pct)?, start: Instant::now(), pending: Vec::new() })
+    pub fn new(params: &VehicleParams, initial_soc_pct: f64) -> Result<Self, SimError> {
+        let rig = Rig::new(params, initial_soc_pct)?;
+        let port = rig.port();
+        Ok(InProcessBus { rig, port, start: Instant::now() })
     }
 }
 
-impl ConsoleBus for InProcessBus {
-    fn send(&mut self, m: &Message) -> Result<(), String> {
-        self.pending.push(*m);
-        Ok(())
+impl Can for InProcessBus {
+    type Frame = BusFrame;
+    type Error = SimError;
+
+    fn transmit(&mut self, frame: &BusFrame) -> nb::Result<Option<BusFrame>, SimError> {
+        // the rig's queues are sized for a tick; an overrun loses a frame for
+        // that node, as on a bus
+        let _ = self.port.transmit(frame);
+        Ok(None)
     }
-    fn poll(&mut self) -> Result<Vec<(u16, Vec<u8>)>, String> {
+
+    fn receive(&mut self) -> nb::Result<BusFrame, SimError> {
         let now_ms = self.start.elapsed().as_millis() as u64;
-        let mut out = Vec::new();
-        // catch up with the wall clock (at most 1 s at once)
-        let mut n = 0;
-        while self.rig.time_ms() + 10 <= now_ms && n < 100 {
-            let bus = self.rig.tick(std::mem::take(&mut self.pending))?;
-            out.extend(bus.iter().map(|m| (m.spec().id, m.as_bytes().to_vec())));
-            n += 1;
+        for _ in 0..100 {
+            if let Ok(f) = self.port.receive() {
+                return Ok(f);
+            }
+            if self.rig.time_ms() + 10 > now_ms {
+                break;
+            }
+            self.rig.tick(None).map_err(nb::Error::Other)?;
         }
-        Ok(out)
+        self.port.receive().map_err(|_| nb::Error::WouldBlock)
     }
-    fn name(&self) -> String {
-        "in-process rig".into()
-    }
+}
+
+/// What stops the console.
+#[derive(Debug, thiserror::Error)]
+pub enum ConsoleError {
+    /// The bus failed.
+    #[error("bus {0}")]
+    Bus(String),
+    /// The terminal failed.
+    #[error("terminal: {0}")]
+    Terminal(#[from] std::io::Error),
 }
 
 const MODES: [(&str, DriverCommandModeRequest); 5] = [
@@ -117,27 +89,6 @@ const MODES: [(&str, DriverCommandModeRequest); 5] = [
     ("MANUAL", DriverCommandModeRequest::Manual),
 ];
 
-/// What the driver sets.
-#[derive(Clone, Copy, Debug)]
-pub struct DriverInputs {
-    /// Throttle pedal.
-    pub throttle_pct: f32,
-    /// Mode request.
-    pub request: DriverCommandModeRequest,
-    /// Key.
-    pub key_on: bool,
-    /// MANUAL: sun band slider.
-    pub sun_n: f32,
-    /// MANUAL: ring band slider.
-    pub ring_n: f32,
-    /// MANUAL: MG switch.
-    pub mg: DriverCommandManualMgSwitch,
-    /// Road grade.
-    pub grade_pct: f32,
-    /// Wind.
-    pub wind_mps: f32,
-}
-
 struct Seen {
     last: Instant,
     msg: Message,
@@ -147,18 +98,17 @@ struct Seen {
 }
 
 /// The console's state.
-pub struct Console<B: ConsoleBus> {
+pub struct Console<B: Can> {
     bus: B,
+    name: String,
     /// The driver's inputs.
     pub inputs: DriverInputs,
-    tx: [E2eSender; 2],
+    driver: DriverNode,
     seen: HashMap<u16, Seen>,
     unknown: u64,
     last_rx: Option<Instant>,
     history: VecDeque<(f64, f64, f64, f64, f64)>,
     start: Instant,
-    last_cmd: Instant,
-    last_env: Instant,
     last_hist: Instant,
     recording: Option<(std::io::BufWriter<std::fs::File>, String)>,
     record_inputs: Option<std::io::BufWriter<std::fs::File>>,
@@ -169,30 +119,24 @@ fn epoch_us() -> u64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_micros() as u64).unwrap_or(0)
 }
 
-impl<B: ConsoleBus> Console<B> {
-    /// A console on a bus; `record_inputs` receives the driver frames it sends.
-    pub fn new(bus: B, record_inputs: Option<std::fs::File>) -> Self {
+impl<B: Can> Console<B>
+where
+    B::Error: std::fmt::Debug,
+{
+    /// A console on a bus named `name`; `record_inputs` receives the driver
+    /// frames it sends.
+    pub fn new(bus: B, name: &str, record_inputs: Option<std::fs::File>) -> Self {
         let now = Instant::now();
         Console {
             bus,
-            inputs: DriverInputs {
-                throttle_pct: 0.0,
-                request: DriverCommandModeRequest::Auto,
-                key_on: true,
-                sun_n: 0.0,
-                ring_n: 0.0,
-                mg: DriverCommandManualMgSwitch::Grounded,
-                grade_pct: 0.0,
-                wind_mps: 0.0,
-            },
-            tx: [E2eSender::new(); 2],
+            name: name.to_string(),
+            inputs: DriverInputs::default(),
+            driver: DriverNode::new(),
             seen: HashMap::new(),
             unknown: 0,
             last_rx: None,
             history: VecDeque::new(),
             start: now,
-            last_cmd: now - Duration::from_secs(1),
-            last_env: now - Duration::from_secs(1),
             last_hist: now,
             recording: None,
             record_inputs: record_inputs.map(std::io::BufWriter::new),
@@ -201,7 +145,7 @@ impl<B: ConsoleBus> Console<B> {
     }
 
     fn log_frame(&mut self, id: u16, data: &[u8], sent: bool) {
-        let line = candump::format_line(epoch_us(), &self.bus.name().replace(' ', "-"), id as u32, false, data);
+        let line = candump::format_line(epoch_us(), &self.name.replace(' ', "-"), id as u32, false, data);
         if let Some((w, _)) = self.recording.as_mut() {
             let _ = writeln!(w, "{line}");
         }
@@ -227,44 +171,41 @@ impl<B: ConsoleBus> Console<B> {
         }
     }
 
-    fn send_due(&mut self) -> Result<(), String> {
-        let now = Instant::now();
-        let i = self.inputs;
-        let mut out: Vec<Message> = Vec::new();
-        if now.duration_since(self.last_cmd) >= Duration::from_millis(DriverCommand::SPEC.cycle_time_ms as u64) {
-            self.last_cmd = now;
-            let mut m = DriverCommand::new();
-            let _ = m.set_throttle_pedal_pct(i.throttle_pct);
-            let _ = m.set_mode_request(i.request);
-            let _ = m.set_key_on(if i.key_on { DriverCommandKeyOn::On } else { DriverCommandKeyOn::Off });
-            let _ = m.set_manual_sun_band_force_n(i.sun_n);
-            let _ = m.set_manual_ring_band_force_n(i.ring_n);
-            let _ = m.set_manual_mg_switch(i.mg);
-            let mut msg: Message = m.into();
-            msg.protect(&mut self.tx[0]);
-            out.push(msg);
-        }
-        if now.duration_since(self.last_env) >= Duration::from_millis(DriverEnvironment::SPEC.cycle_time_ms as u64) {
-            self.last_env = now;
-            let mut m = DriverEnvironment::new();
-            let _ = m.set_road_grade_pct(i.grade_pct);
-            let _ = m.set_wind_speed_mps(i.wind_mps);
-            let mut msg: Message = m.into();
-            msg.protect(&mut self.tx[1]);
-            out.push(msg);
-        }
-        for m in &out {
-            self.bus.send(m)?;
+    fn send_due(&mut self) -> Result<(), ConsoleError> {
+        let now_ms = self.start.elapsed().as_millis() as u64;
+        for m in self.driver.frames_due(now_ms, &self.inputs) {
+            if let Some(f) = hev_protocol::to_frame::<B::Frame>(&m) {
+                nb::block!(self.bus.transmit(&f)).map_err(|e| ConsoleError::Bus(format!("{}: {e:?}", self.name)))?;
+            }
             self.log_frame(m.spec().id, m.as_bytes(), true);
         }
         Ok(())
     }
 
+    /// Frames that arrived since the last call: 11-bit data frames' ID and data.
+    fn poll(&mut self) -> Result<Vec<(u16, Vec<u8>)>, ConsoleError> {
+        let mut out = Vec::new();
+        for _ in 0..4096 {
+            match self.bus.receive() {
+                Ok(f) => {
+                    if let embedded_can::Id::Standard(id) = f.id()
+                        && !f.is_remote_frame()
+                    {
+                        out.push((id.as_raw(), f.data().to_vec()));
+                    }
+                }
+                Err(nb::Error::WouldBlock) => break,
+                Err(nb::Error::Other(e)) => return Err(ConsoleError::Bus(format!("{}: {e:?}", self.name))),
+            }
+        }
+        Ok(out)
+    }
+
     /// Sends what is due, takes what arrived.
-    pub fn pump(&mut self) -> Result<(), String> {
+    pub fn pump(&mut self) -> Result<(), ConsoleError> {
         self.send_due()?;
         let now = Instant::now();
-        for (id, data) in self.bus.poll()? {
+        for (id, data) in self.poll()? {
             self.last_rx = Some(now);
             self.log_frame(id, &data, false);
             let Ok(msg) = Message::decode_standard(id, &data) else {
@@ -348,12 +289,12 @@ impl<B: ConsoleBus> Console<B> {
             KeyCode::Char('s') => i.request = DriverCommandModeRequest::Synergy,
             KeyCode::Char('m') => i.request = DriverCommandModeRequest::Manual,
             KeyCode::Char('k') => i.key_on = !i.key_on,
-            KeyCode::Char('[') => i.sun_n = (i.sun_n - 250.0).max(0.0),
-            KeyCode::Char(']') => i.sun_n = (i.sun_n + 250.0).min(8000.0),
-            KeyCode::Char('{') => i.ring_n = (i.ring_n - 250.0).max(0.0),
-            KeyCode::Char('}') => i.ring_n = (i.ring_n + 250.0).min(8000.0),
+            KeyCode::Char('[') => i.sun_band_force_n = (i.sun_band_force_n - 250.0).max(0.0),
+            KeyCode::Char(']') => i.sun_band_force_n = (i.sun_band_force_n + 250.0).min(8000.0),
+            KeyCode::Char('{') => i.ring_band_force_n = (i.ring_band_force_n - 250.0).max(0.0),
+            KeyCode::Char('}') => i.ring_band_force_n = (i.ring_band_force_n + 250.0).min(8000.0),
             KeyCode::Char('g') => {
-                i.mg = match i.mg {
+                i.mg_switch = match i.mg_switch {
                     DriverCommandManualMgSwitch::Grounded => DriverCommandManualMgSwitch::Forward,
                     DriverCommandManualMgSwitch::Forward => DriverCommandManualMgSwitch::Reverse,
                     _ => DriverCommandManualMgSwitch::Grounded,
@@ -361,8 +302,8 @@ impl<B: ConsoleBus> Console<B> {
             }
             KeyCode::Left => i.grade_pct = (i.grade_pct - 1.0).max(-30.0),
             KeyCode::Right => i.grade_pct = (i.grade_pct + 1.0).min(30.0),
-            KeyCode::Char('w') => i.wind_mps = (i.wind_mps - 1.0).max(-50.0),
-            KeyCode::Char('W') => i.wind_mps = (i.wind_mps + 1.0).min(50.0),
+            KeyCode::Char('w') => i.wind_speed_mps = (i.wind_speed_mps - 1.0).max(-50.0),
+            KeyCode::Char('W') => i.wind_speed_mps = (i.wind_speed_mps + 1.0).min(50.0),
             KeyCode::Char('r') => self.toggle_recording(),
             _ => {}
         }
@@ -396,7 +337,7 @@ impl<B: ConsoleBus> Console<B> {
         };
         f.render_widget(
             Paragraph::new(Line::from(vec![
-                Span::raw(format!("hev console on {} ", self.bus.name())),
+                Span::raw(format!("hev console on {} ", self.name)),
                 live,
                 Span::raw(" "),
                 rec,
@@ -433,7 +374,7 @@ impl<B: ConsoleBus> Console<B> {
             .collect();
         stale.sort_unstable();
         let stale: Vec<&str> = stale.into_iter().map(|x| x.1).collect();
-        let mg = match i.mg {
+        let mg = match i.mg_switch {
             DriverCommandManualMgSwitch::Forward => "FORWARD",
             DriverCommandManualMgSwitch::Reverse => "REVERSE",
             _ => "GROUNDED",
@@ -444,9 +385,9 @@ impl<B: ConsoleBus> Console<B> {
                 "Key {}   Grade {:+.0} %  Wind {:+.0} m/s",
                 if i.key_on { "ON" } else { "OFF" },
                 i.grade_pct,
-                i.wind_mps
+                i.wind_speed_mps
             )),
-            Line::from(format!("Man: sun {:>4.0} ring {:>4.0} N MG {mg}", i.sun_n, i.ring_n)),
+            Line::from(format!("Man: sun {:>4.0} ring {:>4.0} N MG {mg}", i.sun_band_force_n, i.ring_band_force_n)),
             Line::from(vec![
                 Span::raw("ECU mode "),
                 Span::styled(
@@ -577,18 +518,21 @@ impl<B: ConsoleBus> Console<B> {
 }
 
 /// Runs the console until `q`; restores the terminal in every case.
-pub fn run<B: ConsoleBus>(mut console: Console<B>) -> Result<(), String> {
+pub fn run<B: Can>(mut console: Console<B>) -> Result<(), ConsoleError>
+where
+    B::Error: std::fmt::Debug,
+{
     let mut terminal = ratatui::init();
-    let result = (|| -> Result<(), String> {
+    let result = (|| -> Result<(), ConsoleError> {
         let mut last_draw = Instant::now() - Duration::from_secs(1);
         loop {
             console.pump()?;
             if last_draw.elapsed() >= Duration::from_millis(50) {
-                terminal.draw(|f| console.draw(f)).map_err(|e| e.to_string())?;
+                terminal.draw(|f| console.draw(f))?;
                 last_draw = Instant::now();
             }
-            if event::poll(Duration::from_millis(5)).map_err(|e| e.to_string())?
-                && let Event::Key(k) = event::read().map_err(|e| e.to_string())?
+            if event::poll(Duration::from_millis(5))?
+                && let Event::Key(k) = event::read()?
                 && k.kind == KeyEventKind::Press
                 && !console.key(k.code)
             {

@@ -31,6 +31,11 @@ pub fn format_line(time_us: u64, channel: &str, id: u32, extended: bool, data: &
     s
 }
 
+/// Formats any `embedded_can` frame as a candump log line (no newline).
+pub fn format_frame<F: embedded_can::Frame>(time_us: u64, channel: &str, f: &F) -> String {
+    format_line(time_us, channel, hev_protocol::id_raw(f.id()), f.is_extended(), f.data())
+}
+
 /// Parses a candump log line; the error says what is wrong.
 pub fn parse_line(line: &str) -> Result<LogFrame, String> {
     let line = line.trim();
@@ -51,6 +56,9 @@ pub fn parse_line(line: &str) -> Result<LogFrame, String> {
         8 => true,
         n => return Err(format!("ID {id_s:?} has {n} hex digits (3 for 11-bit, 8 for 29-bit)")),
     };
+    if !id_s.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(format!("ID {id_s:?} is not hex"));
+    }
     let id = u32::from_str_radix(id_s, 16).map_err(|_| format!("ID {id_s:?} is not hex"))?;
     if (!extended && id > 0x7FF) || id > 0x1FFF_FFFF {
         return Err(format!("ID {id_s} out of range"));
@@ -60,6 +68,9 @@ pub fn parse_line(line: &str) -> Result<LogFrame, String> {
     }
     if data_s.starts_with('#') {
         return Err("CAN FD frames are not used on this bus".into());
+    }
+    if !data_s.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(format!("data {data_s:?} is not hex"));
     }
     if data_s.len() % 2 != 0 || data_s.len() > 16 {
         return Err(format!("data {data_s:?} is not 0..8 whole bytes"));
@@ -71,7 +82,8 @@ pub fn parse_line(line: &str) -> Result<LogFrame, String> {
     if parts.next().is_some_and(|x| !x.is_empty() && !x.starts_with('T') && !x.starts_with('R')) {
         return Err("unexpected text after the frame".into());
     }
-    Ok(LogFrame { time_us: sec * 1_000_000 + usec, channel, id, extended, data })
+    let time_us = sec.checked_mul(1_000_000).and_then(|t| t.checked_add(usec)).ok_or("timestamp too large")?;
+    Ok(LogFrame { time_us, channel, id, extended, data })
 }
 
 #[cfg(test)]
@@ -97,6 +109,10 @@ mod tests {
             ("(1.000000) vcan0 123#zz", "not hex"),
             ("(1.000000) vcan0", "no ID#DATA"),
             ("(1.000000) vcan0 FFF#", "out of range"),
+            ("(1.000000) vcan0 123#0\u{e9}0", "not hex"),
+            ("(1.000000) vcan0 1\u{e9}#00", "not hex"),
+            ("(1.000000) vcan0 +12#00", "not hex"),
+            ("(99999999999999999.000000) vcan0 123#00", "too large"),
         ] {
             let e = parse_line(l).unwrap_err();
             assert!(e.contains(want), "{l}: {e}");

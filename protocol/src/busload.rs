@@ -1,5 +1,7 @@
-//! Bus load from the DBC: worst-case bit stuffing and the cycle times.
-use hev_protocol::MESSAGES;
+//! Bus load from the DBC: worst-case bit stuffing and the cycle times, at
+//! a bit rate the caller names (the README's figures: 500 kbit/s and
+//! 1 Mbit/s).
+use crate::MESSAGES;
 
 /// Bits on the wire of a classic data frame with an 11-bit ID and `n`
 /// data bytes, with the worst-case number of stuff bits:
@@ -25,26 +27,22 @@ pub struct Row {
 }
 
 /// Every message with a cycle time.
-pub fn rows() -> Vec<Row> {
-    MESSAGES
-        .iter()
-        .filter(|m| m.cycle_time_ms > 0)
-        .map(|m| {
-            let bits = frame_bits_worst_case(m.dlc);
-            Row {
-                name: m.name,
-                id: m.id,
-                cycle_ms: m.cycle_time_ms,
-                bits,
-                bits_per_s: bits as f64 * 1000.0 / m.cycle_time_ms as f64,
-            }
-        })
-        .collect()
+pub fn rows() -> impl Iterator<Item = Row> {
+    MESSAGES.iter().filter(|m| m.cycle_time_ms > 0).map(|m| {
+        let bits = frame_bits_worst_case(m.dlc);
+        Row {
+            name: m.name,
+            id: m.id,
+            cycle_ms: m.cycle_time_ms,
+            bits,
+            bits_per_s: bits as f64 * 1000.0 / m.cycle_time_ms as f64,
+        }
+    })
 }
 
 /// Load as a fraction of the bit rate.
 pub fn load(bit_rate: f64) -> f64 {
-    rows().iter().map(|r| r.bits_per_s).sum::<f64>() / bit_rate
+    rows().map(|r| r.bits_per_s).sum::<f64>() / bit_rate
 }
 
 #[cfg(test)]

@@ -1,15 +1,17 @@
 //! The ECU firmware on Linux: the same core and driver as on a chip, over
-//! socketcan's `CanSocket` (an `embedded_can::nb::Can`), the wall clock,
-//! files for the calibration and fault memory, and a lamp that logs.
-use std::path::{Path, PathBuf};
+//! the SocketCAN adapter (filters for exactly the frames the ECU reads),
+//! the wall clock, files for the calibration and fault memory, and a lamp
+//! that logs.
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use hev_ecu::driver::{Clock, EcuDriver};
-use hev_ecu::storage::{Block, Storage, StorageError};
 use hev_ecu::{Ecu, Mode};
-use socketcan::{CanSocket, Socket};
+use hev_sim::closed_loop::SimClock;
 
-use crate::percentiles;
+use crate::HostError;
+use crate::socket::{Accept, SocketBus, Wait};
+use crate::storage::FileStorage;
 
 /// Microseconds since the runner started.
 pub struct WallClock(Instant);
@@ -49,48 +51,19 @@ impl embedded_hal::digital::OutputPin for LoggedLamp {
     }
 }
 
-/// Records in a folder: `calibration.bin`, `faults.bin`.
-pub struct FileStorage(pub PathBuf);
-
-impl FileStorage {
-    fn path(&self, b: Block) -> PathBuf {
-        self.0.join(match b {
-            Block::Calibration => "calibration.bin",
-            Block::FaultMemory => "faults.bin",
-        })
-    }
-}
-
-impl Storage for FileStorage {
-    fn read(&mut self, b: Block, buf: &mut [u8]) -> Result<usize, StorageError> {
-        match std::fs::read(self.path(b)) {
-            Ok(d) if d.len() <= buf.len() => {
-                buf[..d.len()].copy_from_slice(&d);
-                Ok(d.len())
-            }
-            Ok(_) => Err(StorageError::TooLarge),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(StorageError::Empty),
-            Err(_) => Err(StorageError::Device),
-        }
-    }
-    fn write(&mut self, b: Block, data: &[u8]) -> Result<(), StorageError> {
-        let p = self.path(b);
-        let tmp = p.with_extension("tmp");
-        std::fs::write(&tmp, data).and_then(|_| std::fs::rename(&tmp, &p)).map_err(|_| StorageError::Device)
-    }
-}
-
 /// What a run of the host ECU did.
 #[derive(Debug)]
 pub struct EcuRunReport {
     /// Control steps run.
     pub steps: u64,
-    /// Frames received and sent.
+    /// Frames received.
     pub received: u64,
     /// Frames sent.
     pub sent: u64,
     /// Frames the socket refused.
     pub send_failed: u64,
+    /// Frames the kernel dropped from the ECU's receive queue (SO_RXQ_OVFL).
+    pub kernel_drops: u32,
     /// Lateness of each step behind its deadline, microseconds: p50, p99, max.
     pub lateness_us: (u64, u64, u64),
     /// Final mode.
@@ -99,26 +72,17 @@ pub struct EcuRunReport {
     pub dtcs: usize,
 }
 
-/// Simulated time for lockstep: the time of the last sync tick.
-#[derive(Clone, Default)]
-pub struct SimClock(pub std::rc::Rc<std::cell::Cell<u64>>);
-
-impl Clock for SimClock {
-    fn now_us(&mut self) -> u64 {
-        self.0.get()
-    }
+struct Counts {
+    steps: u64,
+    received: u64,
+    sent: u64,
+    send_failed: u64,
 }
 
-fn open(iface: &str, lockstep: bool) -> Result<CanSocket, String> {
-    let socket = CanSocket::open(iface).map_err(|e| format!("cannot open CAN interface {iface}: {e}"))?;
-    if lockstep {
-        // Block up to 1 ms for a frame: no busy loop, and the sync frame is
-        // answered as soon as it arrives.
-        socket.set_read_timeout(Duration::from_millis(1)).map_err(|e| format!("{iface}: {e}"))?;
-    } else {
-        socket.set_nonblocking(true).map_err(|e| format!("{iface}: cannot set non-blocking: {e}"))?;
+fn store(driver: &mut EcuDriver<SocketBus, impl Clock, LoggedLamp>, storage: &mut FileStorage) {
+    if let Err(e) = driver.persist(storage) {
+        eprintln!("hev ecu: cannot store the fault memory: {e:?}");
     }
-    Ok(socket)
 }
 
 /// Runs the ECU on a SocketCAN interface for `duration` of wall time
@@ -129,35 +93,38 @@ pub fn run(
     storage_dir: &Path,
     duration: Option<Duration>,
     lockstep: bool,
-) -> Result<EcuRunReport, String> {
-    let socket = open(iface, lockstep)?;
-    std::fs::create_dir_all(storage_dir).map_err(|e| format!("{}: {e}", storage_dir.display()))?;
+) -> Result<EcuRunReport, HostError> {
+    // Lockstep blocks up to 1 ms for a frame: no busy loop, and the sync
+    // frame is answered as soon as it arrives.
+    let wait = if lockstep { Wait::Timeout(Duration::from_millis(1)) } else { Wait::NonBlocking };
+    let socket = SocketBus::open(iface, Accept::Node("ECU"), wait)?;
+    std::fs::create_dir_all(storage_dir)
+        .map_err(|source| HostError::Storage { path: storage_dir.to_path_buf(), source })?;
     let mut storage = FileStorage(storage_dir.to_path_buf());
     let ecu = Ecu::from_storage(&mut storage, 0);
     let start = Instant::now();
     let over = |start: Instant| duration.is_some_and(|d| start.elapsed() >= d);
-    let (mut steps, mut received, mut sent, mut send_failed) = (0u64, 0u64, 0u64, 0u64);
+    let mut c = Counts { steps: 0, received: 0, sent: 0, send_failed: 0 };
     let mut lateness = Vec::new();
-    let ecu = if lockstep {
+    let (ecu, bus) = if lockstep {
         let sim = SimClock::default();
         let mut driver = EcuDriver::new(ecu, socket, sim.clone(), LoggedLamp::default());
         while !over(start) {
             if driver.receive_one() {
-                received += 1;
+                c.received += 1;
             }
             if let Some(tick) = driver.ecu.sync_pending() {
                 let now_ms = tick.wrapping_mul(10);
-                sim.0.set(now_ms as u64 * 1000);
+                sim.set_us(now_ms as u64 * 1000);
                 let p = driver.step_now(now_ms);
-                steps += 1;
-                sent += p.sent as u64;
-                send_failed += p.send_failed as u64;
-                if let Err(e) = driver.persist(&mut storage) {
-                    eprintln!("hev ecu: cannot store the fault memory: {e:?}");
-                }
+                c.steps += 1;
+                c.sent += p.sent as u64;
+                c.send_failed += p.send_failed as u64;
+                store(&mut driver, &mut storage);
             }
         }
-        driver.into_parts().0
+        let (ecu, bus, _) = driver.into_parts();
+        (ecu, bus)
     } else {
         let mut driver = EcuDriver::new(ecu, socket, WallClock(start), LoggedLamp::default());
         // The core keeps an absolute schedule (poll_at): a late wake-up
@@ -166,29 +133,29 @@ pub fn run(
             let due = start + Duration::from_micros(driver.deadline_us());
             let now = Instant::now();
             let p = driver.poll();
-            received += p.received as u64;
+            c.received += p.received as u64;
             if p.stepped {
-                steps += 1;
-                sent += p.sent as u64;
-                send_failed += p.send_failed as u64;
+                c.steps += 1;
+                c.sent += p.sent as u64;
+                c.send_failed += p.send_failed as u64;
                 lateness.push(now.saturating_duration_since(due).as_micros() as u64);
-                if let Err(e) = driver.persist(&mut storage) {
-                    eprintln!("hev ecu: cannot store the fault memory: {e:?}");
-                }
+                store(&mut driver, &mut storage);
             }
             // Wake for the next frame or deadline, whichever is first
             // (frames are drained every 500 µs).
             let next = start + Duration::from_micros(driver.deadline_us());
             std::thread::sleep(next.saturating_duration_since(Instant::now()).min(Duration::from_micros(500)));
         }
-        driver.into_parts().0
+        let (ecu, bus, _) = driver.into_parts();
+        (ecu, bus)
     };
     Ok(EcuRunReport {
-        steps,
-        received,
-        sent,
-        send_failed,
-        lateness_us: percentiles(lateness),
+        steps: c.steps,
+        received: c.received,
+        sent: c.sent,
+        send_failed: c.send_failed,
+        kernel_drops: bus.kernel_drops(),
+        lateness_us: hev_sim::percentiles(lateness),
         mode: ecu.mode(),
         dtcs: ecu.faults().records.len(),
     })

@@ -10,8 +10,8 @@ use hev_plant::checks::{self, Check};
 use hev_plant::runs::{Summary, summarise, write_csv};
 use plotters::prelude::*;
 
-use crate::closed_loop::{self, ClosedLoop};
-use crate::scenario::Scenario;
+use hev_sim::closed_loop::{self, ClosedLoop};
+use hev_sim::scenario::Scenario;
 
 /// The paper's Table 2.
 pub const PAPER_TABLE2: [(&str, f64, f64); 2] = [("engine-drive", 370.339, 11.676), ("synergy", 313.504, 16.653)];
@@ -51,8 +51,44 @@ pub struct Report {
     pub fig8_mg_rpm: (f64, f64),
 }
 
+/// What stopped the report.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// No usable font for the plots.
+    #[error("{0}")]
+    Font(String),
+    /// A plot could not be drawn or written.
+    #[error("plot: {0}")]
+    Plot(String),
+    /// A file of the report could not be written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// A run failed.
+    #[error(transparent)]
+    Sim(#[from] hev_sim::SimError),
+    /// A check's run failed.
+    #[error("check: {0}")]
+    Check(#[from] hev_plant::StepError),
+}
+
+impl ReportError {
+    fn plot(e: impl std::fmt::Display) -> Self {
+        ReportError::Plot(e.to_string())
+    }
+}
+
+/// Writes one file of the report, naming it in the error.
+fn write_file(path: PathBuf, contents: impl AsRef<[u8]>) -> Result<(), ReportError> {
+    fs::write(&path, contents).map_err(|source| ReportError::Io { path, source })
+}
+
 /// Registers DejaVu Sans (Debian's fonts-dejavu-core) for the plots.
-fn register_font() -> Result<(), String> {
+fn register_font() -> Result<(), ReportError> {
     let candidates = [
         std::env::var("HEV_FONT").unwrap_or_default(),
         "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf".into(),
@@ -62,10 +98,10 @@ fn register_font() -> Result<(), String> {
         if let Ok(bytes) = fs::read(c) {
             let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
             return plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
-                .map_err(|_| format!("{c}: not a usable TrueType font"));
+                .map_err(|_| ReportError::Font(format!("{c}: not a usable TrueType font")));
         }
     }
-    Err("no font for the plots: install fonts-dejavu-core or set HEV_FONT to a .ttf file".into())
+    Err(ReportError::Font("no font for the plots: install fonts-dejavu-core or set HEV_FONT to a .ttf file".into()))
 }
 
 fn mode_colour(m: &str) -> RGBColor {
@@ -87,7 +123,7 @@ fn panel(
     y_label: &str,
     t_end: f64,
     series: &[Series<'_>],
-) -> Result<(), String> {
+) -> Result<(), ReportError> {
     let (mut lo, mut hi) = (f64::MAX, f64::MIN);
     for (_, _, pts) in series {
         for &(_, y) in pts {
@@ -112,19 +148,19 @@ fn panel(
         .x_label_area_size(32)
         .y_label_area_size(70)
         .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
-        .map_err(|x| x.to_string())?;
+        .map_err(ReportError::plot)?;
     chart
         .configure_mesh()
         .x_desc("time (s)")
         .y_desc(y_label)
         .label_style(("sans-serif", 13))
         .draw()
-        .map_err(|x| x.to_string())?;
+        .map_err(ReportError::plot)?;
     for (name, colour, pts) in series {
         let c = *colour;
         chart
             .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
-            .map_err(|x| x.to_string())?
+            .map_err(ReportError::plot)?
             .label(*name)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
     }
@@ -134,20 +170,20 @@ fn panel(
         .border_style(BLACK)
         .label_font(("sans-serif", 13))
         .draw()
-        .map_err(|x| x.to_string())?;
+        .map_err(ReportError::plot)?;
     Ok(())
 }
 
 /// Plots one run: speeds (Figs. 7-9), vehicle speed, SOC, battery current,
 /// band forces, and the ECU's mode as a band along the time axis.
-pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop) -> Result<(), String> {
+pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop) -> Result<(), ReportError> {
     let s = &r.result.samples;
     let t_end = s.last().map(|x| x.time_s).unwrap_or(1.0).max(0.01);
     let col = |f: fn(&hev_plant::Sample) -> f64| s.iter().map(|x| (x.time_s, f(x))).collect::<Vec<_>>();
     let root = BitMapBackend::new(path, (1100, 1500)).into_drawing_area();
-    root.fill(&WHITE).map_err(|x| x.to_string())?;
+    root.fill(&WHITE).map_err(ReportError::plot)?;
     let (head, body) = root.split_vertically(40);
-    head.draw(&Text::new(title.to_string(), (10, 10), ("sans-serif", 22).into_font())).map_err(|x| x.to_string())?;
+    head.draw(&Text::new(title.to_string(), (10, 10), ("sans-serif", 22).into_font())).map_err(ReportError::plot)?;
     let (body, strip) = body.split_vertically(1400);
     let rows = body.split_evenly((5, 1));
     panel(
@@ -198,7 +234,7 @@ pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop) -> Result<(), String> 
             let (a, b) = (x0 + span * start as f64 / n as f64, x0 + span * i as f64 / n as f64);
             strip
                 .draw(&Rectangle::new([(a as i32, 10), (b.ceil() as i32, 40)], mode_colour(name).filled()))
-                .map_err(|x| x.to_string())?;
+                .map_err(ReportError::plot)?;
             if b - a > 70.0 {
                 strip
                     .draw(&Text::new(
@@ -206,13 +242,13 @@ pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop) -> Result<(), String> 
                         (a as i32 + 4, 18),
                         ("sans-serif", 14).into_font().color(&WHITE),
                     ))
-                    .map_err(|x| x.to_string())?;
+                    .map_err(ReportError::plot)?;
             }
             start = i;
         }
     }
-    strip.draw(&Text::new("ECU mode", (4, 18), ("sans-serif", 14).into_font())).map_err(|x| x.to_string())?;
-    root.present().map_err(|x| format!("{}: {x}", path.display()))
+    strip.draw(&Text::new("ECU mode", (4, 18), ("sans-serif", 14).into_font())).map_err(ReportError::plot)?;
+    root.present().map_err(|x| ReportError::Plot(format!("{}: {x}", path.display())))
 }
 
 fn fmt_check(name: &str, c: &Check, unit: &str, digits: usize) -> CheckRow {
@@ -225,19 +261,19 @@ fn fmt_check(name: &str, c: &Check, unit: &str, digits: usize) -> CheckRow {
 }
 
 /// Runs the paper's scenarios closed loop and writes the report folder.
-pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str)) -> Result<Report, String> {
+pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str)) -> Result<Report, ReportError> {
     register_font()?;
-    fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    fs::create_dir_all(dir).map_err(|source| ReportError::Io { path: dir.to_path_buf(), source })?;
     let mut runs: Vec<(String, ClosedLoop)> = Vec::new();
     for name in ["engine-drive", "recharge", "synergy"] {
         progress(name);
-        let sc = Scenario::load(name)?;
+        let sc = Scenario::load(name).map_err(hev_sim::SimError::from)?;
         runs.push((name.to_string(), closed_loop::run(&sc, params, None, false)?));
     }
     progress("recharge, xi = 2.5");
     let mut p25 = params.clone();
     p25.psd.ring_to_sun_ratio = 2.5;
-    let r25 = closed_loop::run(&Scenario::load("recharge")?, &p25, None, false)?;
+    let r25 = closed_loop::run(&Scenario::load("recharge").map_err(hev_sim::SimError::from)?, &p25, None, false)?;
     progress("analytical checks");
     let mut checks_rows = Vec::new();
     let xi_runs = runs.iter().map(|(n, r)| (n.as_str(), r, params.psd.ring_to_sun_ratio));
@@ -250,7 +286,7 @@ pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str))
             error: format!("{e:.1e}"),
         });
     }
-    let nl = checks::mg_no_load_speed(params).map_err(|e| e.to_string())?;
+    let nl = checks::mg_no_load_speed(params)?;
     checks_rows.push(fmt_check("eq. (1): MG steady no-load speed", &nl, "rpm", 1));
     let syn = &runs[2].1;
     let e2 = checks::eq2_max_error_v(params, &syn.result.samples);
@@ -260,7 +296,7 @@ pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str))
         simulated: format!("max deviation {e2:.4} V"),
         error: format!("{e2:.1e} V"),
     });
-    let cd = checks::coast_down(params).map_err(|e| e.to_string())?;
+    let cd = checks::coast_down(params)?;
     checks_rows.push(fmt_check("coast-down at 25 m/s vs road load", &cd, "m/s²", 4));
     for (name, r) in &runs {
         let s = summarise(&r.result);
@@ -274,11 +310,10 @@ pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str))
     progress("plots");
     let mut summaries = Vec::new();
     for (name, r) in &runs {
-        write_csv(
-            std::io::BufWriter::new(fs::File::create(dir.join(format!("{name}.csv"))).map_err(|e| e.to_string())?),
-            &r.result.samples,
-        )
-        .map_err(|e| e.to_string())?;
+        let csv = dir.join(format!("{name}.csv"));
+        fs::File::create(&csv)
+            .and_then(|f| write_csv(std::io::BufWriter::new(f), &r.result.samples))
+            .map_err(|source| ReportError::Io { path: csv, source })?;
         let mut modes = String::from("time_s,ecu_mode\n");
         let mut last = "";
         for (x, m) in r.result.samples.iter().zip(&r.modes) {
@@ -287,7 +322,7 @@ pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str))
                 last = m.name();
             }
         }
-        fs::write(dir.join(format!("{name}-modes.csv")), modes).map_err(|e| e.to_string())?;
+        write_file(dir.join(format!("{name}-modes.csv")), modes)?;
         let fig = PAPER_FIGURES.iter().find(|(n, _)| n == name).map(|(_, f)| *f).unwrap_or("");
         let fig = fig.split(':').next().unwrap_or(fig);
         plot_run(&dir.join(format!("{name}.png")), &format!("{name}, closed loop with the ECU in AUTO ({fig})"), r)?;
@@ -307,15 +342,15 @@ pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str))
     for ((n, pg, pk), (_, g, k)) in PAPER_TABLE2.iter().zip(&table2) {
         let _ = writeln!(t2, "{n},{pg},{g:.1},{pk},{k:.2}");
     }
-    fs::write(dir.join("table2.csv"), t2).map_err(|e| e.to_string())?;
+    write_file(dir.join("table2.csv"), t2)?;
     let mut ck = String::from("check,expected,simulated,error\n");
     for c in &checks_rows {
         let _ = writeln!(ck, "\"{}\",\"{}\",\"{}\",{}", c.name, c.expected, c.simulated, c.error);
     }
-    fs::write(dir.join("checks.csv"), ck).map_err(|e| e.to_string())?;
+    write_file(dir.join("checks.csv"), ck)?;
     let report = Report { dir: dir.to_path_buf(), runs: summaries, table2, checks: checks_rows, fig8_mg_rpm: fig8 };
-    fs::write(dir.join("report.md"), markdown(&report)).map_err(|e| e.to_string())?;
-    fs::write(dir.join("report.html"), html(&report)).map_err(|e| e.to_string())?;
+    write_file(dir.join("report.md"), markdown(&report))?;
+    write_file(dir.join("report.html"), html(&report))?;
     Ok(report)
 }
 

@@ -1,6 +1,7 @@
 //! Scenario files: driver inputs over time.
 use std::path::Path;
 
+use hev_protocol::messages::DriverCommandModeRequest;
 use serde::Deserialize;
 
 /// A run: what the driver does, and for how long.
@@ -23,6 +24,35 @@ pub struct Scenario {
     pub wind_speed_mps: f64,
 }
 
+/// Why a scenario did not load; each names the file (or built-in) it came from.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// Neither a built-in name nor a readable file.
+    #[error("{origin}: not a built-in scenario (engine-drive, recharge, synergy) and not a readable file: {source}")]
+    Read {
+        /// What was asked for.
+        origin: String,
+        /// Why the file could not be read.
+        source: std::io::Error,
+    },
+    /// Not TOML of a scenario's shape.
+    #[error("{origin}: {message}")]
+    Parse {
+        /// The file.
+        origin: String,
+        /// The parser's words (line, column, key).
+        message: String,
+    },
+    /// A value out of its range.
+    #[error("{origin}: {what}")]
+    Invalid {
+        /// The file.
+        origin: String,
+        /// Which key, and what it must be.
+        what: String,
+    },
+}
+
 /// The paper's three runs, built in.
 pub const BUILT_IN: [(&str, &str); 3] = [
     ("engine-drive", include_str!("../scenarios/engine-drive.toml")),
@@ -32,9 +62,10 @@ pub const BUILT_IN: [(&str, &str); 3] = [
 
 impl Scenario {
     /// Parses and checks a scenario; `origin` names it in errors.
-    pub fn parse(text: &str, origin: &str) -> Result<Self, String> {
-        let s: Scenario = toml::from_str(text).map_err(|e| format!("{origin}: {e}"))?;
-        let bad = |what: &str| Err(format!("{origin}: {what}"));
+    pub fn parse(text: &str, origin: &str) -> Result<Self, ScenarioError> {
+        let s: Scenario = toml::from_str(text)
+            .map_err(|e| ScenarioError::Parse { origin: origin.to_string(), message: e.to_string() })?;
+        let bad = |what: &str| Err(ScenarioError::Invalid { origin: origin.to_string(), what: what.to_string() });
         if !(s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= 36_000.0) {
             return bad("duration_s must be in (0, 36000]");
         }
@@ -62,17 +93,19 @@ impl Scenario {
     }
 
     /// A built-in scenario by name, or a file.
-    pub fn load(name_or_path: &str) -> Result<Self, String> {
+    pub fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
         if let Some((_, text)) = BUILT_IN.iter().find(|(n, _)| *n == name_or_path) {
             return Self::parse(text, name_or_path);
         }
         let p = Path::new(name_or_path);
-        let text = std::fs::read_to_string(p).map_err(|e| {
-            format!(
-                "{name_or_path}: not a built-in scenario (engine-drive, recharge, synergy) and not a readable file: {e}"
-            )
-        })?;
+        let text = std::fs::read_to_string(p)
+            .map_err(|source| ScenarioError::Read { origin: name_or_path.to_string(), source })?;
         Self::parse(&text, name_or_path)
+    }
+
+    /// The mode request as DRIVER_Command carries it.
+    pub fn mode_request(&self) -> DriverCommandModeRequest {
+        DriverCommandModeRequest::from_raw(self.mode_code().unwrap_or(0))
     }
 
     /// The mode request's raw DBC value.
@@ -113,8 +146,9 @@ mod tests {
     #[test]
     fn bad_files_are_named() {
         let e = Scenario::parse("name='x'\nduration_s=-1\ninitial_soc_pct=50\nmode_request='AUTO'\nthrottle=[[0,5]]\ngrade_pct=0\nwind_speed_mps=0", "f.toml").unwrap_err();
+        let e = e.to_string();
         assert!(e.contains("f.toml") && e.contains("duration_s"), "{e}");
-        let e = Scenario::parse("name='x'", "g.toml").unwrap_err();
+        let e = Scenario::parse("name='x'", "g.toml").unwrap_err().to_string();
         assert!(e.contains("g.toml") && e.contains("missing"), "{e}");
     }
 }

@@ -3,18 +3,20 @@
 use std::io::Write;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use embedded_can::{Frame, Id, StandardId};
+use embedded_can::Frame;
 use hev_plant::VehicleParams;
 use hev_plant::runs::RunResult;
 use hev_protocol::Message;
 use hev_protocol::e2e::{E2eReceiver, E2eSender};
 use hev_protocol::messages::*;
-use socketcan::{CanFrame, CanSocket, Socket};
+use hev_sim::candump;
+use hev_sim::driver_node::{DriverInputs, DriverNode};
+use hev_sim::plant_node::{PlantDriver, PlantNode};
+use hev_sim::scenario::Scenario;
+use hev_sim::{SimError, percentiles};
 
-use crate::closed_loop::driver_frames;
-use crate::plant_node::PlantNode;
-use crate::scenario::Scenario;
-use crate::{candump, percentiles};
+use crate::HostError;
+use crate::socket::{Accept, SocketBus, Wait};
 
 /// How the plant keeps time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -49,10 +51,12 @@ pub struct PlantRun {
     pub result: RunResult,
     /// The mode the ECU's commands carried at each sample.
     pub modes: Vec<String>,
-    /// Frames sent and received.
+    /// Frames sent.
     pub frames_sent: u64,
     /// Frames received.
     pub frames_received: u64,
+    /// Frames the kernel dropped from the plant's receive queue (SO_RXQ_OVFL).
+    pub kernel_drops: u32,
     /// Real time: lateness of the 10 ms ticks behind their deadlines, µs (p50, p99, max).
     pub lateness_us: (u64, u64, u64),
     /// Real time: ticks more than one tick late.
@@ -65,27 +69,61 @@ pub struct PlantRun {
     pub wall_s: f64,
 }
 
-fn to_can(m: &Message) -> Option<CanFrame> {
-    CanFrame::new(StandardId::new(m.spec().id)?, m.as_bytes())
+/// The plant's state between frames: what it saw of the ECU.
+struct Seen {
+    last_mode: String,
+    ack_rx: E2eReceiver,
+}
+
+impl Seen {
+    /// Notes an ECU frame; true if it is the ECU_SyncAck for `tick`.
+    fn note(&mut self, id: u16, data: &[u8], tick: u32) -> bool {
+        let Ok(raw) = <[u8; 8]>::try_from(data) else { return false };
+        match id {
+            EcuActuatorCommand::ID => {
+                if let Ok(m) = EcuActuatorCommand::from_bytes(&raw) {
+                    self.last_mode = m.cmd_active_mode().name().unwrap_or("?").to_string();
+                }
+                false
+            }
+            EcuSyncAck::ID => EcuSyncAck::from_bytes(&raw).is_ok_and(|a| {
+                EcuSyncAck::SPEC.e2e.is_some_and(|c| self.ack_rx.check(c.data_id, a.as_bytes()).is_ok())
+                    && a.sync_tick_echo() == tick
+            }),
+            _ => false,
+        }
+    }
+}
+
+/// Sends a message, retrying while the transmit queue is full (100 × 100 µs).
+fn send(plant: &mut PlantDriver<SocketBus>, m: &Message, iface: &str) -> Result<(), HostError> {
+    for _ in 0..100 {
+        if plant.transmit(m) {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_micros(100));
+    }
+    Err(HostError::BusStuck { iface: iface.to_string() })
 }
 
 /// Runs the plant on the bus for the scenario's length.
-pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, String> {
+pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
     let sc = o.scenario;
-    let socket = CanSocket::open(o.iface).map_err(|e| format!("cannot open CAN interface {}: {e}", o.iface))?;
-    match o.timing {
-        Timing::Lockstep => socket.set_read_timeout(Duration::from_millis(1)),
-        Timing::RealTime => socket.set_nonblocking(true),
-    }
-    .map_err(|e| format!("{}: {e}", o.iface))?;
+    let wait = match o.timing {
+        Timing::Lockstep => Wait::Timeout(Duration::from_millis(1)),
+        Timing::RealTime => Wait::NonBlocking,
+    };
+    // The plant reads what the DBC addresses to it; its trace also records
+    // the driver's commands when another node drives.
+    let socket = SocketBus::open(o.iface, Accept::NodeAnd("PLANT", &[DriverCommand::ID]), wait)?;
     let step_ms = (o.params.solver.step_s * 1000.0).round() as u64;
     if step_ms == 0 || 10 % step_ms != 0 {
-        return Err(format!("the plant step must divide 10 ms; solver.step_s is {}", o.params.solver.step_s));
+        return Err(SimError::Step { step_s: o.params.solver.step_s }.into());
     }
-    let mut plant = PlantNode::new(o.params.clone(), sc.initial_soc_pct);
-    let mut drv_tx = [E2eSender::new(); 2];
+    let mut plant = PlantDriver::new(PlantNode::new(o.params.clone(), sc.initial_soc_pct), socket);
+    let mut driver = DriverNode::new();
     let mut sync_tx = E2eSender::new();
-    let mut ack_rx = E2eReceiver::new(14);
+    let mut seen = Seen { last_mode: String::from("-"), ack_rx: E2eReceiver::new(14) };
     let mut log = o.log;
     let epoch_us = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_micros() as u64).unwrap_or(0);
     let start = Instant::now();
@@ -94,42 +132,12 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, String> {
         Timing::RealTime => epoch_us + start.elapsed().as_micros() as u64,
     };
     let total_ms = (sc.duration_s * 1000.0).round() as u64;
-    let mut samples = vec![plant.plant.sample()];
+    let mut samples = vec![plant.node.plant.sample()];
     let mut modes = vec![String::from("-")];
-    let mut last_mode = String::from("-");
     let (mut sent, mut received, mut misses, mut ack_timeouts) = (0u64, 0u64, 0u64, 0u64);
     let (mut lateness, mut rtt) = (Vec::new(), Vec::new());
     let mut t = 0u64;
     let mut tick: u32 = 0;
-    // Takes one frame off the bus into the plant; returns its ID.
-    let take = |plant: &mut PlantNode,
-                t: u64,
-                log: &mut Option<&mut dyn Write>,
-                last_mode: &mut String|
-     -> Option<(u16, [u8; 8])> {
-        let f = match socket.read_frame() {
-            Ok(CanFrame::Error(_)) => return Some((0, [0; 8])),
-            Ok(f) => f,
-            Err(_) => return None,
-        };
-        let Id::Standard(id) = f.id() else { return Some((0, [0; 8])) };
-        let id = id.as_raw();
-        if let Some(w) = log.as_deref_mut() {
-            let _ = writeln!(w, "{}", candump::format_line(stamp(t), o.iface, id as u32, false, f.data()));
-        }
-        plant.receive(t, id, f.data());
-        let mut raw = [0u8; 8];
-        if f.data().len() == 8 {
-            raw.copy_from_slice(f.data());
-        }
-        if id == EcuActuatorCommand::ID
-            && f.data().len() == 8
-            && let Ok(m) = EcuActuatorCommand::from_bytes(&raw)
-        {
-            *last_mode = m.cmd_active_mode().name().unwrap_or("?").to_string();
-        }
-        Some((id, raw))
-    };
     while t < total_ms {
         if o.timing == Timing::RealTime {
             let deadline = start + Duration::from_millis(t);
@@ -143,12 +151,14 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, String> {
             }
             lateness.push(late);
         }
-        let mut out: Vec<Message> = if o.drive { driver_frames(sc, t, &mut drv_tx) } else { Vec::new() };
-        out.extend(plant.frames_due(t));
+        let mut out: Vec<Message> = Vec::new();
+        if o.drive {
+            out.extend(driver.frames_due(t, &DriverInputs::from_scenario(sc, t as f64 / 1000.0)));
+        }
+        out.extend(plant.node.frames_due(t));
         if o.timing == Timing::Lockstep {
             let mut s = PlantSync::new();
-            let _ = s.set_sync_tick(tick);
-            let _ = s.set_sync_step_ms(10);
+            s.set_sync_tick_saturating(tick).set_sync_step_ms_saturating(10);
             let mut m: Message = s.into();
             m.protect(&mut sync_tx);
             out.push(m);
@@ -156,35 +166,31 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, String> {
         for m in &out {
             // The plant reads the driver's frames as the ECU does.
             if m.spec().transmitter == "DRIVER" {
-                plant.receive(t, m.spec().id, m.as_bytes());
+                plant.node.receive(t, m.spec().id, m.as_bytes());
             }
-            let Some(f) = to_can(m) else { continue };
-            let mut tries = 0;
-            while socket.write_frame(&f).is_err() {
-                tries += 1;
-                if tries > 100 {
-                    return Err(format!("{}: the bus takes no frames", o.iface));
-                }
-                std::thread::sleep(Duration::from_micros(100));
-            }
+            send(&mut plant, m, o.iface)?;
             sent += 1;
             if let Some(w) = log.as_deref_mut() {
                 let _ =
                     writeln!(w, "{}", candump::format_line(stamp(t), o.iface, m.spec().id as u32, false, m.as_bytes()));
             }
         }
+        let mut take = |plant: &mut PlantDriver<SocketBus>, log: &mut Option<&mut dyn Write>, t: u64| -> Option<bool> {
+            let f = plant.receive_one(t)?;
+            if let Some(w) = log.as_deref_mut() {
+                let _ = writeln!(w, "{}", candump::format_frame(stamp(t), o.iface, &f));
+            }
+            let embedded_can::Id::Standard(id) = f.id() else { return Some(false) };
+            Some(seen.note(id.as_raw(), f.data(), tick))
+        };
         match o.timing {
             Timing::Lockstep => {
                 let t_sync = Instant::now();
                 let mut acked = false;
                 while t_sync.elapsed() < o.ack_timeout {
-                    let Some((id, raw)) = take(&mut plant, t, &mut log, &mut last_mode) else { continue };
+                    let Some(is_ack) = take(&mut plant, &mut log, t) else { continue };
                     received += 1;
-                    if id == EcuSyncAck::ID
-                        && let Ok(a) = EcuSyncAck::from_bytes(&raw)
-                        && EcuSyncAck::SPEC.e2e.is_some_and(|c| ack_rx.check(c.data_id, a.as_bytes()).is_ok())
-                        && a.sync_tick_echo() == tick
-                    {
+                    if is_ack {
                         acked = true;
                         break;
                     }
@@ -196,16 +202,16 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, String> {
                 }
                 for _ in 0..(10 / step_ms) {
                     t += step_ms;
-                    plant.advance(t).map_err(|e| format!("plant at {t} ms: {e}"))?;
+                    plant.advance(t).map_err(|e| SimError::Plant { t_ms: t, source: e })?;
                 }
             }
             Timing::RealTime => {
                 for _ in 0..(10 / step_ms) {
-                    while take(&mut plant, t, &mut log, &mut last_mode).is_some() {
+                    while take(&mut plant, &mut log, t).is_some() {
                         received += 1;
                     }
                     t += step_ms;
-                    plant.advance(t).map_err(|e| format!("plant at {t} ms: {e}"))?;
+                    plant.advance(t).map_err(|e| SimError::Plant { t_ms: t, source: e })?;
                     let deadline = start + Duration::from_millis(t);
                     let now = Instant::now();
                     if !t.is_multiple_of(10) && now < deadline {
@@ -215,14 +221,16 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, String> {
             }
         }
         tick = tick.wrapping_add(1);
-        samples.push(plant.plant.sample());
-        modes.push(last_mode.clone());
+        samples.push(plant.node.plant.sample());
+        modes.push(seen.last_mode.clone());
     }
+    let kernel_drops = plant.can().kernel_drops();
     Ok(PlantRun {
-        result: RunResult { samples, plant: plant.plant },
+        result: RunResult { samples, plant: plant.node.plant },
         modes,
         frames_sent: sent,
         frames_received: received,
+        kernel_drops,
         lateness_us: percentiles(lateness),
         deadline_misses: misses,
         ack_timeouts,

@@ -1,8 +1,9 @@
 #![allow(clippy::field_reassign_with_default)]
 //! The paper's results (MODEL.md §5) and the analytical checks, open loop.
 use hev_plant::checks;
-use hev_plant::runs::{PaperRun, RunResult, Summary, run_open_loop, summarise};
+use hev_plant::runs::{RunResult, Summary, run_open_loop, summarise};
 use hev_plant::{Environment, Plant, VehicleParams};
+use hev_sim::open_loop::PaperRun;
 
 fn run(which: PaperRun, params: &VehicleParams) -> (RunResult, Summary) {
     let r = run_open_loop(params, &which.actuators(), &Environment::default(), which.default_duration_s(), 0.01)

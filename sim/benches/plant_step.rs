@@ -1,7 +1,7 @@
 //! One plant step, and a 100 s engine-drive run at the default 1 ms step.
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
-use hev_plant::runs::PaperRun;
 use hev_plant::{Environment, Plant, VehicleParams};
+use hev_sim::open_loop::PaperRun;
 
 fn bench(c: &mut Criterion) {
     let params = VehicleParams::paper();

@@ -1,0 +1,177 @@
+//! `hev decode` and `hev encode`: candump lines ↔ the DBC's signals, one
+//! line at a time, every bad line reported with its number and counted.
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::{self, BufRead, BufWriter, Write};
+use std::path::Path;
+
+use hev_protocol::{DecodeError, Message, e2e};
+use hev_sim::candump;
+
+use crate::CliError;
+
+/// Runs `each` on every non-empty line of `input`; a line that is not
+/// UTF-8 or that `each` refuses is counted, and the refusal (which names
+/// the line) written to `out`. Returns the count of refused lines.
+fn for_each_line(
+    input: Box<dyn BufRead + '_>,
+    out: &mut dyn Write,
+    mut each: impl FnMut(usize, &str, &mut dyn Write) -> Result<(), String>,
+) -> u64 {
+    let mut bad = 0;
+    for (i, line) in input.lines().enumerate() {
+        let n = i + 1;
+        let result = match &line {
+            Ok(l) if l.trim().is_empty() => continue,
+            Ok(l) => each(n, l, out),
+            Err(_) => Err(format!("line {n}: not UTF-8")),
+        };
+        if let Err(e) = result {
+            bad += 1;
+            let _ = writeln!(out, "{e}");
+        }
+    }
+    bad
+}
+
+fn open_input(file: Option<&Path>) -> Result<Box<dyn BufRead>, CliError> {
+    Ok(match file {
+        Some(p) => Box::new(io::BufReader::new(
+            File::open(p).map_err(|source| CliError::Input { path: p.to_path_buf(), source })?,
+        )),
+        None => Box::new(io::stdin().lock()),
+    })
+}
+
+/// Decodes candump lines with the DBC: one frame a line, E2E and range
+/// failures flagged; exits with an error counting the lines not decoded.
+pub fn decode(file: Option<&Path>, json: bool) -> Result<(), CliError> {
+    let input = open_input(file)?;
+    let stdout = io::stdout();
+    let mut out = BufWriter::new(stdout.lock());
+    let mut receivers: HashMap<u16, e2e::E2eReceiver> = HashMap::new();
+    let bad = for_each_line(input, &mut out, |n, line, out| {
+        let f = candump::parse_line(line).map_err(|e| {
+            if json { serde_json::json!({"line": n, "error": e}).to_string() } else { format!("line {n}: {e}: {line}") }
+        })?;
+        let t = f.time_us as f64 / 1e6;
+        let decoded = if f.extended {
+            Err(DecodeError::ExtendedId(f.id))
+        } else {
+            Message::decode_standard(f.id as u16, &f.data)
+        };
+        let m = decoded.map_err(|e| {
+            if json {
+                serde_json::json!({"t": t, "id": f.id, "error": e.to_string()}).to_string()
+            } else {
+                format!("{t:.6} {:03X} {e}", f.id)
+            }
+        })?;
+        let spec = m.spec();
+        let bytes = m.as_bytes();
+        let e2e_status = spec.e2e.map(|c| {
+            let rx = receivers.entry(spec.id).or_insert_with(|| e2e::E2eReceiver::new(3));
+            rx.check(c.data_id, bytes).map(|_| ()).map_err(|e| e.to_string())
+        });
+        let range_bad: Vec<&str> = spec.range_violations(bytes).map(|s| s.name).collect();
+        let line =
+            if json { json_line(&m, t, &e2e_status, &range_bad) } else { text_line(&m, t, &e2e_status, &range_bad) };
+        let _ = writeln!(out, "{line}");
+        Ok(())
+    });
+    let _ = out.flush();
+    if bad > 0 {
+        return Err(CliError::Lines { count: bad, what: "decoded" });
+    }
+    Ok(())
+}
+
+fn json_line(m: &Message, t: f64, e2e_status: &Option<Result<(), String>>, range_bad: &[&str]) -> String {
+    let spec = m.spec();
+    let bytes = m.as_bytes();
+    let mut sig = serde_json::Map::new();
+    for s in spec.signals {
+        let raw = s.get_raw(bytes);
+        let v = match s.choice(raw) {
+            Some(name) => serde_json::Value::String(name.to_string()),
+            None => serde_json::json!(s.get_physical(bytes)),
+        };
+        sig.insert(s.name.to_string(), v);
+    }
+    let mut o = serde_json::json!({"t": t, "id": spec.id, "name": spec.name, "signals": sig});
+    if let Some(Err(e)) = e2e_status {
+        o["e2e_error"] = serde_json::json!(e);
+    }
+    if !range_bad.is_empty() {
+        o["range_error"] = serde_json::json!(range_bad);
+    }
+    o.to_string()
+}
+
+fn text_line(m: &Message, t: f64, e2e_status: &Option<Result<(), String>>, range_bad: &[&str]) -> String {
+    let spec = m.spec();
+    let bytes = m.as_bytes();
+    let mut line = format!("{t:.6} {:03X} {}", spec.id, spec.name);
+    for s in spec.signals {
+        let raw = s.get_raw(bytes);
+        match s.choice(raw) {
+            Some(name) => line.push_str(&format!(" {}={name}", s.name)),
+            None => line.push_str(&format!(" {}={}{}", s.name, s.get_physical(bytes), s.unit)),
+        }
+    }
+    if let Some(Err(e)) = e2e_status {
+        line.push_str(&format!(" [E2E: {e}]"));
+    }
+    if !range_bad.is_empty() {
+        line.push_str(&format!(" [out of range: {}]", range_bad.join(",")));
+    }
+    line
+}
+
+fn encode_one(v: &serde_json::Value) -> Result<(u16, [u8; 8]), String> {
+    let name = v.get("name").and_then(|n| n.as_str()).ok_or("no \"name\"")?;
+    let spec = hev_protocol::MESSAGES
+        .iter()
+        .find(|m| m.name == name)
+        .ok_or_else(|| format!("no message {name:?} in the DBC"))?;
+    let signals = v.get("signals").and_then(|s| s.as_object()).ok_or("no \"signals\" object")?;
+    let mut data = [0u8; 8];
+    for (sig_name, value) in signals {
+        let sig = spec.signal(sig_name).ok_or_else(|| format!("{name} has no signal {sig_name:?}"))?;
+        match value {
+            serde_json::Value::String(choice) => {
+                let raw = sig
+                    .choices
+                    .iter()
+                    .find(|(_, n)| n == choice)
+                    .map(|(r, _)| *r)
+                    .ok_or_else(|| format!("{name}.{sig_name}: no value {choice:?} in its value table"))?;
+                sig.set_raw_checked(&mut data, raw).map_err(|e| e.to_string())?;
+            }
+            serde_json::Value::Number(n) => {
+                let x = n.as_f64().ok_or_else(|| format!("{name}.{sig_name}: not a number"))?;
+                sig.set_physical(&mut data, x).map_err(|e| e.to_string())?;
+            }
+            other => return Err(format!("{name}.{sig_name}: {other} is neither a number nor a value name")),
+        }
+    }
+    Ok((spec.id, data))
+}
+
+/// Encodes JSON lines into candump lines with the DBC's range checks;
+/// exits with an error counting the lines refused.
+pub fn encode() -> Result<(), CliError> {
+    let stdout = io::stdout();
+    let mut out = BufWriter::new(stdout.lock());
+    let bad = for_each_line(Box::new(io::stdin().lock()), &mut out, |n, line, out| {
+        let v = serde_json::from_str::<serde_json::Value>(line).map_err(|e| format!("line {n}: {e}"))?;
+        let (id, data) = encode_one(&v).map_err(|e| format!("line {n}: {e}"))?;
+        let _ = writeln!(out, "{}", candump::format_line(0, "vcan0", id as u32, false, &data));
+        Ok(())
+    });
+    let _ = out.flush();
+    if bad > 0 {
+        return Err(CliError::Lines { count: bad, what: "encoded" });
+    }
+    Ok(())
+}

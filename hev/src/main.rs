@@ -1,0 +1,489 @@
+//! `hev`: the HEV rig's one command. It turns arguments into library calls:
+//! runs in process (`hev_sim`), the ECU and plant on SocketCAN
+//! (`hev_host`), the report (`hev_report`), the console (`hev_console`),
+//! and decode/encode of candump lines. Exit codes: 0 done, 1 failed, 2 bad
+//! usage or input (a file, key or value it names).
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use hev_plant::VehicleParams;
+use hev_plant::runs::{summarise, write_csv};
+use hev_protocol::busload;
+use hev_sim::closed_loop;
+use hev_sim::open_loop::PaperRun;
+use hev_sim::scenario::{BUILT_IN, Scenario};
+
+mod lines;
+
+#[derive(Parser)]
+#[command(name = "hev", about = "HEV hardware-in-the-loop rig: ECU firmware + plant model over CAN")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+/// The vehicle and its overrides, shared by every command that simulates.
+#[derive(clap::Args)]
+struct VehicleArgs {
+    /// Vehicle file (default: the paper's).
+    #[arg(long)]
+    vehicle: Option<PathBuf>,
+    /// Parameter overrides, section.key=value (repeatable).
+    #[arg(long = "set")]
+    sets: Vec<String>,
+    /// The PSD's ring-to-sun ratio ξ (the same as --set psd.ring_to_sun_ratio=X).
+    #[arg(long)]
+    ring_sun_ratio: Option<f64>,
+}
+
+impl VehicleArgs {
+    fn load(&self) -> Result<VehicleParams, CliError> {
+        let mut sets = self.sets.clone();
+        if let Some(xi) = self.ring_sun_ratio {
+            sets.push(format!("psd.ring_to_sun_ratio={xi:?}"));
+        }
+        Ok(hev_plant::load::load_vehicle(self.vehicle.as_deref(), &sets)?)
+    }
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Runs scenarios closed loop (ECU + plant) on the in-process bus, or
+    /// with --open-loop the paper's runs with Table 1's settings applied directly.
+    Run {
+        /// Built-in scenario (engine-drive, recharge, synergy), a scenario file, or "all".
+        #[arg(default_value = "all")]
+        scenario: String,
+        /// Folder for the CSVs and traces.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        /// Writes a candump-format trace of every frame per run.
+        #[arg(long)]
+        log: bool,
+        /// Paces each 10 ms tick on the wall clock (absolute deadlines) and reports the jitter.
+        #[arg(long)]
+        realtime: bool,
+        /// No ECU and no bus: Table 1's settings straight on the plant (paper runs only).
+        #[arg(long)]
+        open_loop: bool,
+        /// Open loop: run length (default: the paper's, 40 s or 20 s).
+        #[arg(long)]
+        duration_s: Option<f64>,
+        #[command(flatten)]
+        vehicle: VehicleArgs,
+    },
+    /// Decodes candump log lines (stdin or a file) with the DBC.
+    Decode {
+        /// A candump log file; stdin if absent.
+        file: Option<PathBuf>,
+        /// One JSON object a line.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Encodes JSON lines `{"name": MESSAGE, "signals": {SIGNAL: value or choice name}}`
+    /// (stdin) into candump lines, with the DBC's range checks; signals left
+    /// out are 0. E2E fields are written as given (no protection added).
+    Encode,
+    /// Runs the ECU firmware on a SocketCAN interface (e.g. vcan0), real time.
+    Ecu {
+        /// The interface.
+        #[arg(long)]
+        can: String,
+        /// Stops after this long (default: runs until killed).
+        #[arg(long)]
+        duration_s: Option<f64>,
+        /// Folder for the calibration and fault memory records.
+        #[arg(long, default_value = "ecu-nvm")]
+        storage: PathBuf,
+        /// Step on each PLANT_Sync at its simulated time instead of the wall clock.
+        #[arg(long)]
+        lockstep: bool,
+    },
+    /// Runs the plant on a SocketCAN interface (e.g. vcan0) for a scenario,
+    /// playing its DRIVER node too unless --no-driver.
+    Plant {
+        /// Built-in scenario or a scenario file (its length, initial SOC, driver inputs).
+        scenario: String,
+        /// The interface.
+        #[arg(long)]
+        can: String,
+        /// Lockstep with the ECU (PLANT_Sync / ECU_SyncAck): deterministic, as fast as the ECU answers.
+        #[arg(long)]
+        lockstep: bool,
+        /// Leave the DRIVER frames to another node (console, replayed trace).
+        #[arg(long)]
+        no_driver: bool,
+        /// candump-format trace of every frame sent and received.
+        #[arg(long)]
+        log: Option<PathBuf>,
+        /// CSV of the run (every 10 ms).
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        #[command(flatten)]
+        vehicle: VehicleArgs,
+    },
+    /// The paper's Figs. 7-9 and Table 2 from closed-loop runs, with the
+    /// analytical checks: report.html, report.md, PNG plots and CSVs.
+    Report {
+        /// Folder.
+        #[arg(long, default_value = "out/report")]
+        out: PathBuf,
+        #[command(flatten)]
+        vehicle: VehicleArgs,
+    },
+    /// Drive and watch the car live in the terminal: on a SocketCAN
+    /// interface (--can vcan0), or on an in-process ECU + plant it starts.
+    Console {
+        /// The interface; without it the console starts the ECU and plant in process.
+        #[arg(long)]
+        can: Option<String>,
+        /// Writes the driver frames it sends (candump format), for replay.
+        #[arg(long)]
+        record_inputs: Option<PathBuf>,
+        /// In process: the battery's SOC at the start.
+        #[arg(long, default_value_t = 50.0)]
+        initial_soc_pct: f64,
+    },
+    /// Bus load of the DBC's schedule at 500 kbit/s and 1 Mbit/s.
+    Busload,
+}
+
+/// Why a command failed; [`CliError::exit_code`] tells usage from failure.
+#[derive(Debug, thiserror::Error)]
+enum CliError {
+    #[error("{0}")]
+    Usage(String),
+    #[error(transparent)]
+    Vehicle(#[from] hev_plant::load::LoadError),
+    #[error(transparent)]
+    Scenario(#[from] hev_sim::ScenarioError),
+    #[error("{path}: {source}")]
+    Input { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {source}")]
+    Output { path: PathBuf, source: std::io::Error },
+    #[error("{count} line(s) not {what}")]
+    Lines { count: u64, what: &'static str },
+    #[error(transparent)]
+    Sim(#[from] hev_sim::SimError),
+    #[error("{0}")]
+    Step(#[from] hev_plant::StepError),
+    #[error(transparent)]
+    Host(#[from] hev_host::HostError),
+    #[error(transparent)]
+    Report(#[from] hev_report::ReportError),
+    #[error(transparent)]
+    Console(#[from] hev_console::ConsoleError),
+}
+
+impl CliError {
+    /// 2 for what the user gave (options, files, values), 1 for failures.
+    fn exit_code(&self) -> u8 {
+        match self {
+            CliError::Usage(_) | CliError::Vehicle(_) | CliError::Scenario(_) | CliError::Input { .. } => 2,
+            _ => 1,
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let name = match &cli.cmd {
+        Cmd::Run { .. } => "run",
+        Cmd::Decode { .. } => "decode",
+        Cmd::Encode => "encode",
+        Cmd::Ecu { .. } => "ecu",
+        Cmd::Plant { .. } => "plant",
+        Cmd::Report { .. } => "report",
+        Cmd::Console { .. } => "console",
+        Cmd::Busload => "busload",
+    };
+    match dispatch(cli.cmd) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("hev {name}: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}
+
+fn dispatch(cmd: Cmd) -> Result<(), CliError> {
+    match cmd {
+        Cmd::Run { scenario, out, log, realtime, open_loop, duration_s, vehicle } => {
+            let params = vehicle.load()?;
+            if open_loop {
+                run_open_loop(&scenario, &out, duration_s, &params)
+            } else {
+                if duration_s.is_some() {
+                    return Err(CliError::Usage(
+                        "--duration-s is for --open-loop; a scenario sets its own length".into(),
+                    ));
+                }
+                run(&scenario, &out, log, realtime, &params)
+            }
+        }
+        Cmd::Decode { file, json } => lines::decode(file.as_deref(), json),
+        Cmd::Encode => lines::encode(),
+        Cmd::Console { can, record_inputs, initial_soc_pct } => console(can, record_inputs, initial_soc_pct),
+        Cmd::Report { out, vehicle } => report(&out, &vehicle.load()?),
+        Cmd::Plant { scenario, can, lockstep, no_driver, log, csv, vehicle } => {
+            plant(&scenario, &can, lockstep, !no_driver, log, csv, &vehicle.load()?)
+        }
+        Cmd::Ecu { can, duration_s, storage, lockstep } => ecu(&can, duration_s, &storage, lockstep),
+        Cmd::Busload => {
+            println!("{:<22} {:>5} {:>6} {:>5} {:>9}", "message", "id", "cycle", "bits", "bit/s");
+            for r in busload::rows() {
+                println!("{:<22} 0x{:03X} {:>4}ms {:>5} {:>9.0}", r.name, r.id, r.cycle_ms, r.bits, r.bits_per_s);
+            }
+            println!("worst-case bit stuffing, every cyclic frame at its GenMsgCycleTime");
+            println!("load at 500 kbit/s: {:.1} %", busload::load(500_000.0) * 100.0);
+            println!("load at 1 Mbit/s:   {:.1} %", busload::load(1_000_000.0) * 100.0);
+            Ok(())
+        }
+    }
+}
+
+fn create(path: &Path) -> Result<BufWriter<File>, CliError> {
+    File::create(path).map(BufWriter::new).map_err(|source| CliError::Output { path: path.to_path_buf(), source })
+}
+
+fn write_samples(path: &Path, samples: &[hev_plant::Sample]) -> Result<(), CliError> {
+    let w = create(path)?;
+    write_csv(w, samples).map_err(|source| CliError::Output { path: path.to_path_buf(), source })
+}
+
+fn ecu(can: &str, duration_s: Option<f64>, storage: &Path, lockstep: bool) -> Result<(), CliError> {
+    let duration = duration_s
+        .map(|d| hev_host::pacing::duration_from_s("--duration-s", d))
+        .transpose()
+        .map_err(CliError::Usage)?;
+    let r = hev_host::ecu_host::run(can, storage, duration, lockstep)?;
+    println!(
+        "hev ecu on {can}: {} steps, {} frames in, {} out ({} refused), {} dropped by the kernel, mode {:?}, {} DTCs, step lateness p50 {} us p99 {} us max {} us",
+        r.steps,
+        r.received,
+        r.sent,
+        r.send_failed,
+        r.kernel_drops,
+        r.mode,
+        r.dtcs,
+        r.lateness_us.0,
+        r.lateness_us.1,
+        r.lateness_us.2
+    );
+    Ok(())
+}
+
+const SUMMARY_HEADER: &str =
+    "run               engine        MG    vehicle       SOC         fuel     g/kWh     km/L  modes";
+
+/// One line of the summary: settled values, Table 2's figures, the mode sequence.
+fn summary_line(name: &str, r: &hev_plant::runs::RunResult, modes: &[&str]) -> String {
+    let s = summarise(r);
+    let mut seq: Vec<&str> = Vec::new();
+    for m in modes {
+        if seq.last() != Some(m) {
+            seq.push(m);
+        }
+    }
+    let opt = |v: Option<f64>, p: usize| v.map(|x| format!("{x:.p$}")).unwrap_or_else(|| "-".into());
+    format!(
+        "{:<14} {:>5.0} rpm {:>5.0} rpm {:>6.1} km/h {:>4.1}->{:<4.1} {:>8.1} g {:>9} {:>8}  {}",
+        name,
+        s.settled_engine_speed_rpm,
+        s.settled_mg_speed_rpm,
+        s.final_vehicle_speed_kph,
+        s.soc_start_pct,
+        s.soc_end_pct,
+        s.fuel_used_g,
+        opt(s.fuel_consumption_g_per_kwh, 1),
+        opt(s.mileage_km_per_l, 2),
+        seq.join(" > ")
+    )
+}
+
+fn run(which: &str, out: &Path, log: bool, realtime: bool, params: &VehicleParams) -> Result<(), CliError> {
+    let names: Vec<String> =
+        if which == "all" { BUILT_IN.iter().map(|(n, _)| n.to_string()).collect() } else { vec![which.to_string()] };
+    let scenarios = names.iter().map(|n| Scenario::load(n)).collect::<Result<Vec<_>, _>>()?;
+    std::fs::create_dir_all(out).map_err(|source| CliError::Output { path: out.to_path_buf(), source })?;
+    println!("{SUMMARY_HEADER}");
+    for sc in scenarios {
+        let mut trace = if log { Some(create(&out.join(format!("{}.log", sc.name)))?) } else { None };
+        let t0 = std::time::Instant::now();
+        let r = closed_loop::run(&sc, params, trace.as_mut().map(|w| w as &mut dyn Write), realtime)?;
+        if let Some(w) = trace.as_mut() {
+            w.flush().map_err(|source| CliError::Output { path: out.join(format!("{}.log", sc.name)), source })?;
+        }
+        let wall = t0.elapsed().as_secs_f64();
+        let csv = out.join(format!("{}.csv", sc.name));
+        write_samples(&csv, &r.result.samples)?;
+        let s = summarise(&r.result);
+        let modes: Vec<&str> = r.modes.iter().map(|m| m.name()).collect();
+        println!("{}", summary_line(&sc.name, &r.result, &modes));
+        eprintln!(
+            "  {}: {} frames, {:.0}x real time, energy residual {:.1e}, csv {}",
+            sc.name,
+            r.frames,
+            sc.duration_s / wall,
+            s.energy_residual_rel,
+            csv.display()
+        );
+        if realtime {
+            let (p50, p99, max) = r.lateness_us;
+            println!("  {}: real time, 10 ms tick lateness p50 {p50} us, p99 {p99} us, max {max} us", sc.name);
+        }
+    }
+    Ok(())
+}
+
+/// The paper's runs with Table 1's settings straight on the plant.
+fn run_open_loop(which: &str, out: &Path, duration_s: Option<f64>, params: &VehicleParams) -> Result<(), CliError> {
+    let runs: Vec<PaperRun> = if which == "all" {
+        PaperRun::ALL.to_vec()
+    } else {
+        vec![PaperRun::from_name(which).ok_or_else(|| {
+            CliError::Usage(format!("--open-loop runs engine-drive, recharge or synergy, not {which:?}"))
+        })?]
+    };
+    if let Some(d) = duration_s
+        && !(d.is_finite() && d > 0.0 && d <= 36_000.0)
+    {
+        return Err(CliError::Usage(format!("--duration-s must be in (0, 36000], is {d}")));
+    }
+    std::fs::create_dir_all(out).map_err(|source| CliError::Output { path: out.to_path_buf(), source })?;
+    println!("{SUMMARY_HEADER}");
+    for run in runs {
+        let r = run.run(params, duration_s.unwrap_or(run.default_duration_s()))?;
+        write_samples(&out.join(format!("{}-open-loop.csv", run.name())), &r.samples)?;
+        let modes = [run.mode().name()];
+        println!("{}", summary_line(run.name(), &r, &modes));
+        let s = summarise(&r);
+        eprintln!(
+            "  {}: open loop, xi = {}, energy residual {:.1e}",
+            run.name(),
+            params.psd.ring_to_sun_ratio,
+            s.energy_residual_rel
+        );
+    }
+    Ok(())
+}
+
+fn plant(
+    scenario: &str,
+    can: &str,
+    lockstep: bool,
+    drive: bool,
+    log: Option<PathBuf>,
+    csv: Option<PathBuf>,
+    params: &VehicleParams,
+) -> Result<(), CliError> {
+    let sc = Scenario::load(scenario)?;
+    let mut trace = log.as_deref().map(create).transpose()?;
+    use hev_host::plant_host::{PlantHostOptions, Timing, run};
+    let r = run(PlantHostOptions {
+        iface: can,
+        scenario: &sc,
+        drive,
+        timing: if lockstep { Timing::Lockstep } else { Timing::RealTime },
+        params,
+        log: trace.as_mut().map(|w| w as &mut dyn Write),
+        ack_timeout: std::time::Duration::from_millis(200),
+    })?;
+    if let (Some(w), Some(path)) = (trace.as_mut(), log.as_ref()) {
+        w.flush().map_err(|source| CliError::Output { path: path.clone(), source })?;
+    }
+    if let Some(path) = csv {
+        write_samples(&path, &r.result.samples)?;
+    }
+    let modes: Vec<&str> = r.modes.iter().map(String::as_str).collect();
+    println!("{SUMMARY_HEADER}");
+    println!("{}", summary_line(&sc.name, &r.result, &modes));
+    let speed = sc.duration_s / r.wall_s;
+    if lockstep {
+        println!(
+            "lockstep on {can}: {speed:.1}x real time, {} frames out, {} in, {} dropped by the kernel, {} ticks unanswered, sync round trip p50 {} us p99 {} us max {} us",
+            r.frames_sent,
+            r.frames_received,
+            r.kernel_drops,
+            r.ack_timeouts,
+            r.round_trip_us.0,
+            r.round_trip_us.1,
+            r.round_trip_us.2
+        );
+    } else {
+        println!(
+            "real time on {can}: {} frames out, {} in, {} dropped by the kernel, tick lateness p50 {} us p99 {} us max {} us, {} deadline misses",
+            r.frames_sent,
+            r.frames_received,
+            r.kernel_drops,
+            r.lateness_us.0,
+            r.lateness_us.1,
+            r.lateness_us.2,
+            r.deadline_misses
+        );
+    }
+    Ok(())
+}
+
+fn report(out: &Path, params: &VehicleParams) -> Result<(), CliError> {
+    let bar = indicatif::ProgressBar::new(6);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{elapsed:>4} [{bar:30}] {pos}/{len} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let r = hev_report::write(out, params, |what| {
+        bar.set_message(what.to_string());
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+    let r = r?;
+    println!("report: {}", r.dir.join("report.html").display());
+    for (name, s) in &r.runs {
+        println!(
+            "  {name:<13} engine {:>5.0} rpm  MG {:>5.0} rpm  vehicle {:>5.1} km/h  SOC {:.1} -> {:.1} %",
+            s.settled_engine_speed_rpm,
+            s.settled_mg_speed_rpm,
+            s.final_vehicle_speed_kph,
+            s.soc_start_pct,
+            s.soc_end_pct
+        );
+    }
+    println!(
+        "  Fig. 8 MG speed: {:.0} rpm with xi = 2, {:.0} rpm with xi = 2.5 (paper: 3850)",
+        r.fig8_mg_rpm.0, r.fig8_mg_rpm.1
+    );
+    println!("  Table 2          g/kWh paper / rig     km/L paper / rig");
+    for ((n, pg, pk), (_, g, k)) in hev_report::PAPER_TABLE2.iter().zip(&r.table2) {
+        println!("  {n:<14} {pg:>9.1} / {g:<9.1} {pk:>8.2} / {k:.2}");
+    }
+    for c in &r.checks {
+        println!("  check: {} -> {} (error {})", c.name, c.simulated, c.error);
+    }
+    Ok(())
+}
+
+fn console(can: Option<String>, record_inputs: Option<PathBuf>, initial_soc_pct: f64) -> Result<(), CliError> {
+    use hev_console::{Console, InProcessBus};
+    if !(0.0..=100.0).contains(&initial_soc_pct) {
+        return Err(CliError::Usage("--initial-soc-pct must be in [0, 100]".into()));
+    }
+    let rec = record_inputs
+        .as_ref()
+        .map(|p| File::create(p).map_err(|source| CliError::Input { path: p.clone(), source }))
+        .transpose()?;
+    match can {
+        Some(iface) => {
+            use hev_host::socket::{Accept, SocketBus, Wait};
+            let bus = SocketBus::open(&iface, Accept::All, Wait::NonBlocking).map_err(hev_host::HostError::from)?;
+            hev_console::run(Console::new(bus, &iface, rec))?;
+        }
+        None => {
+            let bus = InProcessBus::new(&VehicleParams::paper(), initial_soc_pct)?;
+            hev_console::run(Console::new(bus, "in-process rig", rec))?;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,43 @@
+//! The rig's nodes as Linux processes: the same nodes as in process
+//! (`hev_sim`), on a SocketCAN interface.
+//! - [`socket`]: the adapter, with acceptance filters and kernel drop counts;
+//! - [`pacing`]: real time on absolute deadlines;
+//! - [`ecu_host`]: `hev ecu`, the firmware's core and driver on the socket;
+//! - [`plant_host`]: `hev plant`, the plant (and the scenario's DRIVER) in
+//!   real time or in lockstep with the ECU;
+//! - [`storage`]: the ECU's records in files.
+#![deny(unsafe_code)]
+
+pub mod ecu_host;
+pub mod pacing;
+pub mod plant_host;
+pub mod socket;
+pub mod storage;
+
+/// What a host run refuses.
+#[derive(Debug, thiserror::Error)]
+pub enum HostError {
+    /// The interface.
+    #[error(transparent)]
+    Socket(#[from] socket::SocketError),
+    /// A simulation error (plant step, trace).
+    #[error(transparent)]
+    Sim(#[from] hev_sim::SimError),
+    /// The storage folder.
+    #[error("{path}: {source}")]
+    Storage {
+        /// The folder.
+        path: std::path::PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The bus takes no frames (a full transmit queue that never drains).
+    #[error("{iface}: the bus takes no frames")]
+    BusStuck {
+        /// The interface.
+        iface: String,
+    },
+    /// Bad options.
+    #[error("{0}")]
+    Usage(String),
+}

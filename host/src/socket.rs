@@ -1,0 +1,218 @@
+//! The SocketCAN adapter: a node's end of a Linux CAN interface (vcan0,
+//! can0) as an [`embedded_can::nb::Can`], set up as a controller's CAN
+//! peripheral would be:
+//! - **acceptance filters** (`CAN_RAW_FILTER`) for exactly the IDs the node
+//!   reads, from the DBC's receivers, as a chip's filter banks would be, so
+//!   foreign traffic never reaches its receive queue;
+//! - a **sized receive buffer** (`SO_RCVBUF`);
+//! - **kernel drop counts** (`SO_RXQ_OVFL`): every frame is read with
+//!   `recvmsg`, and the count the kernel attaches is kept.
+#![allow(unsafe_code)]
+use std::os::fd::AsRawFd;
+use std::time::Duration;
+
+use embedded_can::nb::Can;
+use socketcan::{CanFilter, CanFrame, CanSocket, Socket, SocketOptions};
+
+/// What opening or using an interface refused.
+#[derive(Debug, thiserror::Error)]
+pub enum SocketError {
+    /// The interface does not exist.
+    #[error(
+        "cannot open CAN interface {iface}: {source}. To make a virtual bus: `sudo modprobe vcan; sudo ip link add dev {iface} type vcan; sudo ip link set {iface} up` (or run through ci/vcan-vm where the kernel has no CAN); a real one at 500 kbit/s: `sudo ip link set {iface} up type can bitrate 500000`"
+    )]
+    Open {
+        /// The interface.
+        iface: String,
+        /// The kernel's words.
+        source: std::io::Error,
+    },
+    /// A socket option was refused.
+    #[error("{iface}: cannot set {what}: {source}")]
+    Option {
+        /// The interface.
+        iface: String,
+        /// Which option.
+        what: &'static str,
+        /// The kernel's words.
+        source: std::io::Error,
+    },
+}
+
+/// Which frames reach the node.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Accept {
+    /// Only the IDs the DBC lists this node as a receiver of (its filters).
+    Node(&'static str),
+    /// The node's IDs and these too (e.g. the plant records DRIVER_Command
+    /// in its trace, though it does not read it).
+    NodeAnd(&'static str, &'static [u16]),
+    /// Only these IDs.
+    Ids(&'static [u16]),
+    /// Everything (a monitor).
+    All,
+}
+
+/// How a read waits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Wait {
+    /// Never: `WouldBlock` when the queue is empty.
+    NonBlocking,
+    /// Up to this long for a frame, then `WouldBlock`.
+    Timeout(Duration),
+}
+
+/// Receive buffer the adapter asks for: room for about 2 s of this bus's
+/// traffic (some 1,200 frames a second) at the kernel's per-frame cost.
+pub const RECEIVE_BUFFER_BYTES: i32 = 1 << 20;
+
+/// A node's end of a SocketCAN interface.
+pub struct SocketBus {
+    socket: CanSocket,
+    iface: String,
+    ids: Vec<u16>,
+    /// The kernel's cumulative count of frames this socket lost.
+    drops: u32,
+}
+
+impl SocketBus {
+    /// Opens `iface` with the node's filters, the sized receive buffer and
+    /// drop counting.
+    pub fn open(iface: &str, accept: Accept, wait: Wait) -> Result<Self, SocketError> {
+        let socket = CanSocket::open(iface).map_err(|source| SocketError::Open { iface: iface.to_string(), source })?;
+        let opt = |what: &'static str| {
+            let iface = iface.to_string();
+            move |source| SocketError::Option { iface, what, source }
+        };
+        let ids: Vec<u16> = match accept {
+            Accept::Node(node) => hev_protocol::received_by(node).map(|m| m.id).collect(),
+            Accept::NodeAnd(node, also) => {
+                let mut v: Vec<u16> =
+                    hev_protocol::received_by(node).map(|m| m.id).chain(also.iter().copied()).collect();
+                v.sort_unstable();
+                v.dedup();
+                v
+            }
+            Accept::Ids(ids) => ids.to_vec(),
+            Accept::All => Vec::new(),
+        };
+        if accept != Accept::All {
+            // 11-bit data frames with exactly these IDs: the mask covers the
+            // ID, the extended-frame and the remote-request bits.
+            let mask = libc::CAN_SFF_MASK | libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG;
+            let filters: Vec<CanFilter> = ids.iter().map(|&id| CanFilter::new(id as u32, mask)).collect();
+            if filters.is_empty() {
+                socket.set_filter_drop_all().map_err(opt("CAN_RAW_FILTER"))?;
+            } else {
+                socket.set_filters(&filters).map_err(opt("CAN_RAW_FILTER"))?;
+            }
+        }
+        socket
+            .set_socket_option_int(libc::SOL_SOCKET, libc::SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+            .map_err(opt("SO_RCVBUF"))?;
+        socket.set_socket_option_int(libc::SOL_SOCKET, libc::SO_RXQ_OVFL, 1).map_err(opt("SO_RXQ_OVFL"))?;
+        match wait {
+            Wait::NonBlocking => socket.set_nonblocking(true).map_err(opt("O_NONBLOCK"))?,
+            Wait::Timeout(d) => socket.set_read_timeout(d).map_err(opt("SO_RCVTIMEO"))?,
+        }
+        Ok(SocketBus { socket, iface: iface.to_string(), ids, drops: 0 })
+    }
+
+    /// The interface's name (for traces: `canplayer` needs no mapping).
+    pub fn iface(&self) -> &str {
+        &self.iface
+    }
+
+    /// The IDs the filters let through (empty: all).
+    pub fn accepted_ids(&self) -> &[u16] {
+        &self.ids
+    }
+
+    /// Frames the kernel dropped for this socket because its queue was full.
+    pub fn kernel_drops(&self) -> u32 {
+        self.drops
+    }
+
+    /// Reads one frame with `recvmsg`, keeping the drop count the kernel
+    /// attaches (`SO_RXQ_OVFL`).
+    fn read(&mut self) -> std::io::Result<CanFrame> {
+        let mut frame: libc::can_frame = unsafe { std::mem::zeroed() };
+        let mut iov = libc::iovec {
+            iov_base: (&mut frame as *mut libc::can_frame).cast(),
+            iov_len: std::mem::size_of::<libc::can_frame>(),
+        };
+        // room for one u32 control message (and the timestamps some kernels add)
+        let mut control = [0u64; 16];
+        let mut msg: libc::msghdr = unsafe { std::mem::zeroed() };
+        msg.msg_iov = &mut iov;
+        msg.msg_iovlen = 1;
+        msg.msg_control = control.as_mut_ptr().cast();
+        msg.msg_controllen = std::mem::size_of_val(&control) as _;
+        // SAFETY: msg points at live buffers of the lengths given.
+        let n = unsafe { libc::recvmsg(self.socket.as_raw_fd(), &mut msg, 0) };
+        if n < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        if n as usize != std::mem::size_of::<libc::can_frame>() {
+            return Err(std::io::Error::from(std::io::ErrorKind::InvalidData));
+        }
+        // SAFETY: the kernel filled msg_control with msg_controllen bytes of cmsgs.
+        unsafe {
+            let mut c = libc::CMSG_FIRSTHDR(&msg);
+            while !c.is_null() {
+                if (*c).cmsg_level == libc::SOL_SOCKET && (*c).cmsg_type == libc::SO_RXQ_OVFL {
+                    self.drops = std::ptr::read_unaligned(libc::CMSG_DATA(c).cast::<u32>());
+                }
+                c = libc::CMSG_NXTHDR(&msg, c);
+            }
+        }
+        Ok(CanFrame::from(frame))
+    }
+}
+
+impl Can for SocketBus {
+    type Frame = CanFrame;
+    type Error = socketcan::Error;
+
+    fn transmit(&mut self, frame: &CanFrame) -> nb::Result<Option<CanFrame>, socketcan::Error> {
+        self.socket.transmit(frame)
+    }
+
+    /// The next frame the filters let through; error frames are errors.
+    fn receive(&mut self) -> nb::Result<CanFrame, socketcan::Error> {
+        use socketcan::ShouldRetry;
+        match self.read() {
+            Ok(CanFrame::Error(f)) => Err(nb::Error::Other(socketcan::Error::from(f.into_error()))),
+            Ok(f) => Ok(f),
+            Err(e) if e.should_retry() => Err(nb::Error::WouldBlock),
+            Err(e) => Err(nb::Error::Other(e.into())),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_ecu_and_the_plant_filter_for_what_the_dbc_says_they_read() {
+        let ecu: Vec<&str> = hev_protocol::received_by("ECU").map(|m| m.name).collect();
+        assert!(
+            ecu.contains(&"DRIVER_Command") && ecu.contains(&"PLANT_Engine") && ecu.contains(&"PLANT_Sync"),
+            "{ecu:?}"
+        );
+        assert!(!ecu.iter().any(|n| n.starts_with("ECU_")), "the ECU does not read its own frames: {ecu:?}");
+        let plant: Vec<&str> = hev_protocol::received_by("PLANT").map(|m| m.name).collect();
+        assert!(plant.contains(&"ECU_ActuatorCommand") && plant.contains(&"ECU_SyncAck"), "{plant:?}");
+        assert!(!plant.iter().any(|n| n.starts_with("PLANT_")), "{plant:?}");
+    }
+
+    #[test]
+    fn a_missing_interface_says_how_to_make_one() {
+        let Err(e) = SocketBus::open("nosuch0", Accept::All, Wait::NonBlocking) else {
+            panic!("nosuch0 opened");
+        };
+        let msg = e.to_string();
+        assert!(msg.contains("nosuch0") && msg.contains("ip link add dev nosuch0 type vcan"), "{msg}");
+    }
+}

@@ -1,0 +1,194 @@
+//! ECU and plant in one process on the in-process bus: the ECU core on its
+//! own driver ([`EcuDriver`], as on a chip), the plant on its
+//! [`PlantDriver`], the DRIVER node fed by a scenario, all over ports of
+//! one [`Loopback`] bus carrying the same encoded, E2E-protected frames as
+//! vcan0 would.
+use std::cell::Cell;
+use std::io::Write;
+use std::rc::Rc;
+
+use hev_ecu::driver::{Clock, EcuDriver};
+use hev_ecu::{Calibration, Ecu, Mode, faults::FaultMemory};
+use hev_plant::runs::RunResult;
+use hev_plant::{Sample, VehicleParams};
+
+use crate::SimError;
+use crate::bus::{BusFrame, Loopback, Port};
+use crate::candump;
+use crate::driver_node::{DriverInputs, DriverNode};
+use crate::plant_node::{PlantDriver, PlantNode};
+use crate::scenario::Scenario;
+
+/// A closed-loop run.
+pub struct ClosedLoop {
+    /// Samples every 10 ms and the plant at the end.
+    pub result: RunResult,
+    /// The ECU's mode at each sample.
+    pub modes: Vec<Mode>,
+    /// Frames that crossed the bus.
+    pub frames: u64,
+    /// The ECU at the end.
+    pub ecu: Ecu,
+    /// Real time: lateness of the 10 ms ticks behind their absolute
+    /// deadlines, µs (p50, p99, max); zeros when run as fast as possible.
+    pub lateness_us: (u64, u64, u64),
+}
+
+/// Simulated time, shared by the nodes of one process (microseconds).
+#[derive(Clone, Default)]
+pub struct SimClock(Rc<Cell<u64>>);
+
+impl SimClock {
+    /// Sets the time.
+    pub fn set_us(&self, t_us: u64) {
+        self.0.set(t_us);
+    }
+}
+
+impl Clock for SimClock {
+    fn now_us(&mut self) -> u64 {
+        self.0.get()
+    }
+}
+
+/// The malfunction lamp of a simulated ECU: remembers its state.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Lamp {
+    /// Lit.
+    pub on: bool,
+}
+
+impl embedded_hal::digital::ErrorType for Lamp {
+    type Error = core::convert::Infallible;
+}
+
+impl embedded_hal::digital::OutputPin for Lamp {
+    fn set_low(&mut self) -> Result<(), Self::Error> {
+        self.on = false;
+        Ok(())
+    }
+    fn set_high(&mut self) -> Result<(), Self::Error> {
+        self.on = true;
+        Ok(())
+    }
+}
+
+/// Frames each port of the rig's bus can queue (a tick carries about 12).
+const PORT_QUEUE: usize = 1024;
+
+/// ECU and plant on one in-process bus, advanced one 10 ms tick at a time.
+/// In each tick the DRIVER node's due frames go on the bus first (or the
+/// frames other nodes on [`Rig::port`] sent since the last tick), then the
+/// plant's, then the ECU's; every node sees them in that order.
+pub struct Rig {
+    bus: Loopback,
+    clock: SimClock,
+    /// The controller on its driver.
+    pub ecu: EcuDriver<Port, SimClock, Lamp>,
+    /// The plant node on its driver.
+    pub plant: PlantDriver<Port>,
+    driver: DriverNode,
+    driver_port: Port,
+    step_ms: u64,
+    t_ms: u64,
+}
+
+impl Rig {
+    /// A rig at rest; the plant's step must divide 10 ms.
+    pub fn new(params: &VehicleParams, initial_soc_pct: f64) -> Result<Self, SimError> {
+        let step_ms = (params.solver.step_s * 1000.0).round() as u64;
+        if step_ms == 0 || 10 % step_ms != 0 {
+            return Err(SimError::Step { step_s: params.solver.step_s });
+        }
+        let bus = Loopback::new(PORT_QUEUE);
+        bus.tap(true);
+        let clock = SimClock::default();
+        let ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+        let ecu = EcuDriver::new(ecu, bus.port(), clock.clone(), Lamp::default());
+        let plant = PlantDriver::new(PlantNode::new(params.clone(), initial_soc_pct), bus.port());
+        let driver_port = bus.port();
+        Ok(Rig { bus, clock, ecu, plant, driver: DriverNode::new(), driver_port, step_ms, t_ms: 0 })
+    }
+
+    /// Another node's end of the rig's bus (a console, a restbus).
+    pub fn port(&self) -> Port {
+        self.bus.port()
+    }
+
+    /// Simulated time.
+    pub fn time_ms(&self) -> u64 {
+        self.t_ms
+    }
+
+    /// One 10 ms tick: the DRIVER node's frames for `driver` (None: another
+    /// node drives), the plant's due frames, the ECU's poll and step, the
+    /// plant takes what arrived and integrates 10 ms. Returns every frame
+    /// that crossed the bus in the tick, in order.
+    pub fn tick(&mut self, driver: Option<&DriverInputs>) -> Result<Vec<BusFrame>, SimError> {
+        use embedded_can::nb::Can;
+        let t = self.t_ms;
+        self.clock.set_us(t * 1000);
+        if let Some(inputs) = driver {
+            for m in self.driver.frames_due(t, inputs) {
+                if let Some(f) = hev_protocol::to_frame::<BusFrame>(&m) {
+                    let _ = self.driver_port.transmit(&f); // the rig's queues are sized for a tick
+                }
+            }
+        }
+        while self.driver_port.receive().is_ok() {} // the scenario's driver reads nothing
+        self.plant.transmit_due(t);
+        self.ecu.poll();
+        self.plant.receive_all(t);
+        for _ in 0..(10 / self.step_ms) {
+            self.t_ms += self.step_ms;
+            self.plant.advance(self.t_ms).map_err(|e| SimError::Plant { t_ms: self.t_ms, source: e })?;
+        }
+        Ok(self.bus.take_tap())
+    }
+}
+
+/// Runs a scenario; `log` receives every frame as a candump line. With
+/// `realtime` each 10 ms tick starts at its absolute wall-clock deadline.
+pub fn run(
+    sc: &Scenario,
+    params: &VehicleParams,
+    mut log: Option<&mut dyn Write>,
+    realtime: bool,
+) -> Result<ClosedLoop, SimError> {
+    let mut rig = Rig::new(params, sc.initial_soc_pct)?;
+    let total_ms = (sc.duration_s * 1000.0).round() as u64;
+    let mut samples: Vec<Sample> = vec![rig.plant.node.plant.sample()];
+    let mut modes = vec![rig.ecu.ecu.mode()];
+    let mut frames = 0u64;
+    let start = std::time::Instant::now();
+    let mut lateness = Vec::new();
+    while rig.time_ms() < total_ms {
+        let t = rig.time_ms();
+        if realtime {
+            let deadline = start + std::time::Duration::from_millis(t);
+            if let Some(wait) = deadline.checked_duration_since(std::time::Instant::now()) {
+                std::thread::sleep(wait);
+            }
+            lateness.push(std::time::Instant::now().saturating_duration_since(deadline).as_micros() as u64);
+        }
+        let inputs = DriverInputs::from_scenario(sc, t as f64 / 1000.0);
+        let bus = rig.tick(Some(&inputs))?;
+        if let Some(w) = log.as_deref_mut() {
+            for f in &bus {
+                let line = candump::format_frame(t * 1000, "vcan0", f);
+                writeln!(w, "{line}").map_err(SimError::Trace)?;
+            }
+        }
+        frames += bus.len() as u64;
+        samples.push(rig.plant.node.plant.sample());
+        modes.push(rig.ecu.ecu.mode());
+    }
+    let (ecu, _, _) = rig.ecu.into_parts();
+    Ok(ClosedLoop {
+        result: RunResult { samples, plant: rig.plant.node.plant },
+        modes,
+        frames,
+        ecu,
+        lateness_us: crate::percentiles(lateness),
+    })
+}

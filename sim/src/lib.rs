@@ -1,0 +1,60 @@
+//! The HEV rig's nodes and the in-process bus they run on. Every node runs
+//! over [`embedded_can::nb::Can`]:
+//! - the ECU: `hev_ecu::driver::EcuDriver` (the firmware's own driver);
+//! - the plant: [`plant_node::PlantDriver`] over [`plant_node::PlantNode`];
+//! - the DRIVER: [`driver_node::DriverNode`], fed by a [`scenario`] or the console.
+//!
+//! [`bus`] has the in-process [`bus::Loopback`] for N nodes and the seeded
+//! [`bus::FaultInjector`]; [`closed_loop`] puts ECU, plant and driver on one
+//! loopback bus; [`open_loop`] runs the paper's three runs with Table 1's
+//! settings applied directly. Depends only on protocol, ecu and plant: the
+//! SocketCAN side is `hev-host`.
+pub mod bus;
+pub mod candump;
+pub mod closed_loop;
+pub mod driver_node;
+pub mod open_loop;
+pub mod plant_node;
+pub mod scenario;
+
+pub use scenario::{Scenario, ScenarioError};
+
+/// What a simulation refuses.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The plant's step does not divide the ECU's 10 ms task.
+    #[error("closed loop needs a plant step that divides 10 ms; solver.step_s is {step_s}")]
+    Step {
+        /// The vehicle file's step.
+        step_s: f64,
+    },
+    /// The plant refused a step.
+    #[error("plant at {t_ms} ms: {source}")]
+    Plant {
+        /// Simulated time.
+        t_ms: u64,
+        /// Why.
+        source: hev_plant::StepError,
+    },
+    /// The trace could not be written.
+    #[error("trace: {0}")]
+    Trace(#[source] std::io::Error),
+    /// A scenario did not load.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+}
+
+/// An in-process bus node that simulates (a console's view of the rig)
+/// reports the simulation's errors as a bus error.
+impl embedded_can::Error for SimError {
+    fn kind(&self) -> embedded_can::ErrorKind {
+        embedded_can::ErrorKind::Other
+    }
+}
+
+/// p50, p99 and max of a set of samples (0 for none).
+pub fn percentiles(mut v: Vec<u64>) -> (u64, u64, u64) {
+    v.sort_unstable();
+    let pct = |q: f64| v.get(((v.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0);
+    (pct(0.5), pct(0.99), v.last().copied().unwrap_or(0))
+}
