@@ -56,9 +56,13 @@ def test_drive_the_rig_from_the_console(hev, tmp_path):
         tmux("send-keys", "-t", s, "m")
         for _ in range(8):
             tmux("send-keys", "-t", s, "}")
-        x = wait_screen(s, lambda x: "ECU mode MANUAL" in x and "ring 2000 N" in x)
-        wait_screen(s, lambda x: "ring    2000 N" in x)  # the ECU's command, ramped
-        assert line_value(x, "Vehicle") == 0.0
+        wait_screen(s, lambda x: "ECU mode MANUAL" in x and "ring 2000 N" in x)
+        # The physical claim, waited for rather than read off an earlier
+        # screen: once the ECU's ramped command reaches 2000 N the ring band
+        # holds the car, so the shown speed settles at 0.0 km/h (the display
+        # resolution). It may creep by 0.1 km/h through the converter while
+        # the band is still ramping; a band that never holds fails here.
+        wait_screen(s, lambda x: "ring    2000 N" in x and line_value(x, "Vehicle") == 0.0)
         for _ in range(8):
             tmux("send-keys", "-t", s, "{")
         # raise the throttle, request SYNERGY: the mode and the MG speed change
@@ -71,7 +75,11 @@ def test_drive_the_rig_from_the_console(hev, tmp_path):
         # record a trace for a moment
         tmux("send-keys", "-t", s, "r")
         wait_screen(s, lambda x: "REC" in x)
-        time.sleep(0.5)
+        # wait on the trace itself: its first buffer (8 KiB, some 200 frames) reached the file
+        end = time.monotonic() + 8
+        while not any(p.stat().st_size > 0 for p in tmp_path.glob("console-*.log")):
+            assert time.monotonic() < end, "the trace never grew"
+            time.sleep(0.05)
         tmux("send-keys", "-t", s, "r")
         x = wait_screen(s, lambda x: "trace saved" in x)
         tmux("send-keys", "-t", s, "q")

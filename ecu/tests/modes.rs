@@ -231,14 +231,28 @@ fn a_rejected_frames_counter_does_not_move_the_stored_counter() {
     f[0] ^= 0xFF;
     b.ecu.receive(b.now_ms, PlantEngine::ID, false, &f);
     assert_eq!(b.ecu.input_counter(Input::Engine), Some(before));
-    // a replayed old frame (valid CRC, stale counter) is refused too
-    let mut tx = E2eSender::new();
-    let old = encode(PlantEngine::new(), &mut tx);
-    let c_old = old[1] & 0x0f;
-    if c_old != before && (c_old + 15 - before) % 15 > 2 {
+    // a replayed frame (valid CRC, the counter already accepted) and an old
+    // one (valid CRC, the counter before it) are refused too
+    let rejected = b.ecu.counters().e2e_rejected;
+    for stale in [before, (before + 14) % 15] {
+        let old = engine_frame_with_counter(stale);
+        assert_eq!(old[1] & 0x0f, stale);
         b.ecu.receive(b.now_ms, PlantEngine::ID, false, &old);
-        assert_eq!(b.ecu.input_counter(Input::Engine), Some(before));
+        assert_eq!(b.ecu.input_counter(Input::Engine), Some(before), "counter {stale} after {before} moved it");
     }
+    assert_eq!(b.ecu.counters().e2e_rejected, rejected + 2);
+}
+
+/// A PLANT_Engine frame with a valid CRC and the given alive counter.
+fn engine_frame_with_counter(counter: u8) -> [u8; 8] {
+    let mut tx = E2eSender::new();
+    for _ in 0..15 {
+        let f = encode(PlantEngine::new(), &mut tx);
+        if f[1] & 0x0f == counter {
+            return f;
+        }
+    }
+    unreachable!("a sender's counter takes every value 0..=14 within 15 frames")
 }
 
 #[test]
@@ -261,14 +275,21 @@ fn out_of_range_values_are_refused() {
     let mut m = DriverCommand::new();
     DriverCommand::SPEC.signal("ThrottlePedal").unwrap().set_raw_unchecked(m.as_bytes_mut(), 1023);
     m.set_key_on(DriverCommandKeyOn::On);
+    // the counter the ECU expects next, so that E2E passes and only the
+    // range check can refuse it
+    let last = b.ecu.input_counter(Input::Driver).unwrap();
     let mut tx = E2eSender::new();
-    for _ in 0..9 {
-        tx.protect(0, &mut [0; 8]);
-    }
-    let f = encode(m, &mut tx);
-    let before = b.ecu.counters().range_rejected + b.ecu.counters().e2e_rejected;
+    let f = loop {
+        let f = encode(m, &mut tx);
+        if f[1] & 0x0f == (last + 1) % 15 {
+            break f;
+        }
+    };
+    let before = *b.ecu.counters();
     b.ecu.receive(b.now_ms, DriverCommand::ID, false, &f);
-    assert_eq!(b.ecu.counters().range_rejected + b.ecu.counters().e2e_rejected, before + 1);
+    assert_eq!(b.ecu.counters().e2e_rejected, before.e2e_rejected, "E2E passed");
+    assert_eq!(b.ecu.counters().range_rejected, before.range_rejected + 1, "the range check refused it");
+    assert_eq!(b.ecu.counters().accepted, before.accepted);
 }
 
 #[test]

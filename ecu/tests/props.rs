@@ -44,6 +44,7 @@ proptest! {
     fn interlocks_hold_whatever_arrives(events in prop::collection::vec(event(), 1..60)) {
         let mut b = Bench::new();
         let cal = *b.ecu.calibration();
+        let mut prev_ring = 0.0f32;
         for e in events {
             match e {
                 Event::Throttle(t) => b.driver.throttle_pct = t,
@@ -71,11 +72,12 @@ proptest! {
                         let c = b.sent_command();
                         let (sun, ring) = (c.sun_band_force_cmd_n(), c.ring_band_force_cmd_n());
                         prop_assert!(!(sun > cal.band_released_n && ring > cal.band_released_n), "both bands: {sun} {ring}");
-                        if b.car.vehicle_kph.abs() >= cal.standstill_speed_kph {
-                            prop_assert!(ring <= cal.band_released_n || b.ecu.command().ring_band_force_n < ring + 1.0,
-                                "ring band applied at {} km/h", b.car.vehicle_kph);
-                            // once moving, the ring command only falls
+                        // once the ECU knows the car is moving (the plant's frames
+                        // carried the speed this tick), the ring command only falls
+                        if b.plant_on && b.car.vehicle_kph.abs() >= cal.standstill_speed_kph {
+                            prop_assert!(ring <= prev_ring, "ring band raised {prev_ring} -> {ring} N at {} km/h", b.car.vehicle_kph);
                         }
+                        prev_ring = ring;
                         // every command inside its DBC range (the bytes decode in range)
                         prop_assert!(EcuActuatorCommand::SPEC.check_ranges(c.as_bytes()).is_ok());
                         let m = b.ecu.mode();
