@@ -7,6 +7,7 @@ use std::cell::Cell;
 use std::io::Write;
 use std::rc::Rc;
 
+use embedded_can::nb::Can;
 use hev_ecu::driver::{Clock, EcuDriver};
 use hev_ecu::{Calibration, Ecu, Mode, faults::FaultMemory};
 use hev_plant::runs::RunResult;
@@ -80,11 +81,14 @@ const PORT_QUEUE: usize = 1024;
 /// In each tick the DRIVER node's due frames go on the bus first (or the
 /// frames other nodes on [`Rig::port`] sent since the last tick), then the
 /// plant's, then the ECU's; every node sees them in that order.
-pub struct Rig {
+///
+/// The ECU's end of the bus is `E`: a plain [`Port`], or one wrapped (e.g.
+/// in a [`crate::bus::FaultInjector`]) by [`Rig::with_ecu_bus`].
+pub struct Rig<E: Can<Frame = BusFrame> = Port> {
     bus: Loopback,
     clock: SimClock,
     /// The controller on its driver.
-    pub ecu: EcuDriver<Port, SimClock, Lamp>,
+    pub ecu: EcuDriver<E, SimClock, Lamp>,
     /// The plant node on its driver.
     pub plant: PlantDriver<Port>,
     driver: DriverNode,
@@ -96,6 +100,18 @@ pub struct Rig {
 impl Rig {
     /// A rig at rest; the plant's step must divide 10 ms.
     pub fn new(params: &VehicleParams, initial_soc_pct: f64) -> Result<Self, SimError> {
+        Rig::with_ecu_bus(params, initial_soc_pct, |p| p)
+    }
+}
+
+impl<E: Can<Frame = BusFrame>> Rig<E> {
+    /// A rig whose ECU sees the bus through `wrap` (a fault injector, a
+    /// recorder); everything else as [`Rig::new`].
+    pub fn with_ecu_bus(
+        params: &VehicleParams,
+        initial_soc_pct: f64,
+        wrap: impl FnOnce(Port) -> E,
+    ) -> Result<Self, SimError> {
         let step_ms = (params.solver.step_s * 1000.0).round() as u64;
         if step_ms == 0 || 10 % step_ms != 0 {
             return Err(SimError::Step { step_s: params.solver.step_s });
@@ -104,7 +120,7 @@ impl Rig {
         bus.tap(true);
         let clock = SimClock::default();
         let ecu = Ecu::new(Calibration::default(), FaultMemory::default());
-        let ecu = EcuDriver::new(ecu, bus.port(), clock.clone(), Lamp::default());
+        let ecu = EcuDriver::new(ecu, wrap(bus.port()), clock.clone(), Lamp::default());
         let plant = PlantDriver::new(PlantNode::new(params.clone(), initial_soc_pct), bus.port());
         let driver_port = bus.port();
         Ok(Rig { bus, clock, ecu, plant, driver: DriverNode::new(), driver_port, step_ms, t_ms: 0 })
@@ -125,7 +141,6 @@ impl Rig {
     /// plant takes what arrived and integrates 10 ms. Returns every frame
     /// that crossed the bus in the tick, in order.
     pub fn tick(&mut self, driver: Option<&DriverInputs>) -> Result<Vec<BusFrame>, SimError> {
-        use embedded_can::nb::Can;
         let t = self.t_ms;
         self.clock.set_us(t * 1000);
         if let Some(inputs) = driver {
