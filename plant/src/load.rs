@@ -150,6 +150,29 @@ mod tests {
     }
 
     #[test]
+    fn numerical_shapes_validate_themselves_and_default_when_left_out() {
+        fails_with(
+            &PAPER_TOML.replace("friction_sharpness = 4.0", "friction_sharpness = 0.0"),
+            "solver.friction_sharpness: must be greater than 0",
+        );
+        fails_with(
+            &PAPER_TOML.replace("rolling_ramp_rad_s = 0.5", "rolling_ramp_rad_s = -1.0"),
+            "solver.rolling_ramp_rad_s",
+        );
+        let keys = [
+            "engine_slope_step_rad_s",
+            "converter_slope_step_rad_s",
+            "friction_sharpness",
+            "rolling_ramp_rad_s",
+            "stopped_engine_damping_nm_s_per_rad",
+        ];
+        let bare: String =
+            PAPER_TOML.lines().filter(|l| !keys.iter().any(|k| l.starts_with(k))).collect::<Vec<_>>().join("\n");
+        let p = VehicleParams::from_toml_str(&bare, Path::new("bare.toml")).unwrap();
+        assert_eq!(p.solver, VehicleParams::paper().solver, "the file's values are the defaults");
+    }
+
+    #[test]
     fn nan_is_refused() {
         fails_with(
             &PAPER_TOML.replace("drag_coefficient = 0.4", "drag_coefficient = nan"),

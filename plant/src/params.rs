@@ -157,7 +157,11 @@ pub struct VehicleBodyParams {
     pub gravity_m_s2: f64,
 }
 
-/// Integrator settings (as rapier's `IntegrationParameters`).
+/// Integrator settings (as rapier's `IntegrationParameters`): the step,
+/// and the numerical shapes the model uses where the paper gives a
+/// discontinuity (friction at standstill) or no derivative (the maps).
+/// Every field but the first two has a default, so a vehicle file may leave
+/// them out; [`SolverParams::validate`] checks them.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SolverParams {
@@ -165,6 +169,80 @@ pub struct SolverParams {
     pub step_s: f64,
     /// Integrator sub-steps per step (each `step_s / substeps` long).
     pub substeps: u32,
+    /// Central-difference step for the slope of the engine map (Fig. 3),
+    /// used only in the implicit Jacobian (default 0.5 rad/s). The torque
+    /// itself is unchanged by it; a much smaller step follows the map's
+    /// cell edges and makes the implicit damping jump between cells.
+    #[serde(default = "default_engine_slope_step")]
+    pub engine_slope_step_rad_s: f64,
+    /// Forward-difference step for the converter's Jacobian (Fig. 4)
+    /// (default 0.05 rad/s). As for the engine, only the implicit damping
+    /// depends on it.
+    #[serde(default = "default_converter_slope_step")]
+    pub converter_slope_step_rad_s: f64,
+    /// Friction of the bands and the lock-up clutch (eq. 8's shape) is
+    /// `T_max · tanh(k · ω / ω_th)`: this is k (default 4, so the friction
+    /// reaches 99.9 % of T_max at the band's threshold speed ω_th). Larger
+    /// holds a band stiffer at standstill (the step stays stable, being
+    /// implicit) and sharpens the slip-stick transition.
+    #[serde(default = "default_friction_sharpness")]
+    pub friction_sharpness: f64,
+    /// Wheel speed over which rolling resistance ramps in, `tanh(ω / w)`
+    /// (default 0.5 rad/s, 0.15 m/s at the wheel): smaller is closer to
+    /// Coulomb's sign function and stiffer at standstill.
+    #[serde(default = "default_rolling_ramp")]
+    pub rolling_ramp_rad_s: f64,
+    /// Viscous friction that keeps a stalled engine from turning backwards
+    /// (default 50 N·m·s/rad); only acts at negative engine speed.
+    #[serde(default = "default_stopped_engine_damping")]
+    pub stopped_engine_damping_nm_s_per_rad: f64,
+}
+
+fn default_engine_slope_step() -> f64 {
+    0.5
+}
+fn default_converter_slope_step() -> f64 {
+    0.05
+}
+fn default_friction_sharpness() -> f64 {
+    4.0
+}
+fn default_rolling_ramp() -> f64 {
+    0.5
+}
+fn default_stopped_engine_damping() -> f64 {
+    50.0
+}
+
+impl SolverParams {
+    /// The step and the numerical shapes at their defaults.
+    pub fn with_step(step_s: f64, substeps: u32) -> Self {
+        SolverParams {
+            step_s,
+            substeps,
+            engine_slope_step_rad_s: default_engine_slope_step(),
+            converter_slope_step_rad_s: default_converter_slope_step(),
+            friction_sharpness: default_friction_sharpness(),
+            rolling_ramp_rad_s: default_rolling_ramp(),
+            stopped_engine_damping_nm_s_per_rad: default_stopped_engine_damping(),
+        }
+    }
+
+    /// Checks every field; the error names it.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        within("solver.step_s", self.step_s, 1e-6, 0.01)?;
+        if self.substeps == 0 || self.substeps > 1000 {
+            return Err(ParamError {
+                key: "solver.substeps",
+                reason: ParamReason::OutOfRange { value: self.substeps as f64, min: 1.0, max: 1000.0 },
+            });
+        }
+        positive("solver.engine_slope_step_rad_s", self.engine_slope_step_rad_s)?;
+        positive("solver.converter_slope_step_rad_s", self.converter_slope_step_rad_s)?;
+        positive("solver.friction_sharpness", self.friction_sharpness)?;
+        positive("solver.rolling_ramp_rad_s", self.rolling_ramp_rad_s)?;
+        positive("solver.stopped_engine_damping_nm_s_per_rad", self.stopped_engine_damping_nm_s_per_rad)
+    }
 }
 
 /// The whole vehicle.
@@ -275,10 +353,10 @@ fn band(prefix: &'static [&'static str; 6], b: &BrakeBandParams) -> Result<(), P
     positive(prefix[5], b.max_force_n)
 }
 
-impl VehicleParams {
+impl EngineParams {
     /// Checks every value; the first problem found is returned with its key.
     pub fn validate(&self) -> Result<(), ParamError> {
-        let e = &self.engine;
+        let e = self;
         positive("engine.inertia_kg_m2", e.inertia_kg_m2)?;
         positive("engine.idle_speed_rpm", e.idle_speed_rpm)?;
         positive("engine.max_speed_rpm", e.max_speed_rpm)?;
@@ -314,8 +392,14 @@ impl VehicleParams {
             }
         }
         positive("engine.fuel_density_g_per_l", e.fuel_density_g_per_l)?;
+        Ok(())
+    }
+}
 
-        let t = &self.torque_converter;
+impl TorqueConverterParams {
+    /// Checks every value; the first problem found is returned with its key.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let t = self;
         tab("torque_converter.speed_ratio", table::check_axis(&t.speed_ratio))?;
         tab("torque_converter.capacity_nm_s2_per_rad2", table::check_1d(&t.speed_ratio, &t.capacity_nm_s2_per_rad2))?;
         tab("torque_converter.torque_ratio", table::check_1d(&t.speed_ratio, &t.torque_ratio))?;
@@ -323,16 +407,28 @@ impl VehicleParams {
             positive("torque_converter.torque_ratio", tr)?;
         }
         positive("torque_converter.pump_speed_floor_rad_s", t.pump_speed_floor_rad_s)?;
+        Ok(())
+    }
+}
 
-        let l = &self.lockup_clutch;
+impl LockupClutchParams {
+    /// Checks every value; the first problem found is returned with its key.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let l = self;
         positive("lockup_clutch.friction_coefficient", l.friction_coefficient)?;
         positive("lockup_clutch.mean_radius_m", l.mean_radius_m)?;
         positive("lockup_clutch.friction_surfaces", l.friction_surfaces as f64)?;
         positive("lockup_clutch.threshold_speed_rad_s", l.threshold_speed_rad_s)?;
         positive("lockup_clutch.actuator_time_constant_s", l.actuator_time_constant_s)?;
         positive("lockup_clutch.max_force_n", l.max_force_n)?;
+        Ok(())
+    }
+}
 
-        let m = &self.motor_generator;
+impl MotorGeneratorParams {
+    /// Checks every value; the first problem found is returned with its key.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let m = self;
         positive("motor_generator.torque_constant_nm_per_a", m.torque_constant_nm_per_a)?;
         positive("motor_generator.back_emf_constant_v_s_per_rad", m.back_emf_constant_v_s_per_rad)?;
         let (kt, kv) = (m.torque_constant_nm_per_a, m.back_emf_constant_v_s_per_rad);
@@ -349,8 +445,14 @@ impl VehicleParams {
         non_negative("motor_generator.damping_nm_s_per_rad", m.damping_nm_s_per_rad)?;
         positive("motor_generator.rated_speed_rpm", m.rated_speed_rpm)?;
         positive("motor_generator.rated_power_kw", m.rated_power_kw)?;
+        Ok(())
+    }
+}
 
-        let b = &self.battery;
+impl BatteryParams {
+    /// Checks every value; the first problem found is returned with its key.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let b = self;
         positive("battery.nominal_voltage_v", b.nominal_voltage_v)?;
         within("battery.alpha", b.alpha, 0.0, 0.99)?;
         within("battery.beta", b.beta, 0.0, 0.99)?;
@@ -359,14 +461,83 @@ impl VehicleParams {
         within("battery.initial_soc_pct", b.initial_soc_pct, 0.0, 100.0)?;
         within("battery.min_soc_pct", b.min_soc_pct, 0.0, 100.0)?;
         within("battery.max_soc_pct", b.max_soc_pct, b.min_soc_pct, 100.0)?;
+        Ok(())
+    }
+}
 
-        let p = &self.psd;
+impl PsdParams {
+    /// Checks every value; the first problem found is returned with its key.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let p = self;
         within("psd.ring_to_sun_ratio", p.ring_to_sun_ratio, 1.01, 10.0)?;
         positive("psd.sun_inertia_kg_m2", p.sun_inertia_kg_m2)?;
         positive("psd.carrier_inertia_kg_m2", p.carrier_inertia_kg_m2)?;
         positive("psd.ring_inertia_kg_m2", p.ring_inertia_kg_m2)?;
         non_negative("psd.bearing_damping_nm_s_per_rad", p.bearing_damping_nm_s_per_rad)?;
+        Ok(())
+    }
+}
 
+impl DrivelineParams {
+    /// Checks every value; the first problem found is returned with its key.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let d = self;
+        positive("driveline.propeller_shaft_stiffness_nm_per_rad", d.propeller_shaft_stiffness_nm_per_rad)?;
+        non_negative("driveline.propeller_shaft_damping_nm_s_per_rad", d.propeller_shaft_damping_nm_s_per_rad)?;
+        positive("driveline.final_drive_ratio", d.final_drive_ratio)?;
+        non_negative("driveline.final_drive_inertia_kg_m2", d.final_drive_inertia_kg_m2)?;
+        non_negative("driveline.wheel_bearing_damping_nm_s_per_rad", d.wheel_bearing_damping_nm_s_per_rad)?;
+        Ok(())
+    }
+}
+
+impl WheelParams {
+    /// Checks every value; the first problem found is returned with its key.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        positive("wheel.inertia_kg_m2", self.inertia_kg_m2)?;
+        positive("wheel.dynamic_radius_m", self.dynamic_radius_m)?;
+        Ok(())
+    }
+}
+
+impl TyreParams {
+    /// Checks every value; the first problem found is returned with its key.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let y = self;
+        positive("tyre.stiffness_factor_b", y.stiffness_factor_b)?;
+        positive("tyre.shape_factor_c", y.shape_factor_c)?;
+        positive("tyre.peak_factor_d", y.peak_factor_d)?;
+        within("tyre.curvature_factor_e", y.curvature_factor_e, -10.0, 1.0)?;
+        positive("tyre.slip_speed_floor_m_s", y.slip_speed_floor_m_s)?;
+        within("tyre.rolling_resistance_coefficient", y.rolling_resistance_coefficient, 0.0, 0.5)?;
+        Ok(())
+    }
+}
+
+impl VehicleBodyParams {
+    /// Checks every value; the first problem found is returned with its key.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let v = self;
+        positive("vehicle.mass_kg", v.mass_kg)?;
+        positive("vehicle.frontal_area_m2", v.frontal_area_m2)?;
+        non_negative("vehicle.drag_coefficient", v.drag_coefficient)?;
+        positive("vehicle.wheelbase_m", v.wheelbase_m)?;
+        within("vehicle.rear_axle_load_share", v.rear_axle_load_share, 0.0, 1.0)?;
+        non_negative("vehicle.air_density_kg_m3", v.air_density_kg_m3)?;
+        positive("vehicle.gravity_m_s2", v.gravity_m_s2)?;
+        Ok(())
+    }
+}
+
+impl VehicleParams {
+    /// Checks every section; the first problem found is returned with its key.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        self.engine.validate()?;
+        self.torque_converter.validate()?;
+        self.lockup_clutch.validate()?;
+        self.motor_generator.validate()?;
+        self.battery.validate()?;
+        self.psd.validate()?;
         band(
             &[
                 "sun_band.friction_coefficient",
@@ -390,40 +561,10 @@ impl VehicleParams {
             &self.ring_band,
         )?;
 
-        let d = &self.driveline;
-        positive("driveline.propeller_shaft_stiffness_nm_per_rad", d.propeller_shaft_stiffness_nm_per_rad)?;
-        non_negative("driveline.propeller_shaft_damping_nm_s_per_rad", d.propeller_shaft_damping_nm_s_per_rad)?;
-        positive("driveline.final_drive_ratio", d.final_drive_ratio)?;
-        non_negative("driveline.final_drive_inertia_kg_m2", d.final_drive_inertia_kg_m2)?;
-        non_negative("driveline.wheel_bearing_damping_nm_s_per_rad", d.wheel_bearing_damping_nm_s_per_rad)?;
-
-        positive("wheel.inertia_kg_m2", self.wheel.inertia_kg_m2)?;
-        positive("wheel.dynamic_radius_m", self.wheel.dynamic_radius_m)?;
-
-        let y = &self.tyre;
-        positive("tyre.stiffness_factor_b", y.stiffness_factor_b)?;
-        positive("tyre.shape_factor_c", y.shape_factor_c)?;
-        positive("tyre.peak_factor_d", y.peak_factor_d)?;
-        within("tyre.curvature_factor_e", y.curvature_factor_e, -10.0, 1.0)?;
-        positive("tyre.slip_speed_floor_m_s", y.slip_speed_floor_m_s)?;
-        within("tyre.rolling_resistance_coefficient", y.rolling_resistance_coefficient, 0.0, 0.5)?;
-
-        let v = &self.vehicle;
-        positive("vehicle.mass_kg", v.mass_kg)?;
-        positive("vehicle.frontal_area_m2", v.frontal_area_m2)?;
-        non_negative("vehicle.drag_coefficient", v.drag_coefficient)?;
-        positive("vehicle.wheelbase_m", v.wheelbase_m)?;
-        within("vehicle.rear_axle_load_share", v.rear_axle_load_share, 0.0, 1.0)?;
-        non_negative("vehicle.air_density_kg_m3", v.air_density_kg_m3)?;
-        positive("vehicle.gravity_m_s2", v.gravity_m_s2)?;
-
-        within("solver.step_s", self.solver.step_s, 1e-6, 0.01)?;
-        if self.solver.substeps == 0 || self.solver.substeps > 1000 {
-            return Err(ParamError {
-                key: "solver.substeps",
-                reason: ParamReason::OutOfRange { value: self.solver.substeps as f64, min: 1.0, max: 1000.0 },
-            });
-        }
-        Ok(())
+        self.driveline.validate()?;
+        self.wheel.validate()?;
+        self.tyre.validate()?;
+        self.vehicle.validate()?;
+        self.solver.validate()
     }
 }

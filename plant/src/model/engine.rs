@@ -1,0 +1,94 @@
+//! The engine (Fig. 3): torque map with idle governor and fuel-cut
+//! limiter, and fuel flow from the BSFC map.
+use super::system::{Lin, Vec6, unit};
+use super::{ENGINE, Plant};
+use crate::table::interp2;
+use crate::units::rad_s_to_rpm;
+
+/// The engine's contribution to a step.
+pub(super) struct EngineTerm {
+    /// Brake torque on the crankshaft, with its slope (implicit).
+    pub lin: Lin,
+    /// Brake torque at the step's start.
+    pub torque_nm: f64,
+    /// Throttle after the idle governor.
+    pub throttle_pct: f64,
+}
+
+impl Plant {
+    /// Engine brake torque at a speed and pedal: map (Fig. 3), idle governor,
+    /// fuel-cut limiter. Returns (torque, effective throttle).
+    pub fn engine_torque_nm(&self, speed_rad_s: f64, pedal_pct: f64) -> (f64, f64) {
+        let e = &self.params.engine;
+        let rpm = rad_s_to_rpm(speed_rad_s);
+        let pedal = pedal_pct.clamp(0.0, 100.0);
+        // Idle governor over the idle range of the pedal.
+        let range = e.idle_range_throttle_pct;
+        let (set_rpm, authority) = if range > 0.0 {
+            let frac = (pedal / range).min(1.0);
+            let set = e.idle_speed_rpm + (e.idle_range_limit_rpm - e.idle_speed_rpm) * frac;
+            let auth = (1.0 - (pedal - range).max(0.0) / range).clamp(0.0, 1.0);
+            (set, auth)
+        } else {
+            (e.idle_speed_rpm, 1.0)
+        };
+        let gov = (e.governor_gain_pct_per_rpm * (set_rpm - rpm)).clamp(0.0, e.governor_max_throttle_pct * authority);
+        let throttle = pedal.max(gov).min(100.0);
+        let mut torque = interp2(&e.speed_axis_rpm, &e.throttle_axis_pct, &e.torque_map_nm, rpm.max(0.0), throttle);
+        // Fuel-cut limiter: ramp to the closed-throttle curve above max speed.
+        let over = ((rpm - e.max_speed_rpm) / e.fuel_cut_band_rpm).clamp(0.0, 1.0);
+        if over > 0.0 {
+            let closed = interp2(&e.speed_axis_rpm, &e.throttle_axis_pct, &e.torque_map_nm, rpm, 0.0);
+            torque += over * (closed - torque);
+        }
+        if speed_rad_s < 0.0 {
+            // A stopped engine does not run backwards: strong friction.
+            torque = -self.params.solver.stopped_engine_damping_nm_s_per_rad * speed_rad_s;
+        }
+        (torque, throttle)
+    }
+
+    /// Fuel flow at a speed and brake torque, from the BSFC map. Below the
+    /// map's lowest torque the flow follows the Willans line down to zero at
+    /// the friction torque; no fuel at zero pedal above idle (fuel cut on
+    /// overrun) and none at the limiter.
+    pub fn fuel_rate_g_per_s(&self, speed_rad_s: f64, torque_nm: f64, throttle_pct: f64) -> f64 {
+        let e = &self.params.engine;
+        if speed_rad_s <= 0.0 {
+            return 0.0;
+        }
+        let rpm = rad_s_to_rpm(speed_rad_s);
+        if rpm >= e.max_speed_rpm + e.fuel_cut_band_rpm || throttle_pct <= 0.0 {
+            return 0.0;
+        }
+        let t_min = e.bsfc_torque_axis_nm[0];
+        let flow = |t: f64| {
+            interp2(&e.bsfc_speed_axis_rpm, &e.bsfc_torque_axis_nm, &e.bsfc_map_g_per_kwh, rpm, t) * t * speed_rad_s
+                / 3.6e6
+        };
+        if torque_nm >= t_min {
+            flow(torque_nm)
+        } else {
+            // Friction torque at this speed: where the closed-throttle map is.
+            let friction = -interp2(&e.speed_axis_rpm, &e.throttle_axis_pct, &e.torque_map_nm, rpm, 0.0);
+            let friction = friction.max(0.1);
+            flow(t_min) * ((torque_nm + friction) / (t_min + friction)).max(0.0)
+        }
+    }
+
+    /// The engine's term: torque at the start of the step, slope by central
+    /// difference (governor included; only a falling slope is kept, so the
+    /// engine never adds stiffness that would destabilise the step).
+    pub(super) fn engine_term(&self, v: &Vec6, pedal_pct: f64) -> EngineTerm {
+        let h = self.params.solver.engine_slope_step_rad_s;
+        let (t_e, throttle_eff) = self.engine_torque_nm(v[ENGINE], pedal_pct);
+        let slope_e = (self.engine_torque_nm(v[ENGINE] + h, pedal_pct).0
+            - self.engine_torque_nm(v[ENGINE] - h, pedal_pct).0)
+            / (2.0 * h);
+        EngineTerm {
+            lin: Lin { g: unit(ENGINE), f0: t_e, df: slope_e.min(0.0) },
+            torque_nm: t_e,
+            throttle_pct: throttle_eff,
+        }
+    }
+}

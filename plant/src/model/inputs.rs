@@ -1,0 +1,75 @@
+//! What comes into the plant: the actuators (ECU_ActuatorCommand), the
+//! road and air (DRIVER_Environment), and why a step may be refused.
+
+/// The MG switch: the paper "either electrifies or grounds the motor
+/// generator circuit". A DC machine on a battery needs a polarity too.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum MgSwitch {
+    /// Terminals shorted: the armature closes through its resistance.
+    #[default]
+    Grounded,
+    /// On the battery, forward polarity: generates above its no-load speed
+    /// (Charging), motors below it.
+    Forward,
+    /// On the battery, reverse polarity: motors backwards (Synergy, MG speed
+    /// negative).
+    Reverse,
+}
+
+/// What the controller commands (ECU_ActuatorCommand).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Actuators {
+    /// Commanded tension force of the sun-side band, BB2.
+    pub sun_band_force_n: f64,
+    /// Commanded tension force of the ring-side band, BB1.
+    pub ring_band_force_n: f64,
+    /// Engine throttle, 0..=100.
+    pub throttle_pct: f64,
+    /// MG switch.
+    pub mg_switch: MgSwitch,
+    /// Commanded apply force of the converter's lock-up clutch.
+    pub lockup_force_n: f64,
+}
+
+impl Actuators {
+    /// The safe defaults: bands released, MG grounded, throttle closed.
+    pub const SAFE: Actuators = Actuators {
+        sun_band_force_n: 0.0,
+        ring_band_force_n: 0.0,
+        throttle_pct: 0.0,
+        mg_switch: MgSwitch::Grounded,
+        lockup_force_n: 0.0,
+    };
+}
+
+/// Road and air (DRIVER_Environment).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Environment {
+    /// Grade, rise over run, percent.
+    pub grade_pct: f64,
+    /// Air velocity V_D, positive in the direction of travel (tail wind).
+    pub wind_speed_mps: f64,
+}
+
+/// Why a step was refused.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StepError {
+    /// An input is NaN or infinite: named.
+    BadInput(&'static str),
+    /// The step produced a NaN or infinity (the state is left unchanged).
+    NotFinite,
+    /// The linear system of the step is singular.
+    Singular,
+}
+
+impl core::error::Error for StepError {}
+
+impl core::fmt::Display for StepError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            StepError::BadInput(what) => write!(f, "input {what} is not a finite number"),
+            StepError::NotFinite => write!(f, "the step produced a non-finite value; state kept"),
+            StepError::Singular => write!(f, "the step's linear system is singular"),
+        }
+    }
+}

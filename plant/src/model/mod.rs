@@ -1,0 +1,443 @@
+//! The coupled HEV model and its integrator.
+//!
+//! Degrees of freedom (generalised velocities `v`):
+//!
+//! | index | what | unit |
+//! |---|---|---|
+//! | [`ENGINE`] | crankshaft = converter pump, ω_e | rad/s |
+//! | [`CARRIER`] | PSD carrier = converter turbine, ω_c | rad/s |
+//! | [`RING`] | PSD ring, ω_r | rad/s |
+//! | [`REAR`] | rear (driven) wheels, Ω | rad/s |
+//! | [`FRONT`] | front wheels | rad/s |
+//! | [`BODY`] | vehicle speed V_x | m/s |
+//!
+//! The sun (and the MG on it) has no coordinate of its own: eq. (7) is a
+//! holonomic constraint, ω_s = (1 + ξ) ω_c − ξ ω_r, eliminated exactly. The
+//! sun's inertia enters the mass matrix through it, so sun, carrier and ring
+//! accelerate together from one linear solve.
+//!
+//! One step solves `(M − dt·J) Δv = dt·Q(v)` (linearly implicit Euler: the
+//! stiff parts — band friction near standstill, tyre slip at low speed,
+//! shaft stiffness — are stable at any step). The propeller shaft's spring
+//! uses the trapezoidal rule and the DC machine the midpoint rule, so they
+//! neither create nor lose energy numerically. Every element's applied
+//! force, times the midpoint velocity of the point it acts on, is booked as
+//! its power: the energy accounts add up to the change in stored energy
+//! (see [`EnergyAccounts`]).
+//!
+//! One file per element, each giving its terms for the step and booking
+//! its own work:
+//!
+//! | element | paper | file |
+//! |---|---|---|
+//! | engine: map, idle governor, fuel-cut limiter, BSFC | Fig. 3 | `engine.rs` |
+//! | torque converter | Fig. 4 | `converter.rs` |
+//! | brake bands BB1, BB2 and the lock-up clutch | eq. (8) | `friction.rs` |
+//! | DC motor-generator and its switch | eq. (1) | `mg.rs` |
+//! | battery | eq. (2) | `battery.rs` |
+//! | power split device | eq. (7) | the coordinates here (`g_sun`, the mass matrix) |
+//! | driveline: bearings, propeller shaft, final drive | eq. (10) | `driveline.rs` |
+//! | tyres and rolling resistance | eq. (11) | `tyres.rs` |
+//! | vehicle body: aero drag, grade | eq. (9) | `body.rs` |
+//!
+//! `system.rs` holds the linear system; `step` assembles the terms, solves,
+//! and books. The numerical shapes (finite-difference steps, friction
+//! sharpness, rolling ramp) are [`crate::params::SolverParams`].
+//!
+//! Invariant: a step that would leave a NaN or an infinity anywhere in the
+//! state returns [`StepError::NotFinite`] and leaves the state as it was.
+mod battery;
+mod body;
+mod converter;
+mod driveline;
+mod engine;
+mod friction;
+mod inputs;
+mod mg;
+mod state;
+mod system;
+mod tyres;
+
+pub use inputs::{Actuators, Environment, MgSwitch, StepError};
+pub use state::{EnergyAccounts, Outputs, Sample, State};
+
+use crate::params::VehicleParams;
+use crate::units::{RAD_S_PER_RPM, rad_s_to_rpm};
+use friction::band_gain_m;
+use system::{Mat6, System, Vec6};
+
+/// Engine (converter pump) index in the velocity vector.
+pub const ENGINE: usize = 0;
+/// Carrier (converter turbine).
+pub const CARRIER: usize = 1;
+/// Ring.
+pub const RING: usize = 2;
+/// Rear wheels.
+pub const REAR: usize = 3;
+/// Front wheels.
+pub const FRONT: usize = 4;
+/// Vehicle body.
+pub const BODY: usize = 5;
+/// Number of degrees of freedom.
+pub const DOF: usize = 6;
+
+/// Quantities derived once from the parameters.
+#[derive(Clone, Debug)]
+struct Derived {
+    xi: f64,
+    /// ω_s = a ω_c + b ω_r.
+    sun_a: f64,
+    sun_b: f64,
+    mass: Mat6,
+    sun_band_gain_m: f64,
+    ring_band_gain_m: f64,
+    lockup_gain_m: f64,
+    fz_rear_n: f64,
+    fz_front_n: f64,
+    /// d/dω of the rolling-resistance moment's tanh, 1/(rad/s).
+    rolling_sharpness: f64,
+}
+
+/// The plant: parameters, state, energy accounts.
+#[derive(Clone, Debug)]
+pub struct Plant {
+    params: VehicleParams,
+    d: Derived,
+    state: State,
+    initial: State,
+    energy: EnergyAccounts,
+    outputs: Outputs,
+}
+
+/// Every element's contribution to one step, in the order they are
+/// assembled (the order is part of the result, as floating-point sums are).
+struct Terms {
+    engine: engine::EngineTerm,
+    converter: converter::ConverterTerm,
+    friction: friction::FrictionTerms,
+    mg: mg::MgTerm,
+    driveline: driveline::DrivelineTerms,
+    tyres: tyres::TyreTerms,
+    body: body::BodyTerms,
+}
+
+impl Terms {
+    /// The step's linear system, element by element.
+    fn assemble(&self) -> System {
+        let mut sys = System::new();
+        sys.add(&self.engine.lin, 1.0);
+        self.converter.add_to(&mut sys);
+        sys.add(&self.friction.lockup, 1.0);
+        sys.add(&self.mg.lin, 0.5);
+        sys.add(&self.friction.sun_band, 1.0);
+        sys.add(&self.friction.ring_band, 1.0);
+        for l in &self.driveline.dampers {
+            sys.add(l, 1.0);
+        }
+        sys.add(&self.driveline.spring, 1.0);
+        sys.add(&self.driveline.shaft_damper, 1.0);
+        self.tyres.add_forces_to(&mut sys);
+        sys.add(&self.tyres.roll_rear, 1.0);
+        sys.add(&self.tyres.roll_front, 1.0);
+        sys.add(&self.body.aero, 1.0);
+        sys.add(&self.body.grade, 1.0);
+        sys
+    }
+}
+
+/// Refuses a non-finite input or step, naming it.
+fn check_inputs(dt_s: f64, act: &Actuators, env: &Environment) -> Result<(), StepError> {
+    for (name, v) in [
+        ("sun_band_force_n", act.sun_band_force_n),
+        ("ring_band_force_n", act.ring_band_force_n),
+        ("throttle_pct", act.throttle_pct),
+        ("lockup_force_n", act.lockup_force_n),
+        ("grade_pct", env.grade_pct),
+        ("wind_speed_mps", env.wind_speed_mps),
+        ("dt_s", dt_s),
+    ] {
+        if !v.is_finite() {
+            return Err(StepError::BadInput(name));
+        }
+    }
+    if dt_s <= 0.0 {
+        return Err(StepError::BadInput("dt_s"));
+    }
+    Ok(())
+}
+
+impl Plant {
+    /// A plant at rest with the engine at idle. The parameters must have
+    /// passed [`VehicleParams::validate`].
+    pub fn new(params: VehicleParams) -> Self {
+        let d = Self::derive(&params);
+        let mut v = [0.0; DOF];
+        v[ENGINE] = params.engine.idle_speed_rpm * RAD_S_PER_RPM;
+        let state = State {
+            v,
+            shaft_twist_rad: 0.0,
+            sun_band_force_n: 0.0,
+            ring_band_force_n: 0.0,
+            lockup_force_n: 0.0,
+            soc: params.battery.initial_soc_pct / 100.0,
+            fuel_used_g: 0.0,
+            distance_m: 0.0,
+            time_s: 0.0,
+        };
+        let mut plant =
+            Plant { params, d, state, initial: state, energy: EnergyAccounts::default(), outputs: Outputs::default() };
+        plant.outputs = plant.evaluate_outputs();
+        plant
+    }
+
+    fn derive(p: &VehicleParams) -> Derived {
+        let xi = p.psd.ring_to_sun_ratio;
+        let (a, b) = (1.0 + xi, -xi);
+        let j_sun = p.psd.sun_inertia_kg_m2 + p.motor_generator.inertia_kg_m2;
+        let mut m = Mat6::zeros();
+        m[(ENGINE, ENGINE)] = p.engine.inertia_kg_m2;
+        m[(CARRIER, CARRIER)] = p.psd.carrier_inertia_kg_m2 + a * a * j_sun;
+        m[(CARRIER, RING)] = a * b * j_sun;
+        m[(RING, CARRIER)] = a * b * j_sun;
+        m[(RING, RING)] = p.psd.ring_inertia_kg_m2 + b * b * j_sun;
+        m[(REAR, REAR)] = 2.0 * p.wheel.inertia_kg_m2 + p.driveline.final_drive_inertia_kg_m2;
+        m[(FRONT, FRONT)] = 2.0 * p.wheel.inertia_kg_m2;
+        m[(BODY, BODY)] = p.vehicle.mass_kg;
+        let weight = p.vehicle.mass_kg * p.vehicle.gravity_m_s2;
+        Derived {
+            xi,
+            sun_a: a,
+            sun_b: b,
+            mass: m,
+            sun_band_gain_m: band_gain_m(&p.sun_band),
+            ring_band_gain_m: band_gain_m(&p.ring_band),
+            lockup_gain_m: p.lockup_clutch.friction_coefficient
+                * p.lockup_clutch.mean_radius_m
+                * p.lockup_clutch.friction_surfaces as f64,
+            fz_rear_n: weight * p.vehicle.rear_axle_load_share,
+            fz_front_n: weight * (1.0 - p.vehicle.rear_axle_load_share),
+            rolling_sharpness: 1.0 / p.solver.rolling_ramp_rad_s,
+        }
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &VehicleParams {
+        &self.params
+    }
+
+    /// The state.
+    pub fn state(&self) -> &State {
+        &self.state
+    }
+
+    /// The energy accounts since the start.
+    pub fn energy(&self) -> &EnergyAccounts {
+        &self.energy
+    }
+
+    /// The signals of the last step.
+    pub fn outputs(&self) -> &Outputs {
+        &self.outputs
+    }
+
+    /// ω_s from eq. (7).
+    pub fn sun_speed_rad_s(&self) -> f64 {
+        self.d.sun_a * self.state.v[CARRIER] + self.d.sun_b * self.state.v[RING]
+    }
+
+    /// Kinetic energy of every inertia and the vehicle, ½ vᵀ M v.
+    pub fn kinetic_energy_j(&self) -> f64 {
+        let v = Vec6::from(self.state.v);
+        0.5 * v.dot(&(self.d.mass * v))
+    }
+
+    /// Potential energy in the propeller shaft.
+    pub fn spring_energy_j(&self) -> f64 {
+        0.5 * self.params.driveline.propeller_shaft_stiffness_nm_per_rad
+            * (self.state.shaft_twist_rad * self.state.shaft_twist_rad)
+    }
+
+    /// Energy balance residual: sources − (Δstored + losses), joules.
+    pub fn energy_residual_j(&self) -> f64 {
+        let e = &self.energy;
+        let v0 = Vec6::from(self.initial.v);
+        let ke0 = 0.5 * v0.dot(&(self.d.mass * v0));
+        let pe0 = 0.5
+            * self.params.driveline.propeller_shaft_stiffness_nm_per_rad
+            * (self.initial.shaft_twist_rad * self.initial.shaft_twist_rad);
+        e.engine_j + e.battery_chemical_j
+            - (self.kinetic_energy_j() - ke0)
+            - (self.spring_energy_j() - pe0)
+            - e.losses_j()
+    }
+
+    /// Replaces the state (e.g. a coast-down that starts at speed); refuses a
+    /// state with a non-finite value. Energy accounts restart from it.
+    pub fn set_state(&mut self, state: State) -> Result<(), StepError> {
+        if !state.is_finite() {
+            return Err(StepError::NotFinite);
+        }
+        self.state = state;
+        self.initial = state;
+        self.energy = EnergyAccounts::default();
+        Ok(())
+    }
+
+    /// Sets the state of charge (0..=1), e.g. for a scenario's start.
+    pub fn set_soc(&mut self, soc: f64) {
+        if soc.is_finite() {
+            self.state.soc = soc.clamp(0.0, 1.0);
+        }
+    }
+
+    /// Direction of the sun's speed in the coordinates, eq. (7):
+    /// ω_s = (1 + ξ) ω_c − ξ ω_r.
+    fn g_sun(&self) -> Vec6 {
+        let mut g = Vec6::zeros();
+        g[CARRIER] = self.d.sun_a;
+        g[RING] = self.d.sun_b;
+        g
+    }
+
+    /// Advances by `params.solver.step_s` with `substeps` integrator steps.
+    pub fn advance(&mut self, act: &Actuators, env: &Environment) -> Result<(), StepError> {
+        let n = self.params.solver.substeps;
+        let dt = self.params.solver.step_s / n as f64;
+        for _ in 0..n {
+            self.step(dt, act, env)?;
+        }
+        Ok(())
+    }
+
+    /// One integrator step of `dt_s`: every element contributes its terms
+    /// at the step's start, one linear solve gives Δv, every element books
+    /// its work at the midpoint, then the state moves on.
+    pub fn step(&mut self, dt_s: f64, act: &Actuators, env: &Environment) -> Result<(), StepError> {
+        check_inputs(dt_s, act, env)?;
+        let s0 = self.state;
+        let v = Vec6::from(s0.v);
+        let mut next = s0;
+        self.lag_actuators(&mut next, &s0, act, dt_s);
+        let t = Terms {
+            engine: self.engine_term(&v, act.throttle_pct),
+            converter: self.converter_term(&v),
+            friction: self.friction_terms(&next, &v),
+            mg: self.mg_term(act.mg_switch, s0.soc, &v),
+            driveline: self.driveline_terms(&s0, &v, dt_s),
+            tyres: self.tyre_terms(&v),
+            body: self.body_terms(&v, env),
+        };
+        let dv = t.assemble().solve(&self.d.mass, dt_s)?;
+        let v1 = v + dv;
+        let vm = (v + v1) * 0.5;
+        if !dv.iter().all(|x| x.is_finite()) {
+            return Err(StepError::NotFinite);
+        }
+        let w_sun_mid = self.g_sun().dot(&vm);
+        let currents = t.mg.currents(w_sun_mid);
+        let energy = self.book(&t, &dv, &vm, currents, w_sun_mid, dt_s);
+        let p = &self.params;
+        next.v = [v1[0], v1[1], v1[2], v1[3], v1[4], v1[5]];
+        next.shaft_twist_rad = s0.shaft_twist_rad + dt_s * t.driveline.shaft_direction().dot(&vm);
+        next.soc = (s0.soc - currents.battery_a * dt_s / (3600.0 * p.battery.capacity_ah)).clamp(0.0, 1.0);
+        let fuel_rate = self.fuel_rate_g_per_s(v[ENGINE], t.engine.torque_nm, t.engine.throttle_pct);
+        next.fuel_used_g = s0.fuel_used_g + fuel_rate * dt_s;
+        next.distance_m = s0.distance_m + vm[BODY] * dt_s;
+        next.time_s = s0.time_s + dt_s;
+        if !next.is_finite() {
+            return Err(StepError::NotFinite);
+        }
+        self.outputs = self.step_outputs(&t, &dv, currents, fuel_rate);
+        self.state = next;
+        self.energy = energy;
+        Ok(())
+    }
+
+    /// Every element's applied force times the midpoint velocity of the
+    /// point it acts on, booked to its account: the energy balance.
+    fn book(&self, t: &Terms, dv: &Vec6, vm: &Vec6, i: mg::MgCurrents, w_sun_mid: f64, dt_s: f64) -> EnergyAccounts {
+        let pw = |l: &system::Lin| l.work_j(dv, vm, dt_s);
+        let mut e = self.energy;
+        e.engine_j += pw(&t.engine.lin);
+        e.converter_loss_j += t.converter.loss_j(dv, vm, dt_s);
+        self.book_mg(&mut e, &t.mg, i, w_sun_mid, dt_s);
+        e.sun_band_loss_j -= pw(&t.friction.sun_band);
+        e.lockup_clutch_loss_j -= pw(&t.friction.lockup);
+        e.ring_band_loss_j -= pw(&t.friction.ring_band);
+        for l in &t.driveline.dampers {
+            e.damping_loss_j -= pw(l);
+        }
+        e.damping_loss_j -= pw(&t.driveline.shaft_damper);
+        t.tyres.book_slip(&mut e.tyre_slip_loss_j, dv, vm, dt_s);
+        e.rolling_resistance_j -= pw(&t.tyres.roll_rear) + pw(&t.tyres.roll_front);
+        e.aero_j -= pw(&t.body.aero);
+        e.grade_j -= pw(&t.body.grade);
+        let wheel_power = t.driveline.shaft_torque_nm(dv) * self.params.driveline.final_drive_ratio * vm[REAR];
+        e.wheel_drive_j += wheel_power.max(0.0) * dt_s;
+        e
+    }
+
+    /// The signals of a step: applied forces at the solved Δv.
+    fn step_outputs(&self, t: &Terms, dv: &Vec6, i: mg::MgCurrents, fuel_rate_g_per_s: f64) -> Outputs {
+        let p = &self.params;
+        let (v_oc, i_b) = (t.mg.v_oc, i.battery_a);
+        Outputs {
+            engine_torque_nm: t.engine.lin.applied(dv),
+            effective_throttle_pct: t.engine.throttle_pct,
+            mg_torque_nm: p.motor_generator.torque_constant_nm_per_a * i.armature_a,
+            mg_current_a: i.armature_a,
+            battery_open_circuit_v: v_oc,
+            battery_voltage_v: if t.mg.polarity != 0.0 { v_oc - p.battery.series_resistance_ohm * i_b } else { v_oc },
+            battery_current_a: i_b,
+            sun_band_torque_nm: t.friction.sun_band.applied(dv),
+            ring_band_torque_nm: t.friction.ring_band.applied(dv),
+            slip_rear: t.tyres.slip_rear,
+            slip_front: t.tyres.slip_front,
+            fuel_rate_g_per_s,
+            shaft_torque_nm: t.driveline.shaft_torque_nm(dv),
+        }
+    }
+
+    fn evaluate_outputs(&self) -> Outputs {
+        let v_oc = self.open_circuit_voltage_v(self.state.soc);
+        Outputs { battery_open_circuit_v: v_oc, battery_voltage_v: v_oc, ..Outputs::default() }
+    }
+
+    /// The state as the DBC's signals see it.
+    pub fn sample(&self) -> Sample {
+        let s = &self.state;
+        let o = &self.outputs;
+        let w_sun = self.sun_speed_rad_s();
+        Sample {
+            time_s: s.time_s,
+            engine_speed_rpm: rad_s_to_rpm(s.v[ENGINE]),
+            engine_torque_nm: o.engine_torque_nm,
+            turbine_speed_rpm: rad_s_to_rpm(s.v[CARRIER]),
+            mg_speed_rpm: rad_s_to_rpm(w_sun),
+            mg_torque_nm: o.mg_torque_nm,
+            mg_current_a: o.mg_current_a,
+            sun_speed_rpm: rad_s_to_rpm(w_sun),
+            carrier_speed_rpm: rad_s_to_rpm(s.v[CARRIER]),
+            ring_speed_rpm: rad_s_to_rpm(s.v[RING]),
+            rear_wheel_speed_rpm: rad_s_to_rpm(s.v[REAR]),
+            front_wheel_speed_rpm: rad_s_to_rpm(s.v[FRONT]),
+            vehicle_speed_kph: s.v[BODY] * 3.6,
+            soc_pct: s.soc * 100.0,
+            battery_voltage_v: o.battery_voltage_v,
+            battery_current_a: o.battery_current_a,
+            sun_band_force_n: s.sun_band_force_n,
+            ring_band_force_n: s.ring_band_force_n,
+            sun_band_torque_nm: o.sun_band_torque_nm,
+            ring_band_torque_nm: o.ring_band_torque_nm,
+            slip_rear: o.slip_rear,
+            fuel_rate_g_per_s: o.fuel_rate_g_per_s,
+            fuel_used_g: s.fuel_used_g,
+            distance_m: s.distance_m,
+        }
+    }
+
+    /// Ring-to-sun ratio ξ in use.
+    pub fn ring_to_sun_ratio(&self) -> f64 {
+        self.d.xi
+    }
+}
