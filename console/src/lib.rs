@@ -319,12 +319,36 @@ where
 
     /// Draws one frame of the screen.
     pub fn draw(&self, f: &mut ratatui::Frame) {
-        let area = f.area();
         let rows = Layout::default()
             .direction(Direction::Vertical)
             .constraints([Constraint::Length(1), Constraint::Length(12), Constraint::Min(6), Constraint::Length(2)])
-            .split(area);
-        // title bar
+            .split(f.area());
+        f.render_widget(Paragraph::new(self.title_line()), rows[0]);
+        let cols = Layout::default()
+            .direction(Direction::Horizontal)
+            .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
+            .split(rows[1]);
+        f.render_widget(
+            Paragraph::new(self.driver_ecu_lines()).block(Block::default().borders(Borders::ALL).title("Driver / ECU")),
+            cols[0],
+        );
+        f.render_widget(
+            Paragraph::new(self.car_lines()).block(Block::default().borders(Borders::ALL).title("Car")),
+            cols[1],
+        );
+        // rolling charts
+        self.draw_charts(f, rows[2]);
+        f.render_widget(
+            Paragraph::new(vec![
+                Line::from("Up/Down throttle  a/c/i/s/m AUTO/CHARGING/ICE/SYNERGY/MANUAL  k key"),
+                Line::from("[ ] sun band  { } ring band  g MG  Left/Right grade  w/W wind  r record  q quit"),
+            ]),
+            rows[3],
+        );
+    }
+
+    /// The title bar: the bus, LIVE or BUS SILENT, REC.
+    fn title_line(&self) -> Line<'static> {
         let live = if self.silent() {
             Span::styled(" BUS SILENT ", Style::default().fg(Color::White).bg(Color::Red).add_modifier(Modifier::BOLD))
         } else {
@@ -335,35 +359,25 @@ where
         } else {
             Span::raw("")
         };
-        f.render_widget(
-            Paragraph::new(Line::from(vec![
-                Span::raw(format!("hev console on {} ", self.name)),
-                live,
-                Span::raw(" "),
-                rec,
-            ])),
-            rows[0],
-        );
-        let cols = Layout::default()
-            .direction(Direction::Horizontal)
-            .constraints([Constraint::Percentage(50), Constraint::Percentage(50)])
-            .split(rows[1]);
-        // driver and ECU
-        let i = &self.inputs;
-        let req = MODES.iter().find(|(_, m)| *m == i.request).map(|(n, _)| *n).unwrap_or("?");
-        let mode =
-            self.choice(EcuStatus::ID, "ActiveMode").or_else(|| self.choice(EcuActuatorCommand::ID, "CmdActiveMode"));
-        let mut faults = Vec::new();
-        if let Some(s) = self.fresh(EcuStatus::ID) {
-            for sig in s.msg.spec().signals.iter().filter(|x| x.name.starts_with("Fault")) {
-                if sig.get_raw(s.msg.as_bytes()) != 0 {
-                    faults.push(sig.name.trim_start_matches("Fault"));
-                }
-            }
-        }
-        let e2e: u64 = self.seen.values().map(|s| s.e2e_errors).sum();
-        // by CAN ID, without the node prefix: the first ones fit the box
-        let mut stale: Vec<(u16, &str)> = self
+        Line::from(vec![Span::raw(format!("hev console on {} ", self.name)), live, Span::raw(" "), rec])
+    }
+
+    /// The fault bits set in the latest fresh ECU_Status.
+    fn active_faults(&self) -> Vec<&'static str> {
+        let Some(s) = self.fresh(EcuStatus::ID) else { return Vec::new() };
+        s.msg
+            .spec()
+            .signals
+            .iter()
+            .filter(|x| x.name.starts_with("Fault") && x.get_raw(s.msg.as_bytes()) != 0)
+            .map(|x| x.name.trim_start_matches("Fault"))
+            .collect()
+    }
+
+    /// Messages that timed out, by CAN ID, without the node prefix (the
+    /// first ones fit the box).
+    fn stale_messages(&self) -> Vec<&'static str> {
+        let mut stale: Vec<(u16, &'static str)> = self
             .seen
             .iter()
             .filter(|(id, _)| self.fresh(**id).is_none())
@@ -373,13 +387,24 @@ where
             })
             .collect();
         stale.sort_unstable();
-        let stale: Vec<&str> = stale.into_iter().map(|x| x.1).collect();
+        stale.into_iter().map(|x| x.1).collect()
+    }
+
+    /// The left panel: the driver's inputs, the ECU's mode, commands and faults.
+    fn driver_ecu_lines(&self) -> Vec<Line<'static>> {
+        let i = &self.inputs;
+        let req = MODES.iter().find(|(_, m)| *m == i.request).map(|(n, _)| *n).unwrap_or("?");
+        let mode =
+            self.choice(EcuStatus::ID, "ActiveMode").or_else(|| self.choice(EcuActuatorCommand::ID, "CmdActiveMode"));
+        let faults = self.active_faults();
+        let e2e: u64 = self.seen.values().map(|s| s.e2e_errors).sum();
+        let stale = self.stale_messages();
         let mg = match i.mg_switch {
             DriverCommandManualMgSwitch::Forward => "FORWARD",
             DriverCommandManualMgSwitch::Reverse => "REVERSE",
             _ => "GROUNDED",
         };
-        let left = vec![
+        vec![
             Line::from(format!("Throttle {:>5.1} %   Request {req}", i.throttle_pct)),
             Line::from(format!(
                 "Key {}   Grade {:+.0} %  Wind {:+.0} m/s",
@@ -421,12 +446,12 @@ where
                 format!("Timed out ({}): {}", stale.len(), stale.join(","))
             }),
             Line::from(self.status.clone()),
-        ];
-        f.render_widget(
-            Paragraph::new(left).block(Block::default().borders(Borders::ALL).title("Driver / ECU")),
-            cols[0],
-        );
-        let right = vec![
+        ]
+    }
+
+    /// The right panel: the plant's signals.
+    fn car_lines(&self) -> Vec<Line<'static>> {
+        vec![
             Line::from(format!("Engine  {}", self.fmt(PlantEngine::ID, "EngineSpeed", 0, "rpm"))),
             Line::from(format!("MG      {}", self.fmt(PlantMotorGenerator::ID, "MgSpeed", 0, "rpm"))),
             Line::from(format!("Sun     {}", self.fmt(PlantPsd::ID, "SunSpeed", 0, "rpm"))),
@@ -445,17 +470,7 @@ where
                 self.fmt(PlantBrakes::ID, "SunBandForce", 0, "N"),
                 self.fmt(PlantBrakes::ID, "RingBandForce", 0, "N")
             )),
-        ];
-        f.render_widget(Paragraph::new(right).block(Block::default().borders(Borders::ALL).title("Car")), cols[1]);
-        // rolling charts
-        self.draw_charts(f, rows[2]);
-        f.render_widget(
-            Paragraph::new(vec![
-                Line::from("Up/Down throttle  a/c/i/s/m AUTO/CHARGING/ICE/SYNERGY/MANUAL  k key"),
-                Line::from("[ ] sun band  { } ring band  g MG  Left/Right grade  w/W wind  r record  q quit"),
-            ]),
-            rows[3],
-        );
+        ]
     }
 
     fn draw_charts(&self, f: &mut ratatui::Frame, area: Rect) {

@@ -679,21 +679,32 @@ impl Ecu {
 
     /// The interlocks, then the ramps: what is actually commanded.
     fn apply(&mut self, mut t: Command, dt_s: f32, now_ms: u32) {
-        let c = self.cal;
-        let v = self.values;
-        let released = c.band_released_n;
-        // No charging above the ceiling, no motoring below the floor.
-        if (t.mg_switch == MgSwitch::Forward && v.soc_pct >= c.soc_ceiling_pct)
-            || (t.mg_switch == MgSwitch::Reverse && v.soc_pct <= c.soc_floor_pct)
+        self.soc_and_standstill_interlocks(&mut t);
+        self.band_interlock(&mut t);
+        self.overspeed_cut(&mut t, now_ms);
+        self.cmd = self.ramped(&t, dt_s);
+    }
+
+    /// No charging above the SOC ceiling, no motoring below the floor; the
+    /// ring band only at standstill.
+    fn soc_and_standstill_interlocks(&self, t: &mut Command) {
+        let c = &self.cal;
+        let soc = self.values.soc_pct;
+        if (t.mg_switch == MgSwitch::Forward && soc >= c.soc_ceiling_pct)
+            || (t.mg_switch == MgSwitch::Reverse && soc <= c.soc_floor_pct)
         {
             t.mg_switch = MgSwitch::Grounded;
         }
-        // The ring band only at standstill.
         if !self.standstill() {
             t.ring_band_force_n = 0.0;
         }
-        // Never both bands: one is applied only once the other is released
-        // (commanded and as the plant reports it).
+    }
+
+    /// Never both bands: one is applied only once the other is released
+    /// (commanded and as the plant reports it).
+    fn band_interlock(&mut self, t: &mut Command) {
+        let v = &self.values;
+        let released = self.cal.band_released_n;
         let sun_held = self.cmd.sun_band_force_n > released || v.sun_applied_n > released;
         let ring_held = self.cmd.ring_band_force_n > released || v.ring_applied_n > released;
         let want_sun = t.sun_band_force_n > released;
@@ -716,22 +727,31 @@ impl Ecu {
         if t.ring_band_force_n > released && sun_held {
             t.ring_band_force_n = 0.0;
         }
-        // Engine over-speed: throttle cut, restored below the hysteresis.
-        if v.engine_rpm > c.overspeed_rpm {
+    }
+
+    /// Engine over-speed: throttle cut (with a DTC), restored below the hysteresis.
+    fn overspeed_cut(&mut self, t: &mut Command, now_ms: u32) {
+        let c = self.cal;
+        let rpm = self.values.engine_rpm;
+        if rpm > c.overspeed_rpm {
             if !self.overspeed {
                 self.overspeed = true;
                 self.set_dtc(Dtc::EngineOverspeed, now_ms, PlantEngine::ID);
             }
-        } else if v.engine_rpm < c.overspeed_rpm - c.overspeed_hysteresis_rpm && self.overspeed {
+        } else if rpm < c.overspeed_rpm - c.overspeed_hysteresis_rpm && self.overspeed {
             self.overspeed = false;
             self.heal_dtc(Dtc::EngineOverspeed);
         }
         if self.overspeed {
             t.throttle_pct = 0.0;
         }
-        // Ramps, within the DBC ranges of the command signals.
+    }
+
+    /// The command after the ramps, within the DBC ranges of the command signals.
+    fn ramped(&self, t: &Command, dt_s: f32) -> Command {
         type A = EcuActuatorCommand;
-        let step = c.band_ramp_n_per_s * dt_s;
+        let released = self.cal.band_released_n;
+        let step = self.cal.band_ramp_n_per_s * dt_s;
         let ramp = |from: f32, to: f32, (lo, hi): (f32, f32)| {
             let to = clamp(to, lo, hi);
             if to > from { (from + step).min(to) } else { (from - step).max(to) }
@@ -761,7 +781,7 @@ impl Ecu {
         if next.sun_band_force_n > released && next.ring_band_force_n > released {
             next.ring_band_force_n = 0.0;
         }
-        self.cmd = next;
+        next
     }
 
     fn outbox(&mut self) -> Outbox {

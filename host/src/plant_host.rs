@@ -95,20 +95,95 @@ impl Seen {
     }
 }
 
-/// Sends a message, retrying while the transmit queue is full (100 × 100 µs).
-fn send(plant: &mut PlantDriver<SocketBus>, m: &Message, iface: &str) -> Result<(), HostError> {
-    for _ in 0..100 {
-        if plant.transmit(m) {
-            return Ok(());
+/// The plant process between ticks: its node on the bus, the scenario's
+/// DRIVER node, the lockstep sync, the trace and the counts.
+struct Host<'a> {
+    o: PlantHostOptions<'a>,
+    plant: PlantDriver<SocketBus>,
+    driver: DriverNode,
+    sync_tx: E2eSender,
+    seen: Seen,
+    epoch_us: u64,
+    start: Instant,
+    step_ms: u64,
+    sent: u64,
+    received: u64,
+}
+
+impl Host<'_> {
+    /// A trace timestamp: simulated time in lockstep, the wall clock else.
+    fn stamp(&self, t_sim_ms: u64) -> u64 {
+        match self.o.timing {
+            Timing::Lockstep => t_sim_ms * 1000,
+            Timing::RealTime => self.epoch_us + self.start.elapsed().as_micros() as u64,
         }
-        std::thread::sleep(Duration::from_micros(100));
     }
-    Err(HostError::BusStuck { iface: iface.to_string() })
+
+    fn log(&mut self, t_ms: u64, line: impl FnOnce(u64, &str) -> String) {
+        let stamp = self.stamp(t_ms);
+        if let Some(w) = self.o.log.as_deref_mut() {
+            let _ = writeln!(w, "{}", line(stamp, self.o.iface));
+        }
+    }
+
+    /// Sends a message, retrying while the transmit queue is full (100 × 100 µs).
+    fn send(&mut self, m: &Message, t_ms: u64) -> Result<(), HostError> {
+        // The plant reads the driver's frames as the ECU does.
+        if m.spec().transmitter == "DRIVER" {
+            self.plant.node.receive(t_ms, m.spec().id, m.as_bytes());
+        }
+        for _ in 0..100 {
+            if self.plant.transmit(m) {
+                self.sent += 1;
+                self.log(t_ms, |st, iface| candump::format_line(st, iface, m.spec().id as u32, false, m.as_bytes()));
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_micros(100));
+        }
+        Err(HostError::BusStuck { iface: self.o.iface.to_string() })
+    }
+
+    /// Tick `tick`'s frames at `t_ms`: the driver's (if it drives), the
+    /// plant's due ones, and in lockstep PLANT_Sync.
+    fn send_tick(&mut self, t_ms: u64, tick: u32) -> Result<(), HostError> {
+        let mut out: Vec<Message> = Vec::new();
+        if self.o.drive {
+            out.extend(
+                self.driver.frames_due(t_ms, &DriverInputs::from_scenario(self.o.scenario, t_ms as f64 / 1000.0)),
+            );
+        }
+        out.extend(self.plant.node.frames_due(t_ms));
+        if self.o.timing == Timing::Lockstep {
+            let mut s = PlantSync::new();
+            s.set_sync_tick_saturating(tick).set_sync_step_ms_saturating(10);
+            let mut m: Message = s.into();
+            m.protect(&mut self.sync_tx);
+            out.push(m);
+        }
+        for m in &out {
+            self.send(m, t_ms)?;
+        }
+        Ok(())
+    }
+
+    /// Takes one frame into the plant, traces it; Some(true) if it is the
+    /// ECU's answer to `tick`, None if nothing was waiting.
+    fn take(&mut self, t_ms: u64, tick: u32) -> Option<bool> {
+        let f = self.plant.receive_one(t_ms)?;
+        self.received += 1;
+        self.log(t_ms, |st, iface| candump::format_frame(st, iface, &f));
+        let embedded_can::Id::Standard(id) = f.id() else { return Some(false) };
+        Some(self.seen.note(id.as_raw(), f.data(), tick))
+    }
+
+    /// Integrates one solver step to `t_ms`.
+    fn advance(&mut self, t_ms: u64) -> Result<(), HostError> {
+        self.plant.advance(t_ms).map_err(|e| SimError::Plant { t_ms, source: e }.into())
+    }
 }
 
 /// Runs the plant on the bus for the scenario's length.
 pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
-    let sc = o.scenario;
     let wait = match o.timing {
         Timing::Lockstep => Wait::Timeout(Duration::from_millis(1)),
         Timing::RealTime => Wait::NonBlocking,
@@ -120,121 +195,99 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
     if step_ms == 0 || 10 % step_ms != 0 {
         return Err(SimError::Step { step_s: o.params.solver.step_s }.into());
     }
-    let mut plant = PlantDriver::new(PlantNode::new(o.params.clone(), sc.initial_soc_pct), socket);
-    let mut driver = DriverNode::new();
-    let mut sync_tx = E2eSender::new();
-    let mut seen = Seen { last_mode: String::from("-"), ack_rx: E2eReceiver::new(14) };
-    let mut log = o.log;
-    let epoch_us = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_micros() as u64).unwrap_or(0);
-    let start = Instant::now();
-    let stamp = |t_sim_ms: u64| match o.timing {
-        Timing::Lockstep => t_sim_ms * 1000,
-        Timing::RealTime => epoch_us + start.elapsed().as_micros() as u64,
+    let plant = PlantDriver::new(PlantNode::new(o.params.clone(), o.scenario.initial_soc_pct), socket);
+    let mut h = Host {
+        plant,
+        driver: DriverNode::new(),
+        sync_tx: E2eSender::new(),
+        seen: Seen { last_mode: String::from("-"), ack_rx: E2eReceiver::new(14) },
+        epoch_us: SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_micros() as u64).unwrap_or(0),
+        start: Instant::now(),
+        step_ms,
+        sent: 0,
+        received: 0,
+        o,
     };
-    let total_ms = (sc.duration_s * 1000.0).round() as u64;
-    let mut samples = vec![plant.node.plant.sample()];
+    let total_ms = (h.o.scenario.duration_s * 1000.0).round() as u64;
+    let mut samples = vec![h.plant.node.plant.sample()];
     let mut modes = vec![String::from("-")];
-    let (mut sent, mut received, mut misses, mut ack_timeouts) = (0u64, 0u64, 0u64, 0u64);
+    let (mut misses, mut ack_timeouts) = (0u64, 0u64);
     let (mut lateness, mut rtt) = (Vec::new(), Vec::new());
     let mut t = 0u64;
     let mut tick: u32 = 0;
     while t < total_ms {
-        if o.timing == Timing::RealTime {
-            let deadline = start + Duration::from_millis(t);
-            let now = Instant::now();
-            if now < deadline {
-                std::thread::sleep(deadline - now);
-            }
-            let late = Instant::now().saturating_duration_since(deadline).as_micros() as u64;
+        if h.o.timing == Timing::RealTime {
+            let late = wait_until(h.start, t);
             if late > 10_000 {
                 misses += 1;
             }
             lateness.push(late);
         }
-        let mut out: Vec<Message> = Vec::new();
-        if o.drive {
-            out.extend(driver.frames_due(t, &DriverInputs::from_scenario(sc, t as f64 / 1000.0)));
-        }
-        out.extend(plant.node.frames_due(t));
-        if o.timing == Timing::Lockstep {
-            let mut s = PlantSync::new();
-            s.set_sync_tick_saturating(tick).set_sync_step_ms_saturating(10);
-            let mut m: Message = s.into();
-            m.protect(&mut sync_tx);
-            out.push(m);
-        }
-        for m in &out {
-            // The plant reads the driver's frames as the ECU does.
-            if m.spec().transmitter == "DRIVER" {
-                plant.node.receive(t, m.spec().id, m.as_bytes());
-            }
-            send(&mut plant, m, o.iface)?;
-            sent += 1;
-            if let Some(w) = log.as_deref_mut() {
-                let _ =
-                    writeln!(w, "{}", candump::format_line(stamp(t), o.iface, m.spec().id as u32, false, m.as_bytes()));
-            }
-        }
-        let mut take = |plant: &mut PlantDriver<SocketBus>, log: &mut Option<&mut dyn Write>, t: u64| -> Option<bool> {
-            let f = plant.receive_one(t)?;
-            if let Some(w) = log.as_deref_mut() {
-                let _ = writeln!(w, "{}", candump::format_frame(stamp(t), o.iface, &f));
-            }
-            let embedded_can::Id::Standard(id) = f.id() else { return Some(false) };
-            Some(seen.note(id.as_raw(), f.data(), tick))
-        };
-        match o.timing {
+        h.send_tick(t, tick)?;
+        match h.o.timing {
             Timing::Lockstep => {
-                let t_sync = Instant::now();
-                let mut acked = false;
-                while t_sync.elapsed() < o.ack_timeout {
-                    let Some(is_ack) = take(&mut plant, &mut log, t) else { continue };
-                    received += 1;
-                    if is_ack {
-                        acked = true;
-                        break;
-                    }
-                }
-                if acked {
-                    rtt.push(t_sync.elapsed().as_micros() as u64);
-                } else {
-                    ack_timeouts += 1;
+                match lockstep_wait(&mut h, t, tick) {
+                    Some(us) => rtt.push(us),
+                    None => ack_timeouts += 1,
                 }
                 for _ in 0..(10 / step_ms) {
                     t += step_ms;
-                    plant.advance(t).map_err(|e| SimError::Plant { t_ms: t, source: e })?;
+                    h.advance(t)?;
                 }
             }
-            Timing::RealTime => {
-                for _ in 0..(10 / step_ms) {
-                    while take(&mut plant, &mut log, t).is_some() {
-                        received += 1;
-                    }
-                    t += step_ms;
-                    plant.advance(t).map_err(|e| SimError::Plant { t_ms: t, source: e })?;
-                    let deadline = start + Duration::from_millis(t);
-                    let now = Instant::now();
-                    if !t.is_multiple_of(10) && now < deadline {
-                        std::thread::sleep(deadline - now);
-                    }
-                }
-            }
+            Timing::RealTime => t = realtime_steps(&mut h, t, tick)?,
         }
         tick = tick.wrapping_add(1);
-        samples.push(plant.node.plant.sample());
-        modes.push(seen.last_mode.clone());
+        samples.push(h.plant.node.plant.sample());
+        modes.push(h.seen.last_mode.clone());
     }
-    let kernel_drops = plant.can().kernel_drops();
+    let kernel_drops = h.plant.can().kernel_drops();
     Ok(PlantRun {
-        result: RunResult { samples, plant: plant.node.plant },
+        result: RunResult { samples, plant: h.plant.node.plant },
         modes,
-        frames_sent: sent,
-        frames_received: received,
+        frames_sent: h.sent,
+        frames_received: h.received,
         kernel_drops,
         lateness_us: percentiles(lateness),
         deadline_misses: misses,
         ack_timeouts,
         round_trip_us: percentiles(rtt),
-        wall_s: start.elapsed().as_secs_f64(),
+        wall_s: h.start.elapsed().as_secs_f64(),
     })
+}
+
+/// Sleeps until `t_ms` after `start`; returns how late it woke, µs.
+fn wait_until(start: Instant, t_ms: u64) -> u64 {
+    let deadline = start + Duration::from_millis(t_ms);
+    let now = Instant::now();
+    if now < deadline {
+        std::thread::sleep(deadline - now);
+    }
+    Instant::now().saturating_duration_since(deadline).as_micros() as u64
+}
+
+/// Lockstep: takes frames until the ECU answers `tick` or the ack timeout
+/// passes; returns the round trip in µs if it answered.
+fn lockstep_wait(h: &mut Host, t_ms: u64, tick: u32) -> Option<u64> {
+    let t_sync = Instant::now();
+    while t_sync.elapsed() < h.o.ack_timeout {
+        if h.take(t_ms, tick) == Some(true) {
+            return Some(t_sync.elapsed().as_micros() as u64);
+        }
+    }
+    None
+}
+
+/// Real time: the tick's solver steps, each on its own deadline, taking
+/// what arrived before each; returns the new simulated time.
+fn realtime_steps(h: &mut Host, mut t: u64, tick: u32) -> Result<u64, HostError> {
+    for _ in 0..(10 / h.step_ms) {
+        while h.take(t, tick).is_some() {}
+        t += h.step_ms;
+        h.advance(t)?;
+        if !t.is_multiple_of(10) {
+            wait_until(h.start, t);
+        }
+    }
+    Ok(t)
 }

@@ -260,24 +260,16 @@ fn fmt_check(name: &str, c: &Check, unit: &str, digits: usize) -> CheckRow {
     }
 }
 
-/// Runs the paper's scenarios closed loop and writes the report folder.
-pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str)) -> Result<Report, ReportError> {
-    register_font()?;
-    fs::create_dir_all(dir).map_err(|source| ReportError::Io { path: dir.to_path_buf(), source })?;
-    let mut runs: Vec<(String, ClosedLoop)> = Vec::new();
-    for name in ["engine-drive", "recharge", "synergy"] {
-        progress(name);
-        let sc = Scenario::load(name).map_err(hev_sim::SimError::from)?;
-        runs.push((name.to_string(), closed_loop::run(&sc, params, None, false)?));
-    }
-    progress("recharge, xi = 2.5");
-    let mut p25 = params.clone();
-    p25.psd.ring_to_sun_ratio = 2.5;
-    let r25 = closed_loop::run(&Scenario::load("recharge").map_err(hev_sim::SimError::from)?, &p25, None, false)?;
-    progress("analytical checks");
+/// The analytical checks of the runs: eq. (7) at every sample, eq. (1)'s
+/// no-load speed, eq. (2) across SOC, the coast-down, the energy balance.
+fn check_rows(
+    params: &VehicleParams,
+    runs: &[(String, ClosedLoop)],
+    r25: &ClosedLoop,
+) -> Result<Vec<CheckRow>, ReportError> {
     let mut checks_rows = Vec::new();
     let xi_runs = runs.iter().map(|(n, r)| (n.as_str(), r, params.psd.ring_to_sun_ratio));
-    for (name, r, xi) in xi_runs.chain(std::iter::once(("recharge-xi-2.5", &r25, 2.5))) {
+    for (name, r, xi) in xi_runs.chain(std::iter::once(("recharge-xi-2.5", r25, 2.5))) {
         let e = checks::eq7_max_rel_error(&r.result.samples, xi);
         checks_rows.push(CheckRow {
             name: format!("eq. (7), {name}: (1+ξ)ω_c = ω_s + ξω_r at every sample"),
@@ -298,7 +290,7 @@ pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str))
     });
     let cd = checks::coast_down(params)?;
     checks_rows.push(fmt_check("coast-down at 25 m/s vs road load", &cd, "m/s²", 4));
-    for (name, r) in &runs {
+    for (name, r) in runs {
         let s = summarise(&r.result);
         checks_rows.push(CheckRow {
             name: format!("energy balance, {name}"),
@@ -307,6 +299,25 @@ pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str))
             error: format!("{:.1e}", s.energy_residual_rel.abs()),
         });
     }
+    Ok(checks_rows)
+}
+
+/// Runs the paper's scenarios closed loop and writes the report folder.
+pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str)) -> Result<Report, ReportError> {
+    register_font()?;
+    fs::create_dir_all(dir).map_err(|source| ReportError::Io { path: dir.to_path_buf(), source })?;
+    let mut runs: Vec<(String, ClosedLoop)> = Vec::new();
+    for name in ["engine-drive", "recharge", "synergy"] {
+        progress(name);
+        let sc = Scenario::load(name).map_err(hev_sim::SimError::from)?;
+        runs.push((name.to_string(), closed_loop::run(&sc, params, None, false)?));
+    }
+    progress("recharge, xi = 2.5");
+    let mut p25 = params.clone();
+    p25.psd.ring_to_sun_ratio = 2.5;
+    let r25 = closed_loop::run(&Scenario::load("recharge").map_err(hev_sim::SimError::from)?, &p25, None, false)?;
+    progress("analytical checks");
+    let checks_rows = check_rows(params, &runs, &r25)?;
     progress("plots");
     let mut summaries = Vec::new();
     for (name, r) in &runs {

@@ -196,14 +196,18 @@ impl PlantNode {
             });
             out.push(m.into());
         }
-        // one alive counter per message: PLANT_* IDs are 0x300..=0x308
         for m in out.iter_mut() {
-            let slot = m.spec().id.wrapping_sub(PlantEngine::ID) as usize;
-            if let Some(tx) = self.tx.get_mut(slot) {
-                m.protect(tx);
-            }
+            self.protect(m);
         }
         out
+    }
+
+    /// Counter and CRC, one alive counter per message (PLANT_* IDs are 0x300..=0x308).
+    fn protect(&mut self, m: &mut Message) {
+        let slot = m.spec().id.wrapping_sub(PlantEngine::ID) as usize;
+        if let Some(tx) = self.tx.get_mut(slot) {
+            m.protect(tx);
+        }
     }
 }
 
