@@ -101,6 +101,9 @@ enum Cmd {
         /// Step on each PLANT_Sync at its simulated time instead of the wall clock.
         #[arg(long)]
         lockstep: bool,
+        /// Run under SCHED_FIFO at this priority (1-99), ahead of ordinary processes.
+        #[arg(long)]
+        rt_priority: Option<i32>,
     },
     /// Runs the plant on a SocketCAN interface (e.g. vcan0) for a scenario,
     /// playing its DRIVER node too unless --no-driver.
@@ -122,6 +125,9 @@ enum Cmd {
         /// CSV of the run (every 10 ms).
         #[arg(long)]
         csv: Option<PathBuf>,
+        /// Run under SCHED_FIFO at this priority (1-99), ahead of ordinary processes.
+        #[arg(long)]
+        rt_priority: Option<i32>,
         #[command(flatten)]
         vehicle: VehicleArgs,
     },
@@ -228,10 +234,15 @@ fn dispatch(cmd: Cmd) -> Result<(), CliError> {
         Cmd::Encode => lines::encode(),
         Cmd::Console { can, record_inputs, initial_soc_pct } => console(can, record_inputs, initial_soc_pct),
         Cmd::Report { out, vehicle } => report(&out, &vehicle.load()?),
-        Cmd::Plant { scenario, can, lockstep, no_driver, log, csv, vehicle } => {
-            plant(&scenario, &can, lockstep, !no_driver, log, csv, &vehicle.load()?)
+        Cmd::Plant { scenario, can, lockstep, no_driver, log, csv, rt_priority, vehicle } => {
+            let params = vehicle.load()?;
+            rt_priority.map(hev_host::pacing::set_realtime_priority).transpose().map_err(CliError::Usage)?;
+            plant(&scenario, &can, lockstep, !no_driver, log, csv, &params)
         }
-        Cmd::Ecu { can, duration_s, storage, lockstep } => ecu(&can, duration_s, &storage, lockstep),
+        Cmd::Ecu { can, duration_s, storage, lockstep, rt_priority } => {
+            rt_priority.map(hev_host::pacing::set_realtime_priority).transpose().map_err(CliError::Usage)?;
+            ecu(&can, duration_s, &storage, lockstep)
+        }
         Cmd::Busload => {
             println!("{:<22} {:>5} {:>6} {:>5} {:>9}", "message", "id", "cycle", "bits", "bit/s");
             for r in busload::rows() {

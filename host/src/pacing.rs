@@ -52,3 +52,23 @@ pub fn duration_from_s(option: &str, s: f64) -> Result<Duration, String> {
         Err(format!("{option} must be a number of seconds in (0, 31622400], is {s}"))
     }
 }
+
+/// Runs this process under `SCHED_FIFO` at `priority` (1..=99), as a HIL
+/// bench runs its real-time nodes: ahead of every ordinary process, so a
+/// busy machine (or a bus flood's generator) cannot delay its ticks.
+/// Needs root or `CAP_SYS_NICE`; the error says so.
+#[allow(unsafe_code)]
+pub fn set_realtime_priority(priority: i32) -> Result<(), String> {
+    if !(1..=99).contains(&priority) {
+        return Err(format!("--rt-priority must be in 1..=99, is {priority}"));
+    }
+    let param = libc::sched_param { sched_priority: priority };
+    // SAFETY: a plain system call on this process with a valid parameter.
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
+        let e = std::io::Error::last_os_error();
+        return Err(format!(
+            "--rt-priority {priority}: cannot switch to SCHED_FIFO ({e}); it needs root or CAP_SYS_NICE (sudo setcap cap_sys_nice+ep target/release/hev)"
+        ));
+    }
+    Ok(())
+}
