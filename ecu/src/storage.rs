@@ -55,16 +55,14 @@ const MAGIC: [u8; 2] = *b"HV";
 const HEADER: usize = 4;
 const TRAILER: usize = 4;
 
-/// CRC-32 (IEEE 802.3, reflected, as zlib).
+/// CRC-32/ISO-HDLC (IEEE 802.3, reflected, as zlib), from the `crc` crate;
+/// bitwise (no table), as flash matters more than speed for a record
+/// written on a fault.
+const CRC32: crc::Crc<u32, crc::NoTable> = crc::Crc::<u32, crc::NoTable>::new(&crc::CRC_32_ISO_HDLC);
+
+/// CRC-32 (IEEE 802.3, reflected, as zlib) of a record.
 pub fn crc32(data: &[u8]) -> u32 {
-    let mut crc = 0xFFFF_FFFFu32;
-    for &b in data {
-        crc ^= b as u32;
-        for _ in 0..8 {
-            crc = if crc & 1 != 0 { (crc >> 1) ^ 0xEDB8_8320 } else { crc >> 1 };
-        }
-    }
-    !crc
+    CRC32.checksum(data)
 }
 
 /// Frames `value` as `MAGIC | version (LE) | postcard | crc32 (LE)` into
@@ -149,5 +147,18 @@ impl Storage for RamStorage {
         };
         dst.clear();
         dst.extend_from_slice(data).map_err(|_| StorageError::TooLarge)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::crc32;
+
+    #[test]
+    fn crc32_has_the_catalogue_check_value() {
+        // CRC-32/ISO-HDLC's check value (the CRC of "123456789") and zlib's
+        // CRC of the empty input.
+        assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
+        assert_eq!(crc32(b""), 0);
     }
 }
