@@ -183,3 +183,31 @@ def test_cantools_decode_command_and_logconvert_read_the_trace(hev, tmp_path):
         back = list(reader(str(dst)))
         assert len(back) == n, ext
         assert bytes(back[-1].data) == bytes(list(can.LogReader(str(trace)))[-1].data)
+
+
+def test_encode_e2e_protects_every_frame_as_the_ecu_and_profile_11_expect(hev, db):
+    """`hev encode --e2e | hev decode`: every frame E2E-valid, its CRC equal to
+    the independent Profile 11 implementation, one counter sequence per
+    message. Without --e2e the same frames are flagged."""
+    reqs = []
+    for i in range(40):
+        reqs.append({"name": "DRIVER_Command", "signals": {"ThrottlePedal": i % 100, "KeyOn": "ON"}})
+        if i % 3 == 0:
+            reqs.append({"name": "PLANT_Battery", "signals": {"BatterySoc": 50.0 + i}})
+    text = "\n".join(map(json.dumps, reqs))
+    enc = subprocess.run([hev, "encode", "--e2e"], input=text, capture_output=True, text=True, check=True)
+    dec = subprocess.run([hev, "decode", "--json"], input=enc.stdout, capture_output=True, text=True, check=True)
+    rows = [json.loads(x) for x in dec.stdout.splitlines()]
+    assert len(rows) == len(reqs) and all("e2e_error" not in r for r in rows), rows[:3]
+    counters = {}
+    for line in enc.stdout.splitlines():
+        frame = line.split()[-1]
+        msg_id, data = int(frame.split("#")[0], 16), bytes.fromhex(frame.split("#")[1])
+        m = db.get_message_by_frame_id(msg_id)
+        assert data[0] == p11.crc(m.dbc.attributes["E2EDataId"].value, data), m.name
+        counters.setdefault(msg_id, []).append(data[1] & 0x0F)
+    for msg_id, seq in counters.items():
+        assert seq == [k % 15 for k in range(len(seq))], (hex(msg_id), seq[:20])
+    plain = subprocess.run([hev, "encode"], input=text, capture_output=True, text=True, check=True)
+    dec = subprocess.run([hev, "decode", "--json"], input=plain.stdout, capture_output=True, text=True, check=True)
+    assert all("e2e_error" in json.loads(x) for x in dec.stdout.splitlines()[1:])

@@ -159,13 +159,22 @@ fn encode_one(v: &serde_json::Value) -> Result<(u16, [u8; 8]), String> {
 }
 
 /// Encodes JSON lines into candump lines with the DBC's range checks;
-/// exits with an error counting the lines refused.
-pub fn encode() -> Result<(), CliError> {
+/// with `e2e`, fills each frame's alive counter and CRC from its message's
+/// `E2EDataId`, one counter sequence per message across the input (so the
+/// frames pass the ECU's E2E check in order). Exits with an error counting
+/// the lines refused.
+pub fn encode(e2e: bool) -> Result<(), CliError> {
     let stdout = io::stdout();
     let mut out = BufWriter::new(stdout.lock());
+    let mut senders: HashMap<u16, e2e::E2eSender> = HashMap::new();
     let bad = for_each_line(Box::new(io::stdin().lock()), &mut out, |n, line, out| {
         let v = serde_json::from_str::<serde_json::Value>(line).map_err(|e| format!("line {n}: {e}"))?;
-        let (id, data) = encode_one(&v).map_err(|e| format!("line {n}: {e}"))?;
+        let (id, mut data) = encode_one(&v).map_err(|e| format!("line {n}: {e}"))?;
+        if e2e {
+            let mut m = Message::decode_standard(id, &data).map_err(|e| format!("line {n}: {e}"))?;
+            m.protect(senders.entry(id).or_default());
+            data = *m.as_bytes();
+        }
         let _ = writeln!(out, "{}", candump::format_line(0, "vcan0", id as u32, false, &data));
         Ok(())
     });

@@ -85,8 +85,13 @@ enum Cmd {
     },
     /// Encodes JSON lines `{"name": MESSAGE, "signals": {SIGNAL: value or choice name}}`
     /// (stdin) into candump lines, with the DBC's range checks; signals left
-    /// out are 0. E2E fields are written as given (no protection added).
-    Encode,
+    /// out are 0. E2E fields are written as given, unless --e2e.
+    Encode {
+        /// Fill each frame's alive counter and CRC (AUTOSAR E2E Profile 11,
+        /// the message's E2EDataId), one counter sequence per message.
+        #[arg(long)]
+        e2e: bool,
+    },
     /// Runs the ECU firmware on a SocketCAN interface (e.g. vcan0), real time.
     Ecu {
         /// The interface.
@@ -199,7 +204,7 @@ fn main() -> ExitCode {
     let name = match &cli.cmd {
         Cmd::Run { .. } => "run",
         Cmd::Decode { .. } => "decode",
-        Cmd::Encode => "encode",
+        Cmd::Encode { .. } => "encode",
         Cmd::Ecu { .. } => "ecu",
         Cmd::Plant { .. } => "plant",
         Cmd::Report { .. } => "report",
@@ -231,7 +236,7 @@ fn dispatch(cmd: Cmd) -> Result<(), CliError> {
             }
         }
         Cmd::Decode { file, json } => lines::decode(file.as_deref(), json),
-        Cmd::Encode => lines::encode(),
+        Cmd::Encode { e2e } => lines::encode(e2e),
         Cmd::Console { can, record_inputs, initial_soc_pct } => console(can, record_inputs, initial_soc_pct),
         Cmd::Report { out, vehicle } => report(&out, &vehicle.load()?),
         Cmd::Plant { scenario, can, lockstep, no_driver, log, csv, rt_priority, vehicle } => {
