@@ -18,8 +18,19 @@ use hev_sim::scenario::{BUILT_IN, Scenario};
 
 mod lines;
 
+/// `hev --version`: the crate version, the git commit it was built from and
+/// the first 8 bytes of the DBC's SHA-256.
+const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("HEV_GIT_COMMIT"),
+    ", dbc/hev.dbc sha256 ",
+    env!("HEV_DBC_SHA256"),
+    ")"
+);
+
 #[derive(Parser)]
-#[command(name = "hev", about = "HEV hardware-in-the-loop rig: ECU firmware + plant model over CAN")]
+#[command(name = "hev", version = VERSION, about = "HEV hardware-in-the-loop rig: ECU firmware + plant model over CAN")]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,

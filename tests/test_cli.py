@@ -1,0 +1,23 @@
+"""The command line as a user meets it: version, exit codes."""
+import hashlib
+import subprocess
+
+from conftest import DBC, ROOT
+
+
+def test_version_names_the_commit_and_the_dbc(hev):
+    out = subprocess.run([hev, "--version"], capture_output=True, text=True, check=True).stdout
+    assert out.startswith("hev 0."), out
+    assert hashlib.sha256(DBC.read_bytes()).hexdigest()[:16] in out, out
+    head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=ROOT, capture_output=True, text=True)
+    assert head.returncode == 0, head.stderr
+    # built from the checked-out commit (ci/test builds it just before)
+    assert out.split("commit ")[1].split(",")[0].removesuffix("-dirty") == head.stdout.strip(), (out, head.stdout)
+
+
+def test_bad_usage_and_bad_input_exit_2_failures_exit_1(hev, tmp_path):
+    assert subprocess.run([hev, "ecu", "--can", "vcan0", "--duration-s", "1e20"], capture_output=True).returncode == 2
+    assert subprocess.run([hev, "run", "nosuch-scenario"], capture_output=True).returncode == 2
+    assert subprocess.run([hev, "run", "--set", "vehicle.mass_kg=-1", "synergy"], capture_output=True).returncode == 2
+    r = subprocess.run([hev, "ecu", "--can", "nosuch0", "--duration-s", "1"], capture_output=True, text=True)
+    assert r.returncode == 1 and "ip link add dev nosuch0 type vcan" in r.stderr, r.stderr
