@@ -106,6 +106,8 @@ pub struct Console<B: Can> {
     driver: DriverNode,
     seen: HashMap<u16, Seen>,
     unknown: u64,
+    /// Receive overruns the bus reported (frames lost before they were read).
+    overruns: u64,
     last_rx: Option<Instant>,
     history: VecDeque<(f64, f64, f64, f64, f64)>,
     start: Instant,
@@ -134,6 +136,7 @@ where
             driver: DriverNode::new(),
             seen: HashMap::new(),
             unknown: 0,
+            overruns: 0,
             last_rx: None,
             history: VecDeque::new(),
             start: now,
@@ -195,6 +198,9 @@ where
                     }
                 }
                 Err(nb::Error::WouldBlock) => break,
+                Err(nb::Error::Other(e)) if embedded_can::Error::kind(&e) == embedded_can::ErrorKind::Overrun => {
+                    self.overruns += 1;
+                }
                 Err(nb::Error::Other(e)) => return Err(ConsoleError::Bus(format!("{}: {e:?}", self.name))),
             }
         }
@@ -439,7 +445,7 @@ where
                 self.value(EcuStatus::ID, "DtcCount").map(|v| format!("{v:.0}")).unwrap_or("--".into()),
                 if faults.is_empty() { "none".to_string() } else { faults.join(",") }
             )),
-            Line::from(format!("E2E errors {e2e}  unknown IDs {}", self.unknown)),
+            Line::from(format!("E2E errors {e2e}  unknown IDs {}  overruns {}", self.unknown, self.overruns)),
             Line::from(if stale.is_empty() {
                 "Timed out: none".to_string()
             } else {

@@ -2,7 +2,7 @@
 //! [`embedded_can::nb::Can`] (a chip's CAN peripheral, socketcan's
 //! `CanSocket`), a [`Clock`], and the malfunction indicator lamp as an
 //! `embedded_hal` [`OutputPin`].
-use embedded_can::{Frame, Id, nb::Can};
+use embedded_can::{Error as _, ErrorKind, Frame, Id, nb::Can};
 use embedded_hal::digital::OutputPin;
 
 use crate::storage::{self, Block, Storage};
@@ -94,7 +94,9 @@ where
     }
 
     /// Takes one frame off the bus into the controller; false if none was
-    /// waiting (or the device failed).
+    /// waiting (or the device failed). A receive overrun the device
+    /// reports (`ErrorKind::Overrun`: frames lost before they were read) is
+    /// counted in the controller, and reading goes on.
     pub fn receive_one(&mut self) -> bool {
         match self.can.receive() {
             Ok(f) => {
@@ -106,6 +108,10 @@ where
                 if !f.is_remote_frame() {
                     self.ecu.receive(now, id, ext, f.data());
                 }
+                true
+            }
+            Err(nb::Error::Other(e)) if e.kind() == ErrorKind::Overrun => {
+                self.ecu.report_rx_overrun(1);
                 true
             }
             Err(_) => false,

@@ -252,6 +252,7 @@ pub struct Ecu {
     tx_status: E2eSender,
     tx_sync: E2eSender,
     deadline_misses: u32,
+    rx_overruns: u32,
     counters: RxCounters,
 }
 
@@ -293,6 +294,7 @@ impl Ecu {
             tx_status: E2eSender::new(),
             tx_sync: E2eSender::new(),
             deadline_misses: 0,
+            rx_overruns: 0,
             counters: RxCounters::default(),
         }
     }
@@ -377,6 +379,17 @@ impl Ecu {
     /// Steps that overran their budget.
     pub fn deadline_misses(&self) -> u32 {
         self.deadline_misses
+    }
+
+    /// The driver reports that its CAN device lost `frames` received frames
+    /// (a receive FIFO overrun); ECU_Status carries the count.
+    pub fn report_rx_overrun(&mut self, frames: u32) {
+        self.rx_overruns = self.rx_overruns.saturating_add(frames);
+    }
+
+    /// Received frames the CAN device reported lost.
+    pub fn rx_overruns(&self) -> u32 {
+        self.rx_overruns
     }
 
     /// The driver reports a step that took `elapsed_us`.
@@ -827,6 +840,7 @@ impl Ecu {
         s.set_dtc_count_saturating(f.records.len().min(255) as u8);
         s.set_deadline_miss_count_saturating(self.deadline_misses.min(255) as u8);
         s.set_soc_target_pct_saturating(self.cal.soc_target_pct);
+        s.set_rx_overrun_count_saturating(self.rx_overruns.min(255) as u8);
         let mut msg = Message::from(s);
         msg.protect(&mut self.tx_status);
         msg

@@ -46,6 +46,8 @@ impl Frame for F {
 struct FakeCan {
     rx: VecDeque<F>,
     tx: Vec<F>,
+    /// Receive overruns to report before the next frames.
+    overruns: u32,
 }
 
 impl embedded_can::nb::Can for FakeCan {
@@ -56,6 +58,10 @@ impl embedded_can::nb::Can for FakeCan {
         Ok(None)
     }
     fn receive(&mut self) -> nb::Result<F, Self::Error> {
+        if self.overruns > 0 {
+            self.overruns -= 1;
+            return Err(nb::Error::Other(embedded_can::ErrorKind::Overrun));
+        }
         self.rx.pop_front().ok_or(nb::Error::WouldBlock)
     }
 }
@@ -158,4 +164,20 @@ fn a_late_step_does_not_shift_the_schedule() {
     ecu.step(20);
     ecu.step(75); // stalled for five periods
     assert_eq!(ecu.poll_at(), 85, "no burst of catch-up steps");
+}
+
+#[test]
+fn receive_overruns_the_device_reports_are_counted_in_the_status_and_reading_goes_on() {
+    let t = Rc::new(Cell::new(0));
+    let mut tx = hev_protocol::e2e::E2eSender::new();
+    let can = FakeCan { rx: [driver_frame(&mut tx)].into(), overruns: 3, ..FakeCan::default() };
+    let ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+    let mut d = EcuDriver::new(ecu, can, FakeClock(t.clone()), RecordingPin::default());
+    let p = d.poll();
+    assert_eq!(p.received, 4, "three overruns and the frame after them");
+    assert_eq!(d.ecu.rx_overruns(), 3);
+    assert_eq!(d.ecu.counters().accepted, 1, "the frame after the overruns is read");
+    let (_, can, _) = d.into_parts();
+    let status = can.tx.iter().find(|f| f.id == Id::Standard(StandardId::new(EcuStatus::ID).unwrap())).unwrap();
+    assert_eq!(EcuStatus::from_bytes(&status.data).unwrap().rx_overrun_count(), 3);
 }

@@ -73,6 +73,33 @@ pub struct SocketBus {
     ids: Vec<u16>,
     /// The kernel's cumulative count of frames this socket lost.
     drops: u32,
+    /// The count last reported as an overrun.
+    reported_drops: u32,
+    /// A frame read together with a new drop count: delivered after the
+    /// overrun is reported.
+    held: Option<CanFrame>,
+}
+
+/// What the adapter's receive and transmit report, as a CAN controller
+/// would: frames lost to a full receive queue, or a socket error.
+#[derive(Debug)]
+pub enum BusError {
+    /// The kernel dropped frames for this socket since the last report.
+    Overrun {
+        /// How many.
+        lost: u32,
+    },
+    /// The socket failed.
+    Socket(socketcan::Error),
+}
+
+impl embedded_can::Error for BusError {
+    fn kind(&self) -> embedded_can::ErrorKind {
+        match self {
+            BusError::Overrun { .. } => embedded_can::ErrorKind::Overrun,
+            BusError::Socket(e) => e.kind(),
+        }
+    }
 }
 
 impl SocketBus {
@@ -115,7 +142,7 @@ impl SocketBus {
             Wait::NonBlocking => socket.set_nonblocking(true).map_err(opt("O_NONBLOCK"))?,
             Wait::Timeout(d) => socket.set_read_timeout(d).map_err(opt("SO_RCVTIMEO"))?,
         }
-        Ok(SocketBus { socket, iface: iface.to_string(), ids, drops: 0 })
+        Ok(SocketBus { socket, iface: iface.to_string(), ids, drops: 0, reported_drops: 0, held: None })
     }
 
     /// The interface's name (for traces: `canplayer` needs no mapping).
@@ -172,21 +199,35 @@ impl SocketBus {
 
 impl Can for SocketBus {
     type Frame = CanFrame;
-    type Error = socketcan::Error;
+    type Error = BusError;
 
-    fn transmit(&mut self, frame: &CanFrame) -> nb::Result<Option<CanFrame>, socketcan::Error> {
-        self.socket.transmit(frame)
+    fn transmit(&mut self, frame: &CanFrame) -> nb::Result<Option<CanFrame>, BusError> {
+        self.socket.transmit(frame).map_err(|e| e.map(BusError::Socket))
     }
 
-    /// The next frame the filters let through; error frames are errors.
-    fn receive(&mut self) -> nb::Result<CanFrame, socketcan::Error> {
+    /// The next frame the filters let through. A rise of the kernel's drop
+    /// count is reported first, once, as an overrun (the frame read with it
+    /// comes next); error frames are errors.
+    fn receive(&mut self) -> nb::Result<CanFrame, BusError> {
         use socketcan::ShouldRetry;
-        match self.read() {
-            Ok(CanFrame::Error(f)) => Err(nb::Error::Other(socketcan::Error::from(f.into_error()))),
-            Ok(f) => Ok(f),
-            Err(e) if e.should_retry() => Err(nb::Error::WouldBlock),
-            Err(e) => Err(nb::Error::Other(e.into())),
+        if let Some(f) = self.held.take() {
+            return Ok(f);
         }
+        let f = match self.read() {
+            Ok(CanFrame::Error(f)) => {
+                return Err(nb::Error::Other(BusError::Socket(socketcan::Error::from(f.into_error()))));
+            }
+            Ok(f) => f,
+            Err(e) if e.should_retry() => return Err(nb::Error::WouldBlock),
+            Err(e) => return Err(nb::Error::Other(BusError::Socket(e.into()))),
+        };
+        if self.drops != self.reported_drops {
+            let lost = self.drops.wrapping_sub(self.reported_drops);
+            self.reported_drops = self.drops;
+            self.held = Some(f);
+            return Err(nb::Error::Other(BusError::Overrun { lost }));
+        }
+        Ok(f)
     }
 }
 

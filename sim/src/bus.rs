@@ -103,6 +103,8 @@ struct Shared {
     queues: Vec<VecDeque<BusFrame>>,
     /// Frames dropped per port because its queue was full.
     overruns: Vec<u64>,
+    /// The count each port last reported on its receive.
+    reported: Vec<u64>,
     capacity: usize,
     tap: Vec<BusFrame>,
     tap_on: bool,
@@ -127,6 +129,7 @@ impl Loopback {
             shared: Rc::new(RefCell::new(Shared {
                 queues: Vec::new(),
                 overruns: Vec::new(),
+                reported: Vec::new(),
                 capacity,
                 tap: Vec::new(),
                 tap_on: false,
@@ -140,6 +143,7 @@ impl Loopback {
         let cap = s.capacity.min(256);
         s.queues.push(VecDeque::with_capacity(cap));
         s.overruns.push(0);
+        s.reported.push(0);
         Port { shared: self.shared.clone(), index: s.queues.len() - 1 }
     }
 
@@ -176,15 +180,15 @@ impl Can for Port {
     type Error = BusError;
 
     /// Delivers to every other port. A full queue loses the frame for that
-    /// port only (counted, reported once as an overrun); the bus itself
-    /// never refuses, as CAN has no back-pressure from receivers.
+    /// port only (counted, and reported on that port's next receive as an
+    /// overrun); the transmit itself never fails, as CAN has no
+    /// back-pressure from receivers.
     fn transmit(&mut self, frame: &BusFrame) -> nb::Result<Option<BusFrame>, BusError> {
         let mut s = self.shared.borrow_mut();
         let cap = s.capacity;
         if s.tap_on {
             s.tap.push(*frame);
         }
-        let mut overrun = None;
         let Shared { queues, overruns, .. } = &mut *s;
         for (i, q) in queues.iter_mut().enumerate() {
             if i == self.index {
@@ -192,20 +196,24 @@ impl Can for Port {
             }
             if q.len() >= cap {
                 overruns[i] += 1;
-                overrun = Some(i);
             } else {
                 q.push_back(*frame);
             }
         }
-        match overrun {
-            Some(port) => Err(nb::Error::Other(BusError::Overrun { port, capacity: cap })),
-            None => Ok(None),
-        }
+        Ok(None)
     }
 
+    /// The next frame for this node; frames lost to its full queue since
+    /// the last call are reported first, once, as an overrun.
     fn receive(&mut self) -> nb::Result<BusFrame, BusError> {
         let mut s = self.shared.borrow_mut();
-        s.queues.get_mut(self.index).and_then(VecDeque::pop_front).ok_or(nb::Error::WouldBlock)
+        let i = self.index;
+        let Shared { queues, overruns, reported, capacity, .. } = &mut *s;
+        if overruns[i] != reported[i] {
+            reported[i] = overruns[i];
+            return Err(nb::Error::Other(BusError::Overrun { port: i, capacity: *capacity }));
+        }
+        queues.get_mut(i).and_then(VecDeque::pop_front).ok_or(nb::Error::WouldBlock)
     }
 }
 
@@ -423,14 +431,19 @@ mod tests {
     }
 
     #[test]
-    fn a_full_queue_overruns_for_that_port_only() {
+    fn a_full_queue_overruns_for_that_port_only_and_it_is_told_once() {
         let bus = Loopback::new(2);
-        let (mut a, b) = (bus.port(), bus.port());
+        let (mut a, mut b, mut c) = (bus.port(), bus.port(), Loopback::new(8).port());
         a.transmit(&frame(1, 0)).unwrap();
         a.transmit(&frame(2, 0)).unwrap();
-        assert!(matches!(a.transmit(&frame(3, 0)), Err(nb::Error::Other(BusError::Overrun { port: 1, .. }))));
+        a.transmit(&frame(3, 0)).unwrap(); // the sender is not refused
         assert_eq!(bus.overruns(1), 1);
         assert_eq!(b.pending(), 2);
+        assert!(matches!(b.receive(), Err(nb::Error::Other(BusError::Overrun { port: 1, .. }))));
+        assert_eq!(b.receive().unwrap().raw_id(), 1);
+        assert_eq!(b.receive().unwrap().raw_id(), 2);
+        assert!(matches!(b.receive(), Err(nb::Error::WouldBlock)));
+        assert!(matches!(c.receive(), Err(nb::Error::WouldBlock)));
     }
 
     fn received(cfg: FaultConfig, seed: u64, n: u16) -> (Vec<BusFrame>, FaultStats) {
