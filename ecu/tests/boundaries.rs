@@ -1,0 +1,493 @@
+#![allow(clippy::field_reassign_with_default)]
+//! Every threshold of the controller at its boundary: the calibration's
+//! values exactly, and one DBC resolution step either side. Written against
+//! the mutants `cargo mutants` left alive (`ci/mutants`, docs/mutants.md):
+//! a `<` that becomes `<=`, a `+` that becomes `-`, a hysteresis that
+//! disappears, each changes one of these outcomes.
+mod common;
+
+use common::Bench;
+use hev_ecu::driver::{Clock, EcuDriver};
+use hev_ecu::faults::{Dtc, FaultMemory, FreezeFrame};
+use hev_ecu::storage::{self, RamStorage};
+use hev_ecu::{Calibration, Ecu, Mode};
+use hev_protocol::e2e::E2eSender;
+use hev_protocol::messages::*;
+
+/// A bench settled in AUTO at `throttle` and `soc`, at standstill.
+fn auto(throttle: f32, soc: f32) -> Bench {
+    let mut b = Bench::new();
+    b.driver.throttle_pct = throttle;
+    b.car.soc_pct = soc;
+    b.run_ms(1500);
+    b
+}
+
+/// Changes the inputs and waits past the AUTO dwell (500 ms).
+fn then(b: &mut Bench, throttle: f32, soc: f32) -> Mode {
+    b.driver.throttle_pct = throttle;
+    b.car.soc_pct = soc;
+    b.run_ms(800);
+    b.ecu.mode()
+}
+
+fn last_status(b: &mut Bench) -> EcuStatus {
+    for _ in 0..20 {
+        b.tick();
+        if let Some(Message::EcuStatus(s)) = b.last.iter().find(|m| matches!(m, Message::EcuStatus(_))) {
+            return *s;
+        }
+    }
+    panic!("no ECU_Status in 200 ms")
+}
+
+#[test]
+fn mode_names_are_the_dbc_value_table_names() {
+    for (m, n) in [
+        (Mode::Startup, "STARTUP"),
+        (Mode::Standby, "STANDBY"),
+        (Mode::Charging, "CHARGING"),
+        (Mode::IceOnly, "ICE_ONLY"),
+        (Mode::Synergy, "SYNERGY"),
+        (Mode::Manual, "MANUAL"),
+        (Mode::Safe, "SAFE"),
+    ] {
+        assert_eq!(m.name(), n);
+    }
+}
+
+#[test]
+fn auto_enters_charging_only_below_the_ceiling_less_its_hysteresis() {
+    // charge_throttle_max 8 %, ceiling 90 %, SOC hysteresis 2 %: enter below 88 %
+    assert_eq!(auto(8.0, 50.0).ecu.mode(), Mode::Charging, "throttle exactly at the maximum charges");
+    assert_eq!(auto(8.1, 50.0).ecu.mode(), Mode::IceOnly);
+    assert_eq!(auto(5.0, 88.0).ecu.mode(), Mode::IceOnly, "88 % is not below 90 − 2");
+    assert_eq!(auto(5.0, 87.99).ecu.mode(), Mode::Charging);
+}
+
+#[test]
+fn auto_stays_in_charging_within_the_throttle_hysteresis_and_below_the_ceiling() {
+    let mut b = auto(5.0, 50.0);
+    assert_eq!(b.ecu.mode(), Mode::Charging);
+    assert_eq!(then(&mut b, 10.0, 50.0), Mode::Charging, "8 + 2 % still charges");
+    assert_eq!(then(&mut b, 10.1, 50.0), Mode::IceOnly, "above 8 + 2 % it leaves");
+    let mut b = auto(5.0, 50.0);
+    assert_eq!(then(&mut b, 5.0, 89.99), Mode::Charging, "in charging, up to the ceiling itself");
+    assert_eq!(then(&mut b, 5.0, 90.0), Mode::IceOnly, "at the ceiling it stops");
+}
+
+#[test]
+fn auto_enters_synergy_above_the_floor_plus_its_hysteresis() {
+    // synergy_throttle_min 20 %, floor 25 %, SOC hysteresis 2 %: enter above 27 %
+    assert_eq!(auto(20.0, 50.0).ecu.mode(), Mode::Synergy, "throttle exactly at the minimum");
+    assert_eq!(auto(19.9, 50.0).ecu.mode(), Mode::IceOnly);
+    assert_eq!(auto(30.0, 27.0).ecu.mode(), Mode::IceOnly, "27 % is not above 25 + 2");
+    assert_eq!(auto(30.0, 27.01).ecu.mode(), Mode::Synergy);
+}
+
+#[test]
+fn auto_stays_in_synergy_within_the_throttle_hysteresis_and_above_the_floor() {
+    let mut b = auto(30.0, 50.0);
+    assert_eq!(b.ecu.mode(), Mode::Synergy);
+    assert_eq!(then(&mut b, 18.0, 50.0), Mode::Synergy, "20 − 2 % still motors");
+    assert_eq!(then(&mut b, 17.9, 50.0), Mode::IceOnly, "below 20 − 2 % it leaves");
+    let mut b = auto(30.0, 50.0);
+    assert_eq!(then(&mut b, 30.0, 25.01), Mode::Synergy, "in synergy, down to the floor itself");
+    assert_eq!(then(&mut b, 30.0, 25.0), Mode::IceOnly, "at the floor it stops");
+    let mut b = auto(30.0, 50.0);
+    assert_eq!(then(&mut b, 10.0, 50.0), Mode::IceOnly, "throttle low with charge left: not synergy");
+}
+
+#[test]
+fn auto_holds_a_mode_for_the_dwell_time() {
+    let mut b = auto(5.0, 50.0);
+    assert_eq!(b.ecu.mode(), Mode::Charging);
+    b.driver.throttle_pct = 30.0;
+    while b.ecu.mode() != Mode::Synergy {
+        b.tick();
+        assert!(b.now_ms < 5000, "never left charging");
+    }
+    // just entered Synergy: back to a low throttle at standstill asks for Charging
+    b.driver.throttle_pct = 5.0;
+    b.run_ms(300);
+    assert_eq!(b.ecu.mode(), Mode::Synergy, "within min_dwell_ms (500) AUTO keeps the mode");
+    b.run_ms(500);
+    assert_eq!(b.ecu.mode(), Mode::Charging);
+}
+
+#[test]
+fn requests_are_refused_at_the_soc_limits_themselves() {
+    let req = |r: DriverCommandModeRequest, throttle: f32, soc: f32| {
+        let mut b = Bench::new();
+        b.driver.request = r;
+        b.driver.throttle_pct = throttle;
+        b.car.soc_pct = soc;
+        b.run_ms(1500);
+        b.ecu.mode()
+    };
+    assert_eq!(req(DriverCommandModeRequest::Charging, 5.0, 89.99), Mode::Charging);
+    assert_ne!(req(DriverCommandModeRequest::Charging, 5.0, 90.0), Mode::Charging);
+    assert_eq!(req(DriverCommandModeRequest::Synergy, 30.0, 25.01), Mode::Synergy);
+    assert_ne!(req(DriverCommandModeRequest::Synergy, 30.0, 25.0), Mode::Synergy);
+    assert_ne!(req(DriverCommandModeRequest::Synergy, 30.0, 10.0), Mode::Synergy);
+}
+
+#[test]
+fn the_ring_band_is_refused_from_the_standstill_speed_itself() {
+    let manual_ring = |kph: f32| {
+        let mut b = Bench::new();
+        b.driver.request = DriverCommandModeRequest::Manual;
+        b.driver.ring_n = 2000.0;
+        b.car.vehicle_kph = kph;
+        b.run_ms(1500);
+        b.sent_command().ring_band_force_cmd_n()
+    };
+    assert_eq!(manual_ring(0.99), 2000.0, "below 1 km/h is standstill");
+    assert_eq!(manual_ring(1.0), 0.0, "1 km/h is moving");
+    assert_eq!(manual_ring(-1.0), 0.0, "so is rolling back");
+}
+
+/// MANUAL, the plant reporting `sun_applied` N on the sun band (not
+/// following the commands), the driver asking for the ring band.
+fn ring_with_sun_reported(sun_applied: f32) -> f32 {
+    let mut b = Bench::new();
+    b.follow = false;
+    b.driver.request = DriverCommandModeRequest::Manual;
+    b.driver.ring_n = 2000.0;
+    b.car.sun_applied_n = sun_applied;
+    b.run_ms(1500);
+    b.sent_command().ring_band_force_cmd_n()
+}
+
+fn sun_with_ring_reported(ring_applied: f32) -> f32 {
+    let mut b = Bench::new();
+    b.follow = false;
+    b.driver.request = DriverCommandModeRequest::Manual;
+    b.driver.sun_n = 2000.0;
+    b.car.ring_applied_n = ring_applied;
+    b.run_ms(1500);
+    b.sent_command().sun_band_force_cmd_n()
+}
+
+#[test]
+fn one_band_is_applied_only_once_the_plant_reports_the_other_released() {
+    // band_released_n = 64 N; the plant reports forces in 32 N steps
+    assert_eq!(ring_with_sun_reported(64.0), 2000.0, "64 N counts as released");
+    assert_eq!(ring_with_sun_reported(96.0), 0.0, "96 N holds the sun: no ring band");
+    assert_eq!(sun_with_ring_reported(64.0), 2000.0);
+    assert_eq!(sun_with_ring_reported(96.0), 0.0);
+}
+
+#[test]
+fn both_bands_asked_from_rest_gives_neither_and_a_rejected_request() {
+    let mut b = Bench::new();
+    b.driver.request = DriverCommandModeRequest::Manual;
+    b.driver.sun_n = 2000.0;
+    b.driver.ring_n = 2000.0;
+    b.run_ms(1500);
+    let c = b.sent_command();
+    assert_eq!((c.sun_band_force_cmd_n(), c.ring_band_force_cmd_n()), (0.0, 0.0));
+    assert!(last_status(&mut b).fault_request_rejected());
+    // both at exactly the released force are not a request for both bands
+    let mut b = Bench::new();
+    b.driver.request = DriverCommandModeRequest::Manual;
+    b.driver.sun_n = 64.0;
+    b.driver.ring_n = 64.0;
+    b.run_ms(1500);
+    let c = b.sent_command();
+    assert_eq!((c.sun_band_force_cmd_n(), c.ring_band_force_cmd_n()), (64.0, 64.0));
+    assert!(!last_status(&mut b).fault_request_rejected());
+}
+
+#[test]
+fn a_band_at_the_released_force_is_kept_while_the_other_is_held() {
+    // the sun slider at exactly 64 N (released) beside a held ring band: kept
+    let mut b = Bench::new();
+    b.follow = false;
+    b.driver.request = DriverCommandModeRequest::Manual;
+    b.driver.sun_n = 64.0;
+    b.car.ring_applied_n = 2016.0;
+    b.run_ms(1500);
+    assert_eq!(b.sent_command().sun_band_force_cmd_n(), 64.0);
+    let mut b = Bench::new();
+    b.follow = false;
+    b.driver.request = DriverCommandModeRequest::Manual;
+    b.driver.ring_n = 64.0;
+    b.car.sun_applied_n = 2016.0;
+    b.run_ms(1500);
+    assert_eq!(b.sent_command().ring_band_force_cmd_n(), 64.0);
+}
+
+#[test]
+fn a_band_held_by_command_alone_blocks_the_other() {
+    // the plant reports nothing applied, but the ECU itself commands the sun band
+    let mut b = Bench::new();
+    b.follow = false;
+    b.driver.request = DriverCommandModeRequest::Manual;
+    b.driver.sun_n = 2000.0;
+    b.run_ms(1500);
+    assert_eq!(b.sent_command().sun_band_force_cmd_n(), 2000.0);
+    b.driver.ring_n = 2000.0;
+    b.run_ms(500);
+    let c = b.sent_command();
+    assert_eq!((c.sun_band_force_cmd_n(), c.ring_band_force_cmd_n()), (2000.0, 0.0));
+}
+
+#[test]
+fn overspeed_cuts_above_6500_rpm_and_restores_below_6200() {
+    let mut b = auto(30.0, 20.0);
+    assert_eq!(b.ecu.mode(), Mode::IceOnly);
+    let throttle = |b: &Bench| b.sent_command().engine_throttle_cmd_pct();
+    b.car.engine_rpm = 6500.0;
+    b.run_ms(50);
+    assert_eq!(throttle(&b), 30.0, "at 6500 rpm itself: no cut");
+    b.car.engine_rpm = 6500.25;
+    b.run_ms(50);
+    assert_eq!(throttle(&b), 0.0, "above: cut");
+    assert!(b.ecu.faults().is_active(Dtc::EngineOverspeed));
+    b.car.engine_rpm = 6400.0;
+    b.run_ms(50);
+    assert_eq!(throttle(&b), 0.0, "inside the hysteresis: still cut");
+    b.car.engine_rpm = 6300.0;
+    b.run_ms(50);
+    assert_eq!(throttle(&b), 0.0, "still inside 300 rpm of the limit");
+    b.car.engine_rpm = 6200.0;
+    b.run_ms(50);
+    assert_eq!(throttle(&b), 0.0, "at 6200 itself: still cut");
+    b.car.engine_rpm = 6199.75;
+    b.run_ms(50);
+    assert_eq!(throttle(&b), 30.0, "below: restored");
+    assert!(!b.ecu.faults().is_active(Dtc::EngineOverspeed), "the DTC heals");
+}
+
+#[test]
+fn bands_ramp_down_at_the_calibrated_rate() {
+    let mut b = Bench::new();
+    b.driver.request = DriverCommandModeRequest::Manual;
+    b.driver.ring_n = 3000.0;
+    b.run_ms(1500);
+    assert_eq!(b.sent_command().ring_band_force_cmd_n(), 3000.0);
+    b.driver.ring_n = 0.0;
+    b.run_ms(20); // the slider reaches the ECU with the next 20 ms DRIVER_Command
+    // 20,000 N/s × 10 ms = 200 N a step
+    let first = b.sent_command().ring_band_force_cmd_n();
+    assert!(first == 2800.0 || first == 2600.0, "{first}");
+    b.tick();
+    assert_eq!(b.sent_command().ring_band_force_cmd_n(), first - 200.0);
+}
+
+#[test]
+fn a_fault_at_startup_is_the_safe_state_not_startup() {
+    let mut b = Bench::new();
+    b.plant_on = false;
+    b.tick();
+    let mut bad = [0u8; 8];
+    bad[0] = 0x5A; // wrong CRC
+    b.ecu.receive(b.now_ms, PlantEngine::ID, false, &bad);
+    b.tick();
+    assert_eq!(b.ecu.mode(), Mode::Safe);
+}
+
+#[test]
+fn inputs_time_out_after_three_cycles_not_before() {
+    // PLANT_Engine every 10 ms, timeout 3 cycles = 30 ms after the last good frame
+    let mut b = Bench::new();
+    b.run_ms(1500);
+    assert_eq!(b.ecu.mode(), Mode::Charging);
+    b.plant_on = false;
+    let last_ok = b.now_ms;
+    b.now_ms = last_ok + 30;
+    b.last = b.ecu.step(b.now_ms).to_vec();
+    assert_ne!(b.ecu.mode(), Mode::Safe, "30 ms after the last frame: not yet");
+    b.now_ms = last_ok + 31;
+    b.last = b.ecu.step(b.now_ms).to_vec();
+    assert_eq!(b.ecu.mode(), Mode::Safe, "31 ms: timed out");
+    assert!(b.ecu.faults().is_active(Dtc::PlantTimeout));
+}
+
+#[test]
+fn inputs_never_received_time_out_one_second_after_their_timeout() {
+    let mut ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+    // PLANT_Engine (10 ms, the shortest cycle) never received: it times out
+    // only once 3 cycles plus 1 s have passed since start
+    let timeout = 3 * PlantEngine::SPEC.cycle_time_ms as u32 + 1000;
+    ecu.step(timeout);
+    assert_eq!(ecu.mode(), Mode::Startup);
+    ecu.step(timeout + 1);
+    assert_eq!(ecu.mode(), Mode::Safe);
+    assert!(ecu.faults().is_active(Dtc::PlantTimeout));
+}
+
+#[test]
+fn a_step_over_its_budget_is_a_deadline_miss_and_one_at_it_is_not() {
+    let mut ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+    ecu.report_step_time(10, 1000);
+    assert_eq!(ecu.deadline_misses(), 0);
+    assert!(!ecu.faults().is_active(Dtc::DeadlineMiss));
+    ecu.report_step_time(20, 1001);
+    ecu.report_step_time(30, 5000);
+    assert_eq!(ecu.deadline_misses(), 2);
+    assert!(ecu.faults().is_active(Dtc::DeadlineMiss));
+}
+
+#[test]
+fn plant_sync_is_pending_until_answered_with_its_tick() {
+    let mut ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+    assert_eq!(ecu.sync_pending(), None);
+    let mut tx = E2eSender::new();
+    let mut s = PlantSync::new();
+    s.set_sync_tick(7).unwrap();
+    s.set_sync_step_ms(10).unwrap();
+    let f = common::encode(s, &mut tx);
+    ecu.receive(0, PlantSync::ID, false, &f);
+    assert_eq!(ecu.sync_pending(), Some(7));
+    let out = ecu.step(70);
+    let ack = out.iter().find_map(|m| if let Message::EcuSyncAck(a) = m { Some(*a) } else { None });
+    assert_eq!(ack.map(|a| a.sync_tick_echo()), Some(7));
+    assert_eq!(ecu.sync_pending(), None);
+}
+
+#[test]
+fn fault_memory_changes_are_reported_once() {
+    let mut b = Bench::new();
+    b.plant_on = false;
+    b.run_ms(1500); // plant never heard: timeout DTC
+    assert!(b.ecu.take_faults_dirty());
+    assert!(!b.ecu.take_faults_dirty(), "taken: clean until the memory changes again");
+}
+
+#[test]
+fn a_second_dtc_is_recorded_beside_the_first() {
+    let mut fm = FaultMemory::default();
+    let ff = FreezeFrame {
+        time_ms: 1,
+        mode: Mode::IceOnly,
+        engine_speed_rpm: 0.0,
+        vehicle_speed_kph: 0.0,
+        soc_pct: 0.0,
+        throttle_pct: 0.0,
+        can_id: 0,
+    };
+    assert!(fm.set(Dtc::PlantTimeout, ff));
+    assert!(fm.set(Dtc::DriverE2e, ff));
+    assert!(!fm.set(Dtc::PlantTimeout, ff), "already active");
+    assert!(fm.is_active(Dtc::PlantTimeout) && fm.is_active(Dtc::DriverE2e));
+    assert_eq!(fm.records.len(), 2);
+}
+
+#[test]
+fn implausible_calibrations_are_refused_field_by_field() {
+    let ok = Calibration::default();
+    assert!(ok.is_plausible());
+    let bad: [fn(&mut Calibration); 10] = [
+        |c| c.task_period_ms = 0,
+        |c| c.timeout_cycles = 0,
+        |c| c.e2e_max_delta = 0,
+        |c| c.e2e_max_delta = 15,
+        |c| c.soc_floor_pct = c.soc_ceiling_pct,
+        |c| c.charge_throttle_max_pct = c.synergy_throttle_min_pct,
+        |c| c.sun_band_apply_n = 8000.5,
+        |c| c.band_ramp_n_per_s = 0.0,
+        |c| c.standstill_speed_kph = f32::NAN,
+        |c| c.overspeed_rpm = -1.0,
+    ];
+    for (i, f) in bad.iter().enumerate() {
+        let mut c = ok;
+        f(&mut c);
+        assert!(!c.is_plausible(), "case {i}: {c:?}");
+    }
+    let mut edge = ok;
+    edge.e2e_max_delta = 14;
+    edge.sun_band_apply_n = 8000.0;
+    edge.ring_band_apply_n = 8000.0;
+    edge.lockup_apply_n = 8000.0;
+    assert!(edge.is_plausible(), "the limits themselves are plausible");
+}
+
+struct TestClock(u64);
+impl Clock for TestClock {
+    fn now_us(&mut self) -> u64 {
+        self.0
+    }
+}
+
+#[test]
+fn the_driver_gives_its_deadline_in_its_clocks_microseconds_and_persists_only_changes() {
+    struct NoCan;
+    impl embedded_can::nb::Can for NoCan {
+        type Frame = hev_sim_free::F;
+        type Error = embedded_can::ErrorKind;
+        fn transmit(&mut self, _: &Self::Frame) -> nb::Result<Option<Self::Frame>, Self::Error> {
+            Ok(None)
+        }
+        fn receive(&mut self) -> nb::Result<Self::Frame, Self::Error> {
+            Err(nb::Error::WouldBlock)
+        }
+    }
+    struct Pin;
+    impl embedded_hal::digital::ErrorType for Pin {
+        type Error = core::convert::Infallible;
+    }
+    impl embedded_hal::digital::OutputPin for Pin {
+        fn set_low(&mut self) -> Result<(), Self::Error> {
+            Ok(())
+        }
+        fn set_high(&mut self) -> Result<(), Self::Error> {
+            Ok(())
+        }
+    }
+    let ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+    let mut d = EcuDriver::new(ecu, NoCan, TestClock(5_000_000), Pin);
+    assert_eq!(d.deadline_us(), 5_000_000, "the first step is due at once");
+    let p = d.step_now(0);
+    assert!(p.stepped);
+    assert!(p.sent >= 2, "ECU_ActuatorCommand and ECU_Status: {p:?}");
+    assert_eq!(p.send_failed, 0);
+    assert_eq!(d.deadline_us(), 5_000_000 + 10_000, "then every 10 ms, in the clock's µs");
+    let mut s = RamStorage::default();
+    assert!(!d.persist(&mut s).unwrap(), "nothing changed: nothing written");
+    d.ecu.report_step_time(0, 5000);
+    assert!(d.persist(&mut s).unwrap());
+    let fm: FaultMemory =
+        storage::load(&mut s, storage::Block::FaultMemory, hev_ecu::faults::FAULT_MEMORY_VERSION).unwrap();
+    assert!(fm.is_active(Dtc::DeadlineMiss));
+    assert!(!d.persist(&mut s).unwrap());
+}
+
+/// A minimal frame type for the driver test.
+mod hev_sim_free {
+    use embedded_can::{Frame, Id};
+
+    #[derive(Clone, Debug)]
+    pub struct F {
+        id: Id,
+        data: [u8; 8],
+        len: usize,
+    }
+
+    impl Frame for F {
+        fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
+            let mut d = [0; 8];
+            d.get_mut(..data.len())?.copy_from_slice(data);
+            Some(F { id: id.into(), data: d, len: data.len() })
+        }
+        fn new_remote(_: impl Into<Id>, _: usize) -> Option<Self> {
+            None
+        }
+        fn is_extended(&self) -> bool {
+            matches!(self.id, Id::Extended(_))
+        }
+        fn is_remote_frame(&self) -> bool {
+            false
+        }
+        fn id(&self) -> Id {
+            self.id
+        }
+        fn dlc(&self) -> usize {
+            self.len
+        }
+        fn data(&self) -> &[u8] {
+            &self.data[..self.len]
+        }
+    }
+}
