@@ -491,3 +491,15 @@ mod hev_sim_free {
         }
     }
 }
+
+#[test]
+fn a_record_fills_its_buffer_exactly_or_is_refused() {
+    let fm = FaultMemory::default();
+    let mut big = [0u8; 256];
+    let n = storage::encode_record(&fm, 1, &mut big).unwrap().len();
+    let mut exact = vec![0u8; n];
+    let rec = storage::encode_record(&fm, 1, &mut exact).unwrap().to_vec();
+    assert_eq!(storage::decode_record::<FaultMemory>(&rec, 1).unwrap(), fm);
+    let mut short = vec![0u8; n - 1];
+    assert!(storage::encode_record(&fm, 1, &mut short).is_err(), "one byte short is refused");
+}
