@@ -503,3 +503,121 @@ fn a_record_fills_its_buffer_exactly_or_is_refused() {
     let mut short = vec![0u8; n - 1];
     assert!(storage::encode_record(&fm, 1, &mut short).is_err(), "one byte short is refused");
 }
+
+#[test]
+fn a_band_at_the_released_force_does_not_block_the_other() {
+    // 64 N is released: beside it the other band may be applied (and is not
+    // a request for both)
+    let manual = |sun: f32, ring: f32| {
+        let mut b = Bench::new();
+        b.driver.request = DriverCommandModeRequest::Manual;
+        b.driver.sun_n = sun;
+        b.driver.ring_n = ring;
+        b.run_ms(1500);
+        let c = b.sent_command();
+        let rejected = last_status(&mut b).fault_request_rejected();
+        (c.sun_band_force_cmd_n(), c.ring_band_force_cmd_n(), rejected)
+    };
+    assert_eq!(manual(64.0, 2000.0), (64.0, 2000.0, false));
+    assert_eq!(manual(2000.0, 64.0), (2000.0, 64.0, false));
+}
+
+/// A device whose transmit fails, or whose receive reports a device error
+/// (not an overrun) before its frames.
+struct FailingCan {
+    rx: Vec<hev_sim_free::F>,
+    rx_error_first: bool,
+}
+
+impl embedded_can::nb::Can for FailingCan {
+    type Frame = hev_sim_free::F;
+    type Error = embedded_can::ErrorKind;
+    fn transmit(&mut self, _: &Self::Frame) -> nb::Result<Option<Self::Frame>, Self::Error> {
+        Err(nb::Error::Other(embedded_can::ErrorKind::Bit))
+    }
+    fn receive(&mut self) -> nb::Result<Self::Frame, Self::Error> {
+        if std::mem::take(&mut self.rx_error_first) {
+            return Err(nb::Error::Other(embedded_can::ErrorKind::Other));
+        }
+        self.rx.pop().ok_or(nb::Error::WouldBlock)
+    }
+}
+
+struct NullPin;
+impl embedded_hal::digital::ErrorType for NullPin {
+    type Error = core::convert::Infallible;
+}
+impl embedded_hal::digital::OutputPin for NullPin {
+    fn set_low(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
+    fn set_high(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
+}
+
+#[test]
+fn device_errors_are_counted_apart_from_overruns() {
+    use embedded_can::{Frame, StandardId};
+    let mut tx = E2eSender::new();
+    let mut m = DriverCommand::new();
+    m.set_key_on(DriverCommandKeyOn::On);
+    let f = hev_sim_free::F::new(StandardId::new(DriverCommand::ID).unwrap(), &common::encode(m, &mut tx)).unwrap();
+    let ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+    let mut d = EcuDriver::new(ecu, FailingCan { rx: vec![f], rx_error_first: true }, TestClock(0), NullPin);
+    let p = d.poll();
+    assert_eq!(p.received, 0, "a device error ends this pass's draining");
+    assert_eq!(d.ecu.rx_overruns(), 0, "and is no overrun");
+    assert!(p.stepped);
+    assert_eq!(p.sent, 0);
+    assert!(p.send_failed >= 2, "every frame the device refused is counted: {p:?}");
+    let p = d.poll();
+    assert_eq!(p.received, 1, "the frame after the error is read on the next pass");
+}
+
+/// A frame type that refuses every frame (as a device limited to 29-bit IDs would).
+#[derive(Clone, Debug)]
+struct Refusing;
+impl embedded_can::Frame for Refusing {
+    fn new(_: impl Into<embedded_can::Id>, _: &[u8]) -> Option<Self> {
+        None
+    }
+    fn new_remote(_: impl Into<embedded_can::Id>, _: usize) -> Option<Self> {
+        None
+    }
+    fn is_extended(&self) -> bool {
+        false
+    }
+    fn is_remote_frame(&self) -> bool {
+        false
+    }
+    fn id(&self) -> embedded_can::Id {
+        embedded_can::Id::Standard(embedded_can::StandardId::ZERO)
+    }
+    fn dlc(&self) -> usize {
+        0
+    }
+    fn data(&self) -> &[u8] {
+        &[]
+    }
+}
+
+#[test]
+fn frames_the_device_type_cannot_hold_are_counted_as_failed() {
+    struct RefusingCan;
+    impl embedded_can::nb::Can for RefusingCan {
+        type Frame = Refusing;
+        type Error = embedded_can::ErrorKind;
+        fn transmit(&mut self, _: &Refusing) -> nb::Result<Option<Refusing>, Self::Error> {
+            Ok(None)
+        }
+        fn receive(&mut self) -> nb::Result<Refusing, Self::Error> {
+            Err(nb::Error::WouldBlock)
+        }
+    }
+    let ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+    let mut d = EcuDriver::new(ecu, RefusingCan, TestClock(0), NullPin);
+    let p = d.step_now(0);
+    assert_eq!(p.sent, 0);
+    assert!(p.send_failed >= 2, "{p:?}");
+}
