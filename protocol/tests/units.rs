@@ -1,0 +1,197 @@
+//! The codec's corner cases one by one: bit ranges, sign extension, DBC
+//! ranges at their limits (and a signal without one), offsets, value tables,
+//! E2E timeouts and resets, frame conversion and the error messages.
+//! Written against the mutants cargo-mutants left alive (docs/mutants.md);
+//! the byte-for-byte agreement with cantools is in tests/test_protocol.py.
+use embedded_can::{ExtendedId, Frame, Id, StandardId};
+use hev_protocol::e2e::{E2eConfig, E2eError, E2eReceiver, E2eSender};
+use hev_protocol::messages::*;
+use hev_protocol::{DecodeError, Message, SignalSpec, decode_frame, id_raw, to_frame};
+
+fn sig(spec: &'static hev_protocol::MessageSpec, name: &str) -> &'static SignalSpec {
+    spec.signal(name).unwrap()
+}
+
+const fn custom(signed: bool, size: u8, factor: f64, offset: f64, min: f64, max: f64) -> SignalSpec {
+    SignalSpec {
+        message: "TEST",
+        name: "Test",
+        start_bit: 8,
+        size,
+        signed,
+        factor,
+        offset,
+        min,
+        max,
+        unit: "",
+        choices: &[],
+        comment: "",
+    }
+}
+
+#[test]
+fn bit_ranges_of_signed_and_unsigned_signals() {
+    assert_eq!(sig(PlantEngine::SPEC, "EngineTorque").bit_range(), (-32768, 32767), "signed 16 bits");
+    assert_eq!(sig(EcuActuatorCommand::SPEC, "SunBandForceCmd").bit_range(), (0, 4095), "unsigned 12 bits");
+    assert_eq!(sig(PlantSync::SPEC, "SyncTick").bit_range(), (0, 4_294_967_295), "unsigned 32 bits");
+    assert_eq!(custom(false, 63, 1.0, 0.0, 0.0, 0.0).bit_range(), (0, i64::MAX));
+    assert_eq!(custom(true, 8, 1.0, 0.0, 0.0, 0.0).bit_range(), (-128, 127));
+}
+
+#[test]
+fn signed_values_are_sign_extended_from_their_top_bit() {
+    let s = sig(PlantEngine::SPEC, "EngineTorque"); // bits 32..48
+    let mut d = [0u8; 8];
+    for (raw, bytes) in [(-32768i64, [0x00, 0x80]), (32767, [0xFF, 0x7F]), (-1, [0xFF, 0xFF]), (1, [0x01, 0x00])] {
+        d[4] = bytes[0];
+        d[5] = bytes[1];
+        assert_eq!(s.get_signed(&d), raw, "{bytes:02x?}");
+        assert_eq!(s.get_raw(&d), raw);
+    }
+    // the bits around the signal do not leak into it
+    let mut d = [0xFFu8; 8];
+    d[4] = 0x01;
+    d[5] = 0x00;
+    assert_eq!(s.get_signed(&d), 1);
+}
+
+#[test]
+fn dbc_ranges_hold_at_their_limits_and_not_one_count_beyond() {
+    let s = sig(PlantEngine::SPEC, "EngineTorque"); // (0.05, 0) [-1000|1000]
+    assert!(s.raw_in_range(-20000) && s.raw_in_range(20000) && s.raw_in_range(0));
+    assert!(!s.raw_in_range(-20001) && !s.raw_in_range(20001));
+    assert!(!s.raw_in_range(40000), "outside the bits");
+    let u = sig(EcuActuatorCommand::SPEC, "SunBandForceCmd"); // (2, 0) [0|8000]
+    assert!(u.raw_in_range(4000) && !u.raw_in_range(4001) && !u.raw_in_range(-1));
+}
+
+#[test]
+fn a_signal_without_a_dbc_range_is_limited_by_its_bits_only() {
+    let s = custom(false, 8, 1.0, 0.0, 0.0, 0.0); // [0|0]: no range in DBC terms
+    assert!(s.raw_in_range(0) && s.raw_in_range(200) && s.raw_in_range(255));
+    assert!(!s.raw_in_range(256) && !s.raw_in_range(-1));
+    assert_eq!(s.physical_range(), (0.0, 255.0));
+    let ranged = custom(false, 8, 1.0, 0.0, 0.0, 100.0);
+    assert!(!ranged.raw_in_range(200));
+    let only_max_zero = custom(true, 8, 1.0, 0.0, -10.0, 0.0);
+    assert!(!only_max_zero.raw_in_range(5), "[-10|0] is a range");
+}
+
+#[test]
+fn offsets_and_factors_apply_both_ways() {
+    const S: SignalSpec = custom(false, 8, 0.5, -40.0, -40.0, 87.5);
+    let mut d = [0u8; 8];
+    S.set_physical(&mut d, 20.0).unwrap();
+    assert_eq!(S.get_unsigned(&d), 120, "(20 + 40) / 0.5");
+    assert_eq!(S.get_physical(&d), 20.0);
+    assert!(S.raw_in_range(0) && S.raw_in_range(255));
+    S.set_raw_unchecked(&mut d, 0);
+    assert_eq!(S.get_physical(&d), -40.0);
+    assert!(S.set_physical(&mut d, -40.5).is_err() && S.set_physical(&mut d, 88.0).is_err());
+    assert!(S.set_physical_saturating(&mut d, 1000.0));
+    assert_eq!(S.get_physical(&d), 87.5);
+}
+
+#[test]
+fn value_tables_name_their_values_and_nothing_else() {
+    let s = sig(DriverCommand::SPEC, "ModeRequest");
+    assert_eq!(s.choice(3), Some("SYNERGY"));
+    assert_eq!(s.choice(0), Some("AUTO"));
+    assert_eq!(s.choice(7), None);
+}
+
+#[test]
+fn e2e_timeout_is_cycles_times_the_cycle() {
+    let c = E2eConfig { data_id: 1, cycle_time_ms: 20, timeout_cycles: 3 };
+    assert_eq!(c.timeout_ms(), 60);
+    assert_eq!(DriverCommand::SPEC.e2e.unwrap().timeout_ms(), 3 * DriverCommand::SPEC.cycle_time_ms as u32);
+}
+
+#[test]
+fn a_reset_receiver_takes_any_counter_as_its_first() {
+    let id = DriverCommand::SPEC.e2e.unwrap().data_id;
+    let mut tx = E2eSender::new();
+    let mut frames = Vec::new();
+    for _ in 0..8 {
+        let mut m: Message = DriverCommand::new().into();
+        m.protect(&mut tx);
+        frames.push(*m.as_bytes());
+    }
+    let mut rx = E2eReceiver::new(2);
+    rx.check(id, &frames[0]).unwrap();
+    rx.check(id, &frames[1]).unwrap();
+    assert!(rx.check(id, &frames[7]).is_err(), "a jump of 6 > max delta 2");
+    rx.reset();
+    assert_eq!(rx.last_counter(), None);
+    assert!(rx.check(id, &frames[5]).is_ok(), "after a reset any counter starts the sequence");
+    assert!(matches!(rx.check(id, &frames[5]), Err(E2eError::Repeated(_))));
+}
+
+#[test]
+fn protect_writes_the_counter_and_the_crc() {
+    let mut tx = E2eSender::new();
+    let mut m: Message = PlantEngine::new().into();
+    m.protect(&mut tx);
+    let first = *m.as_bytes();
+    m.protect(&mut tx);
+    let second = *m.as_bytes();
+    assert_eq!((first[1] & 0x0F, second[1] & 0x0F), (0, 1));
+    assert_ne!(first[0], second[0], "the CRC covers the counter");
+    let id = PlantEngine::SPEC.e2e.unwrap().data_id;
+    let mut rx = E2eReceiver::new(2);
+    assert!(rx.check(id, &first).is_ok() && rx.check(id, &second).is_ok());
+}
+
+#[derive(Clone, Debug, PartialEq)]
+struct F {
+    id: Id,
+    data: Vec<u8>,
+    remote: bool,
+}
+
+impl Frame for F {
+    fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
+        Some(F { id: id.into(), data: data.to_vec(), remote: false })
+    }
+    fn new_remote(id: impl Into<Id>, _: usize) -> Option<Self> {
+        Some(F { id: id.into(), data: Vec::new(), remote: true })
+    }
+    fn is_extended(&self) -> bool {
+        matches!(self.id, Id::Extended(_))
+    }
+    fn is_remote_frame(&self) -> bool {
+        self.remote
+    }
+    fn id(&self) -> Id {
+        self.id
+    }
+    fn dlc(&self) -> usize {
+        self.data.len()
+    }
+    fn data(&self) -> &[u8] {
+        &self.data
+    }
+}
+
+#[test]
+fn frames_convert_both_ways_and_remote_or_extended_ones_are_refused() {
+    let m: Message = PlantBattery::new().into();
+    let f: F = to_frame(&m).unwrap();
+    assert_eq!(id_raw(f.id()), PlantBattery::ID as u32);
+    assert_eq!(decode_frame(&f), Ok(m));
+    let ext = F::new(ExtendedId::new(0x1234_5678).unwrap(), &[0; 8]).unwrap();
+    assert_eq!(id_raw(ext.id()), 0x1234_5678);
+    assert_eq!(decode_frame(&ext), Err(DecodeError::ExtendedId(0x1234_5678)));
+    let rtr = F::new_remote(StandardId::new(PlantBattery::ID).unwrap(), 8).unwrap();
+    assert_eq!(decode_frame(&rtr), Err(DecodeError::RemoteFrame(PlantBattery::ID as u32)));
+}
+
+#[test]
+fn errors_read_as_sentences() {
+    assert_eq!(DecodeError::UnknownId(0x7ff).to_string(), "unknown ID 0x7ff");
+    assert!(DecodeError::Dlc { message: "PLANT_Engine", expected: 8, got: 5 }.to_string().contains("5 data bytes"));
+    assert!(E2eError::Repeated(3).to_string().contains('3'));
+    let e = DriverCommand::new().set_throttle_pedal_pct(150.0).map(|_| ()).unwrap_err();
+    let s = e.to_string();
+    assert!(s.contains("ThrottlePedal") && s.contains("150"), "{s}");
+}
