@@ -195,3 +195,76 @@ fn errors_read_as_sentences() {
     let s = e.to_string();
     assert!(s.contains("ThrottlePedal") && s.contains("150"), "{s}");
 }
+
+#[test]
+fn a_counter_jump_past_the_wrap_is_a_wrong_sequence_not_a_repeat() {
+    // last accepted 0, then 13: a jump of 13 (mod 15), far past max delta 2
+    let id = PlantEngine::SPEC.e2e.unwrap().data_id;
+    let mut tx = E2eSender::new();
+    let frames: Vec<[u8; 8]> = (0..14)
+        .map(|_| {
+            let mut m: Message = PlantEngine::new().into();
+            m.protect(&mut tx);
+            *m.as_bytes()
+        })
+        .collect();
+    let mut rx = E2eReceiver::new(2);
+    rx.check(id, &frames[0]).unwrap();
+    assert_eq!(rx.check(id, &frames[13]), Err(E2eError::WrongSequence { last: 0, received: 13 }));
+    // and across the wrap: 14 then 0 is the next counter
+    let mut rx = E2eReceiver::new(2);
+    let mut tx = E2eSender::new();
+    let mut last = [0u8; 8];
+    for _ in 0..15 {
+        let mut m: Message = PlantEngine::new().into();
+        m.protect(&mut tx);
+        last = *m.as_bytes();
+    }
+    assert_eq!(last[1] & 0x0F, 14);
+    rx.check(id, &last).unwrap();
+    let mut m: Message = PlantEngine::new().into();
+    m.protect(&mut tx);
+    assert_eq!(m.as_bytes()[1] & 0x0F, 0);
+    assert_eq!(rx.check(id, m.as_bytes()), Ok(hev_protocol::e2e::E2eOk::Ok));
+}
+
+#[test]
+fn range_checks_name_the_signal_outside_its_range() {
+    let mut d = [0u8; 8];
+    assert!(DriverCommand::SPEC.check_ranges(&d).is_ok());
+    assert_eq!(DriverCommand::SPEC.range_violations(&d).count(), 0);
+    sig(DriverCommand::SPEC, "ThrottlePedal").set_raw_unchecked(&mut d, 1023); // 102.3 %
+    let e = DriverCommand::SPEC.check_ranges(&d).unwrap_err();
+    assert!(e.to_string().contains("ThrottlePedal"), "{e}");
+    let bad: Vec<&str> = DriverCommand::SPEC.range_violations(&d).map(|s| s.name).collect();
+    assert_eq!(bad, ["ThrottlePedal"]);
+}
+
+#[test]
+fn strict_setters_take_the_limits_and_refuse_one_count_beyond() {
+    let s = sig(EcuActuatorCommand::SPEC, "SunBandForceCmd"); // (2, 0) [0|8000], raw 0..4000
+    let mut d = [0u8; 8];
+    assert!(s.set_raw_checked(&mut d, 4000).is_ok());
+    assert_eq!(s.get_unsigned(&d), 4000);
+    let e = s.set_raw_checked(&mut d, 4001).unwrap_err().to_string();
+    assert!(e.contains("8002") && e.contains("[0, 8000]"), "{e}");
+    assert!(s.set_raw_checked(&mut d, -1).is_err());
+    assert_eq!(s.get_unsigned(&d), 4000, "a refused value writes nothing");
+    let t = sig(PlantEngine::SPEC, "EngineTorque"); // (0.05, 0) [-1000|1000]
+    assert!(t.set_physical(&mut d, -1000.0).is_ok() && t.set_physical(&mut d, 1000.0).is_ok());
+    assert!(t.set_physical(&mut d, -1000.05).is_err() && t.set_physical(&mut d, 1000.05).is_err());
+    assert!(t.set_physical(&mut d, f64::NAN).is_err());
+}
+
+#[test]
+fn without_a_dbc_range_the_bits_bound_the_physical_values() {
+    const S: SignalSpec = custom(true, 8, 0.5, 10.0, 0.0, 0.0); // raw -128..127
+    assert_eq!(S.physical_range(), (-54.0, 73.5));
+    let mut d = [0u8; 8];
+    assert!(S.set_physical(&mut d, 73.5).is_ok() && S.set_physical(&mut d, -54.0).is_ok());
+    let e = S.set_physical(&mut d, 74.0).unwrap_err().to_string();
+    assert!(e.contains("[-54, 73.5]"), "{e}");
+    assert!(S.set_physical(&mut d, -54.5).is_err());
+    const N: SignalSpec = custom(false, 8, -1.0, 0.0, 0.0, 0.0); // a negative factor
+    assert_eq!(N.physical_range(), (-255.0, 0.0));
+}
