@@ -268,3 +268,28 @@ fn without_a_dbc_range_the_bits_bound_the_physical_values() {
     const N: SignalSpec = custom(false, 8, -1.0, 0.0, 0.0, 0.0); // a negative factor
     assert_eq!(N.physical_range(), (-255.0, 0.0));
 }
+
+#[test]
+fn a_receiver_resynchronises_on_two_consecutive_counters_across_the_wrap() {
+    let id = PlantEngine::SPEC.e2e.unwrap().data_id;
+    let mut tx = E2eSender::new();
+    let frames: Vec<[u8; 8]> = (0..16)
+        .map(|_| {
+            let mut m: Message = PlantEngine::new().into();
+            m.protect(&mut tx);
+            *m.as_bytes()
+        })
+        .collect();
+    assert_eq!((frames[14][1] & 0x0F, frames[15][1] & 0x0F), (14, 0));
+    let mut rx = E2eReceiver::new(2);
+    rx.check(id, &frames[5]).unwrap();
+    assert!(matches!(rx.check(id, &frames[14]), Err(E2eError::WrongSequence { .. })), "a jump: refused, remembered");
+    assert_eq!(rx.check(id, &frames[15]), Ok(hev_protocol::e2e::E2eOk::Resynchronised), "14 then 0: consecutive");
+}
+
+#[test]
+fn a_strict_setters_error_gives_the_physical_value_with_its_offset() {
+    const S: SignalSpec = custom(false, 8, 1.0, 10.0, 10.0, 100.0);
+    let e = S.set_raw_checked(&mut [0u8; 8], 200).unwrap_err().to_string();
+    assert!(e.contains("210") && e.contains("[10, 100]"), "{e}");
+}
