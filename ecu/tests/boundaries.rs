@@ -6,7 +6,7 @@
 //! disappears, each changes one of these outcomes.
 mod common;
 
-use common::Bench;
+use common::{Bench, NullPin, TestFrame};
 use hev_ecu::driver::{Clock, EcuDriver};
 use hev_ecu::faults::{Dtc, FaultMemory, FreezeFrame};
 use hev_ecu::storage::{self, RamStorage};
@@ -415,7 +415,7 @@ impl Clock for TestClock {
 fn the_driver_gives_its_deadline_in_its_clocks_microseconds_and_persists_only_changes() {
     struct NoCan;
     impl embedded_can::nb::Can for NoCan {
-        type Frame = hev_sim_free::F;
+        type Frame = TestFrame;
         type Error = embedded_can::ErrorKind;
         fn transmit(&mut self, _: &Self::Frame) -> nb::Result<Option<Self::Frame>, Self::Error> {
             Ok(None)
@@ -424,20 +424,8 @@ fn the_driver_gives_its_deadline_in_its_clocks_microseconds_and_persists_only_ch
             Err(nb::Error::WouldBlock)
         }
     }
-    struct Pin;
-    impl embedded_hal::digital::ErrorType for Pin {
-        type Error = core::convert::Infallible;
-    }
-    impl embedded_hal::digital::OutputPin for Pin {
-        fn set_low(&mut self) -> Result<(), Self::Error> {
-            Ok(())
-        }
-        fn set_high(&mut self) -> Result<(), Self::Error> {
-            Ok(())
-        }
-    }
     let ecu = Ecu::new(Calibration::default(), FaultMemory::default());
-    let mut d = EcuDriver::new(ecu, NoCan, TestClock(5_000_000), Pin);
+    let mut d = EcuDriver::new(ecu, NoCan, TestClock(5_000_000), NullPin);
     assert_eq!(d.deadline_us(), 5_000_000, "the first step is due at once");
     let p = d.step_now(0);
     assert!(p.stepped);
@@ -452,56 +440,6 @@ fn the_driver_gives_its_deadline_in_its_clocks_microseconds_and_persists_only_ch
         storage::load(&mut s, storage::Block::FaultMemory, hev_ecu::faults::FAULT_MEMORY_VERSION).unwrap();
     assert!(fm.is_active(Dtc::DeadlineMiss));
     assert!(!d.persist(&mut s).unwrap());
-}
-
-/// A minimal frame type for the driver test.
-mod hev_sim_free {
-    use embedded_can::{Frame, Id};
-
-    #[derive(Clone, Debug)]
-    pub struct F {
-        id: Id,
-        data: [u8; 8],
-        len: usize,
-    }
-
-    impl Frame for F {
-        fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
-            let mut d = [0; 8];
-            d.get_mut(..data.len())?.copy_from_slice(data);
-            Some(F { id: id.into(), data: d, len: data.len() })
-        }
-        fn new_remote(_: impl Into<Id>, _: usize) -> Option<Self> {
-            None
-        }
-        fn is_extended(&self) -> bool {
-            matches!(self.id, Id::Extended(_))
-        }
-        fn is_remote_frame(&self) -> bool {
-            false
-        }
-        fn id(&self) -> Id {
-            self.id
-        }
-        fn dlc(&self) -> usize {
-            self.len
-        }
-        fn data(&self) -> &[u8] {
-            &self.data[..self.len]
-        }
-    }
-}
-
-#[test]
-fn a_record_fills_its_buffer_exactly_or_is_refused() {
-    let fm = FaultMemory::default();
-    let mut big = [0u8; 256];
-    let n = storage::encode_record(&fm, 1, &mut big).unwrap().len();
-    let mut exact = vec![0u8; n];
-    let rec = storage::encode_record(&fm, 1, &mut exact).unwrap().to_vec();
-    assert_eq!(storage::decode_record::<FaultMemory>(&rec, 1).unwrap(), fm);
-    let mut short = vec![0u8; n - 1];
-    assert!(storage::encode_record(&fm, 1, &mut short).is_err(), "one byte short is refused");
 }
 
 #[test]
@@ -525,12 +463,12 @@ fn a_band_at_the_released_force_does_not_block_the_other() {
 /// A device whose transmit fails, or whose receive reports a device error
 /// (not an overrun) before its frames.
 struct FailingCan {
-    rx: Vec<hev_sim_free::F>,
+    rx: Vec<TestFrame>,
     rx_error_first: bool,
 }
 
 impl embedded_can::nb::Can for FailingCan {
-    type Frame = hev_sim_free::F;
+    type Frame = TestFrame;
     type Error = embedded_can::ErrorKind;
     fn transmit(&mut self, _: &Self::Frame) -> nb::Result<Option<Self::Frame>, Self::Error> {
         Err(nb::Error::Other(embedded_can::ErrorKind::Bit))
@@ -543,26 +481,13 @@ impl embedded_can::nb::Can for FailingCan {
     }
 }
 
-struct NullPin;
-impl embedded_hal::digital::ErrorType for NullPin {
-    type Error = core::convert::Infallible;
-}
-impl embedded_hal::digital::OutputPin for NullPin {
-    fn set_low(&mut self) -> Result<(), Self::Error> {
-        Ok(())
-    }
-    fn set_high(&mut self) -> Result<(), Self::Error> {
-        Ok(())
-    }
-}
-
 #[test]
 fn device_errors_are_counted_apart_from_overruns() {
     use embedded_can::{Frame, StandardId};
     let mut tx = E2eSender::new();
     let mut m = DriverCommand::new();
     m.set_key_on(DriverCommandKeyOn::On);
-    let f = hev_sim_free::F::new(StandardId::new(DriverCommand::ID).unwrap(), &common::encode(m, &mut tx)).unwrap();
+    let f = TestFrame::new(StandardId::new(DriverCommand::ID).unwrap(), &common::encode(m, &mut tx)).unwrap();
     let ecu = Ecu::new(Calibration::default(), FaultMemory::default());
     let mut d = EcuDriver::new(ecu, FailingCan { rx: vec![f], rx_error_first: true }, TestClock(0), NullPin);
     let p = d.poll();
@@ -620,4 +545,15 @@ fn frames_the_device_type_cannot_hold_are_counted_as_failed() {
     let p = d.step_now(0);
     assert_eq!(p.sent, 0);
     assert!(p.send_failed >= 2, "{p:?}");
+}
+#[test]
+fn a_record_fills_its_buffer_exactly_or_is_refused() {
+    let fm = FaultMemory::default();
+    let mut big = [0u8; 256];
+    let n = storage::encode_record(&fm, 1, &mut big).unwrap().len();
+    let mut exact = vec![0u8; n];
+    let rec = storage::encode_record(&fm, 1, &mut exact).unwrap().to_vec();
+    assert_eq!(storage::decode_record::<FaultMemory>(&rec, 1).unwrap(), fm);
+    let mut short = vec![0u8; n - 1];
+    assert!(storage::encode_record(&fm, 1, &mut short).is_err(), "one byte short is refused");
 }

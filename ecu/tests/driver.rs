@@ -6,41 +6,13 @@ use std::cell::Cell;
 use std::collections::VecDeque;
 use std::rc::Rc;
 
-use embedded_can::{Frame, Id, StandardId};
+use embedded_can::{Id, StandardId};
 use embedded_hal_mock::eh1::digital::{Mock as PinMock, State, Transaction};
 use hev_ecu::driver::{Clock, EcuDriver};
 use hev_ecu::{Calibration, Ecu, faults::FaultMemory};
 use hev_protocol::messages::*;
 
-#[derive(Clone, Debug)]
-struct F {
-    id: Id,
-    data: Vec<u8>,
-}
-
-impl Frame for F {
-    fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
-        (data.len() <= 8).then(|| F { id: id.into(), data: data.to_vec() })
-    }
-    fn new_remote(_: impl Into<Id>, _: usize) -> Option<Self> {
-        None
-    }
-    fn is_extended(&self) -> bool {
-        matches!(self.id, Id::Extended(_))
-    }
-    fn is_remote_frame(&self) -> bool {
-        false
-    }
-    fn id(&self) -> Id {
-        self.id
-    }
-    fn dlc(&self) -> usize {
-        self.data.len()
-    }
-    fn data(&self) -> &[u8] {
-        &self.data
-    }
-}
+use common::TestFrame as F;
 
 #[derive(Default)]
 struct FakeCan {

@@ -154,3 +154,50 @@ impl Bench {
         panic!("no actuator command in {:?}", self.last)
     }
 }
+
+/// A frame type for the driver tests (any ID, 0..8 bytes, no remote frames).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TestFrame {
+    pub id: embedded_can::Id,
+    pub data: Vec<u8>,
+}
+
+impl embedded_can::Frame for TestFrame {
+    fn new(id: impl Into<embedded_can::Id>, data: &[u8]) -> Option<Self> {
+        (data.len() <= 8).then(|| TestFrame { id: id.into(), data: data.to_vec() })
+    }
+    fn new_remote(_: impl Into<embedded_can::Id>, _: usize) -> Option<Self> {
+        None
+    }
+    fn is_extended(&self) -> bool {
+        matches!(self.id, embedded_can::Id::Extended(_))
+    }
+    fn is_remote_frame(&self) -> bool {
+        false
+    }
+    fn id(&self) -> embedded_can::Id {
+        self.id
+    }
+    fn dlc(&self) -> usize {
+        self.data.len()
+    }
+    fn data(&self) -> &[u8] {
+        &self.data
+    }
+}
+
+/// A lamp that goes nowhere.
+pub struct NullPin;
+
+impl embedded_hal::digital::ErrorType for NullPin {
+    type Error = core::convert::Infallible;
+}
+
+impl embedded_hal::digital::OutputPin for NullPin {
+    fn set_low(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
+    fn set_high(&mut self) -> Result<(), Self::Error> {
+        Ok(())
+    }
+}
