@@ -1,47 +1,8 @@
-//! Real-time pacing on absolute deadlines: tick k is due at start + k ×
-//! period, so a late wake-up delays one tick, never the ones after it.
-use std::time::{Duration, Instant};
+//! Real-time settings of a host process: the pacing (`hev_sim::pacing`,
+//! shared with the in-process loop), lengths given by a user, SCHED_FIFO.
+use std::time::Duration;
 
-/// A wall-clock schedule and the lateness it saw.
-pub struct Pacer {
-    start: Instant,
-    lateness_us: Vec<u64>,
-    /// Ticks that began more than a period late.
-    pub misses: u64,
-    period: Duration,
-}
-
-impl Pacer {
-    /// A schedule starting now with ticks every `period`.
-    pub fn new(period: Duration) -> Self {
-        Pacer { start: Instant::now(), lateness_us: Vec::new(), misses: 0, period }
-    }
-
-    /// When the schedule started.
-    pub fn start(&self) -> Instant {
-        self.start
-    }
-
-    /// Sleeps until `at` after the start (no-op if that has passed); returns
-    /// how late the wake-up was and records it.
-    pub fn wait_until(&mut self, at: Duration) -> Duration {
-        let deadline = self.start + at;
-        if let Some(wait) = deadline.checked_duration_since(Instant::now()) {
-            std::thread::sleep(wait);
-        }
-        let late = Instant::now().saturating_duration_since(deadline);
-        self.lateness_us.push(late.as_micros() as u64);
-        if late > self.period {
-            self.misses += 1;
-        }
-        late
-    }
-
-    /// Lateness p50, p99 and max, µs.
-    pub fn lateness_us(&self) -> (u64, u64, u64) {
-        hev_sim::percentiles(self.lateness_us.clone())
-    }
-}
+pub use hev_sim::pacing::Pacer;
 
 /// Wall time from seconds given by a user: refuses NaN, negative and
 /// absurd lengths (more than a year) with a message naming the option.

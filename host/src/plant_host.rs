@@ -16,6 +16,7 @@ use hev_sim::scenario::Scenario;
 use hev_sim::{SimError, percentiles};
 
 use crate::HostError;
+use crate::pacing::Pacer;
 use crate::socket::{Accept, SocketBus, Wait};
 
 /// How the plant keeps time.
@@ -211,17 +212,14 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
     let total_ms = (h.o.scenario.duration_s * 1000.0).round() as u64;
     let mut samples = vec![h.plant.node.plant.sample()];
     let mut modes = vec![String::from("-")];
-    let (mut misses, mut ack_timeouts) = (0u64, 0u64);
-    let (mut lateness, mut rtt) = (Vec::new(), Vec::new());
+    let mut ack_timeouts = 0u64;
+    let mut rtt = Vec::new();
+    let mut pacer = Pacer::starting_at(h.start, Duration::from_millis(10));
     let mut t = 0u64;
     let mut tick: u32 = 0;
     while t < total_ms {
         if h.o.timing == Timing::RealTime {
-            let late = wait_until(h.start, t);
-            if late > 10_000 {
-                misses += 1;
-            }
-            lateness.push(late);
+            pacer.wait_until(Duration::from_millis(t));
         }
         h.send_tick(t, tick)?;
         match h.o.timing {
@@ -248,22 +246,20 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
         frames_sent: h.sent,
         frames_received: h.received,
         kernel_drops,
-        lateness_us: percentiles(lateness),
-        deadline_misses: misses,
+        lateness_us: pacer.lateness_us(),
+        deadline_misses: pacer.misses,
         ack_timeouts,
         round_trip_us: percentiles(rtt),
         wall_s: h.start.elapsed().as_secs_f64(),
     })
 }
 
-/// Sleeps until `t_ms` after `start`; returns how late it woke, µs.
-fn wait_until(start: Instant, t_ms: u64) -> u64 {
+/// Sleeps until `t_ms` after `start` (the solver steps inside a tick).
+fn sleep_until(start: Instant, t_ms: u64) {
     let deadline = start + Duration::from_millis(t_ms);
-    let now = Instant::now();
-    if now < deadline {
-        std::thread::sleep(deadline - now);
+    if let Some(wait) = deadline.checked_duration_since(Instant::now()) {
+        std::thread::sleep(wait);
     }
-    Instant::now().saturating_duration_since(deadline).as_micros() as u64
 }
 
 /// Lockstep: takes frames until the ECU answers `tick` or the ack timeout
@@ -286,7 +282,7 @@ fn realtime_steps(h: &mut Host, mut t: u64, tick: u32) -> Result<u64, HostError>
         t += h.step_ms;
         h.advance(t)?;
         if !t.is_multiple_of(10) {
-            wait_until(h.start, t);
+            sleep_until(h.start, t);
         }
     }
     Ok(t)

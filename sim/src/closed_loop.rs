@@ -17,6 +17,7 @@ use crate::SimError;
 use crate::bus::{BusFrame, Loopback, Port};
 use crate::candump;
 use crate::driver_node::{DriverInputs, DriverNode};
+use crate::pacing::Pacer;
 use crate::plant_node::{PlantDriver, PlantNode};
 use crate::scenario::Scenario;
 
@@ -175,16 +176,11 @@ pub fn run(
     let mut samples: Vec<Sample> = vec![rig.plant.node.plant.sample()];
     let mut modes = vec![rig.ecu.ecu.mode()];
     let mut frames = 0u64;
-    let start = std::time::Instant::now();
-    let mut lateness = Vec::new();
+    let mut pacer = Pacer::new(std::time::Duration::from_millis(10));
     while rig.time_ms() < total_ms {
         let t = rig.time_ms();
         if realtime {
-            let deadline = start + std::time::Duration::from_millis(t);
-            if let Some(wait) = deadline.checked_duration_since(std::time::Instant::now()) {
-                std::thread::sleep(wait);
-            }
-            lateness.push(std::time::Instant::now().saturating_duration_since(deadline).as_micros() as u64);
+            pacer.wait_until(std::time::Duration::from_millis(t));
         }
         let inputs = DriverInputs::from_scenario(sc, t as f64 / 1000.0);
         let bus = rig.tick(Some(&inputs))?;
@@ -204,6 +200,6 @@ pub fn run(
         modes,
         frames,
         ecu,
-        lateness_us: crate::percentiles(lateness),
+        lateness_us: pacer.lateness_us(),
     })
 }

@@ -14,6 +14,7 @@ pub mod candump;
 pub mod closed_loop;
 pub mod driver_node;
 pub mod open_loop;
+pub mod pacing;
 pub mod plant_node;
 pub mod scenario;
 
