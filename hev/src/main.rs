@@ -253,9 +253,11 @@ fn dispatch(cmd: Cmd) -> Result<(), CliError> {
         Cmd::Plant { scenario, can, lockstep, no_driver, log, csv, rt_priority, vehicle } => {
             let params = vehicle.load()?;
             rt_priority.map(hev_host::pacing::set_realtime_priority).transpose().map_err(CliError::Usage)?;
+            hev_host::stop_on_signals();
             plant(&scenario, &can, lockstep, !no_driver, log, csv, &params)
         }
         Cmd::Ecu { can, duration_s, storage, lockstep, rt_priority } => {
+            hev_host::stop_on_signals();
             rt_priority.map(hev_host::pacing::set_realtime_priority).transpose().map_err(CliError::Usage)?;
             ecu(&can, duration_s, &storage, lockstep)
         }
@@ -428,7 +430,9 @@ fn plant(
     let modes: Vec<&str> = r.modes.iter().map(String::as_str).collect();
     println!("{SUMMARY_HEADER}");
     println!("{}", summary_line(&sc.name, &r.result, &modes));
-    let speed = sc.duration_s / r.wall_s;
+    // simulated time reached (a run stopped by a signal ends early) over wall time
+    let simulated_s = r.result.samples.last().map_or(0.0, |x| x.time_s);
+    let speed = simulated_s / r.wall_s;
     if lockstep {
         println!(
             "lockstep on {can}: {speed:.1}x real time, {} frames out, {} in, {} dropped by the kernel, {} ticks unanswered, sync round trip p50 {} us p99 {} us max {} us",

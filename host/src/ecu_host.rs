@@ -103,7 +103,7 @@ pub fn run(
     let mut storage = FileStorage(storage_dir.to_path_buf());
     let ecu = Ecu::from_storage(&mut storage, 0);
     let start = Instant::now();
-    let over = |start: Instant| duration.is_some_and(|d| start.elapsed() >= d);
+    let over = |start: Instant| crate::stop_requested() || duration.is_some_and(|d| start.elapsed() >= d);
     let mut c = Counts { steps: 0, received: 0, sent: 0, send_failed: 0 };
     let mut lateness = Vec::new();
     let (ecu, bus) = if lockstep {

@@ -217,7 +217,7 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
     let mut pacer = Pacer::starting_at(h.start, Duration::from_millis(10));
     let mut t = 0u64;
     let mut tick: u32 = 0;
-    while t < total_ms {
+    while t < total_ms && !crate::stop_requested() {
         if h.o.timing == Timing::RealTime {
             pacer.wait_until(Duration::from_millis(t));
         }
