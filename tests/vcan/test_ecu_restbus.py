@@ -1,7 +1,6 @@
 """python-can plays the plant and the driver; the ECU firmware (`hev ecu`)
 runs on vcan0. Checked with cantools: Table 1 commands, E2E rejection,
 timeouts, bus abuse."""
-import subprocess
 import time
 
 import can
@@ -74,21 +73,14 @@ def test_plant_timeout_leads_to_the_safe_state_within_100_ms(restbus):
     r.wait_for(lambda d: mode(d) == "CHARGING", timeout=3.0)
 
 
-def test_flood_and_wrong_dlc_do_not_harm(restbus, bus):
+def test_a_wrong_dlc_gives_the_safe_state_within_100_ms(restbus, bus):
+    # (The floods are in test_floods.py, in lockstep: in real time beside a
+    # loaded host the python restbus here, which plays the plant, is starved
+    # by the flood generator past the ECU's 30 ms timeout, and the check
+    # would judge the host, not the ECU.)
     r = restbus
     r.values.update(ThrottlePedal=30.0, BatterySoc=20.0)
     r.wait_for(lambda d: mode(d) == "ICE_ONLY")
-    # can-utils' cangen at full rate (no gap): an unknown 11-bit ID, then
-    # random 29-bit IDs (some with our numbers, which must not count)
-    n0 = len(r.rx)
-    t0 = time.monotonic()
-    subprocess.run(["cangen", "vcan0", "-g", "0", "-I", "555", "-L", "8", "-D", "r", "-n", "20000"], check=True)
-    subprocess.run(["cangen", "vcan0", "-g", "0", "-e", "-I", "r", "-L", "r", "-D", "r", "-n", "20000"], check=True)
-    rate = 40000 / (time.monotonic() - t0)
-    assert rate > 2000, f"flood at {rate:.0f} frames/s"
-    time.sleep(0.2)
-    assert len(r.rx) > n0, "the ECU kept sending during the flood"
-    assert mode(r.last()) == "ICE_ONLY", "unknown and extended IDs are ignored"
     t_bad = time.monotonic()
     bus.send(can.Message(arbitration_id=0x302, is_extended_id=False, data=bytes(5)))
     r.wait_for(lambda d: mode(d) == "SAFE", timeout=1.0)
