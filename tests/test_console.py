@@ -70,7 +70,12 @@ def test_drive_the_rig_from_the_console(hev, tmp_path):
             tmux("send-keys", "-t", s, "Up")
         tmux("send-keys", "-t", s, "s")
         x = wait_screen(s, lambda x: "Throttle  30.0 %" in x and "ECU mode SYNERGY" in x)
-        x = wait_screen(s, lambda x: (line_value(x, "MG") or 0) < -50 and (line_value(x, "Vehicle") or 0) > 1)
+        # The sun turns backwards once the ring outruns the carrier (about
+        # 26 km/h, 11 s of simulated time at the console's real-time pace):
+        # at launch the MG reacts the carrier while turning forwards.
+        x = wait_screen(
+            s, lambda x: (line_value(x, "MG") or 0) < -50 and (line_value(x, "Vehicle") or 0) > 1, timeout=40.0
+        )
         assert "Cmd: MG REVERSE" in x
         # record a trace for a moment
         tmux("send-keys", "-t", s, "r")

@@ -12,16 +12,16 @@ import pytest
 
 PINNED = {
     "engine-drive": {
-        "csv": "e39de4c0e92a59d6a57e3e3d651d8da65e9acd0cf71d5dd7c70ea61895ca4259",
-        "log": "3fb5343c98cb71f49b2f39ce519152a554343f3b4f49c3d46540e8bba062f2a2",
+        "csv": "b2161bb9b8b62b5084023cf50d18cb98caada9d5aa93e8ecbef0775d2c52b2d4",
+        "log": "a0728140df68af07ad5a24c8a8eb2a926979f8f77d2f923b735a3a879213602d",
     },
     "recharge": {
-        "csv": "3e7e71c2b1734fdf17e18fad96ff141aff6a7a8d557764706ce51014bdc53453",
-        "log": "52e608dffc89f58ad32cd75bdcf49a9e60843de5e146f8b78d740d6204747974",
+        "csv": "cbe3f008c165b31b4ebf7b4fdc18f670231ad4473b64285f26d8108fe64d6f27",
+        "log": "c4a6997991df4e6666a85debd332fa1151e824285a8b9336b2ca7b26210814a5",
     },
     "synergy": {
-        "csv": "fb64ef178446a6d8a7e6c9d55c99433f905ffa83e63f4958cc4357e2174dc6f1",
-        "log": "afde6c0d8ad4bb8cf9fe8f4446a73e6cd4d216433e540f5113514da24d9eac45",
+        "csv": "f1724f09ad064bebc3fe5c610de5166abf655ba919f03abdd045632f9e098dd9",
+        "log": "9dee557496472e2e1b2a92b044d9bda8dbec88bec8b0cfd60bb0a14fe91cad0e",
     },
 }
 

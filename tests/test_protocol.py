@@ -26,7 +26,7 @@ def test_cantools_parses_the_dbc_without_warnings(caplog):
         with caplog.at_level(logging.WARNING):
             db = cantools.database.load_file(str(DBC), strict=True)
     assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
-    assert len(db.messages) == 15
+    assert len(db.messages) == 17
     for m in db.messages:
         assert m.cycle_time is not None and m.cycle_time > 0, m.name
         assert m.dbc.attributes["E2EDataId"].value > 0, m.name

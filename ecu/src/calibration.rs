@@ -48,6 +48,24 @@ pub struct Calibration {
     pub recovery_debounce_ms: u32,
     /// SOC the AUTO strategy aims for (reported in ECU_Status).
     pub soc_target_pct: f32,
+    /// Charging: battery current to charge with (positive), if the BMS allows.
+    pub charge_current_a: f32,
+    /// Synergy: armature current with which the MG reacts the carrier (positive).
+    pub synergy_current_a: f32,
+    /// The MG's torque constant, as on its name plate (feed-forward).
+    pub mg_torque_constant_nm_per_a: f32,
+    /// Armature plus drive resistance (battery-current prediction).
+    pub mg_circuit_resistance_ohm: f32,
+    /// Largest armature current the ECU commands.
+    pub mg_max_current_a: f32,
+    /// Charging's integral gain on the battery current error (A per A·s).
+    pub mg_current_ki_per_s: f32,
+    /// Share of the BMS's limits the ECU plans to use (the rest is headroom).
+    pub battery_limit_margin: f32,
+    /// The drive reporting MgDriveLimited this long sets the MgDriveLimit DTC.
+    pub drive_limit_debounce_ms: u32,
+    /// MG over-speed: above it Synergy is left and the throttle cut (DTC).
+    pub mg_overspeed_rpm: f32,
 }
 
 impl Default for Calibration {
@@ -74,6 +92,15 @@ impl Default for Calibration {
             e2e_max_delta: 2,
             recovery_debounce_ms: 200,
             soc_target_pct: 60.0,
+            charge_current_a: 20.0,
+            synergy_current_a: 150.0,
+            mg_torque_constant_nm_per_a: 0.40,
+            mg_circuit_resistance_ohm: 0.06,
+            mg_max_current_a: 200.0,
+            mg_current_ki_per_s: 20.0,
+            battery_limit_margin: 0.9,
+            drive_limit_debounce_ms: 300,
+            mg_overspeed_rpm: 4300.0,
         }
     }
 }
@@ -98,6 +125,14 @@ impl Calibration {
             self.overspeed_rpm,
             self.overspeed_hysteresis_rpm,
             self.soc_target_pct,
+            self.charge_current_a,
+            self.synergy_current_a,
+            self.mg_torque_constant_nm_per_a,
+            self.mg_circuit_resistance_ohm,
+            self.mg_max_current_a,
+            self.mg_current_ki_per_s,
+            self.battery_limit_margin,
+            self.mg_overspeed_rpm,
         ]
         .iter()
         .all(|v| v.is_finite() && *v >= 0.0);
@@ -112,5 +147,8 @@ impl Calibration {
             && self.ring_band_apply_n <= 8000.0
             && self.lockup_apply_n <= 8000.0
             && self.band_ramp_n_per_s > 0.0
+            && self.mg_torque_constant_nm_per_a > 0.0
+            && self.mg_max_current_a <= 3000.0
+            && self.battery_limit_margin <= 1.0
     }
 }

@@ -22,6 +22,11 @@ pub enum Dtc {
     FaultMemoryInvalid,
     /// A control step overran its budget.
     DeadlineMiss,
+    /// The MG's drive cut the ECU's current command (a limit the ECU should
+    /// have kept within) for longer than the debounce.
+    MgDriveLimit,
+    /// MG above its over-speed limit: Synergy left, throttle cut.
+    MgOverspeed,
 }
 
 /// What the controller saw when a DTC was first set.

@@ -19,20 +19,22 @@
 pub mod calibration;
 pub mod driver;
 pub mod faults;
+pub mod mg_control;
 pub mod storage;
 pub mod table1;
 
 use hev_protocol::e2e::{E2eReceiver, E2eSender};
 use hev_protocol::messages::{
     DriverCommand, DriverCommandKeyOn, DriverCommandManualMgSwitch, DriverCommandModeRequest, EcuActuatorCommand,
-    EcuActuatorCommandCmdActiveMode, EcuActuatorCommandMgSwitchCmd, EcuStatus, EcuStatusActiveMode, EcuSyncAck,
-    PlantBattery, PlantBrakes, PlantEngine, PlantSync, PlantVehicle,
+    EcuActuatorCommandCmdActiveMode, EcuActuatorCommandMgSwitchCmd, EcuMgCommand, EcuStatus, EcuStatusActiveMode,
+    EcuSyncAck, PlantBattery, PlantBrakes, PlantDrive, PlantEngine, PlantMotorGenerator, PlantSync, PlantVehicle,
 };
 use hev_protocol::{Message, MessageSpec};
 use serde::{Deserialize, Serialize};
 
 pub use calibration::Calibration;
 use faults::{Dtc, FaultMemory, FreezeFrame};
+use mg_control::{MgGoal, MgInputs, MgRegulator};
 
 /// The controller's operating mode.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -111,6 +113,8 @@ pub struct Command {
     pub throttle_pct: f32,
     /// MG switch.
     pub mg_switch: MgSwitch,
+    /// Armature current the MG's drive is to follow (ECU_MgCommand).
+    pub mg_current_a: f32,
 }
 
 impl Command {
@@ -121,6 +125,7 @@ impl Command {
         lockup_force_n: 0.0,
         throttle_pct: 0.0,
         mg_switch: MgSwitch::Grounded,
+        mg_current_a: 0.0,
     };
 }
 
@@ -137,10 +142,15 @@ pub enum Input {
     Battery = 3,
     /// PLANT_Brakes.
     Brakes = 4,
+    /// PLANT_MotorGenerator.
+    MotorGenerator = 5,
+    /// PLANT_Drive.
+    Drive = 6,
 }
 
-const INPUTS: usize = 5;
-const INPUT_LIST: [Input; INPUTS] = [Input::Driver, Input::Engine, Input::Vehicle, Input::Battery, Input::Brakes];
+const INPUTS: usize = 7;
+const INPUT_LIST: [Input; INPUTS] =
+    [Input::Driver, Input::Engine, Input::Vehicle, Input::Battery, Input::Brakes, Input::MotorGenerator, Input::Drive];
 
 impl Input {
     fn spec(self) -> &'static MessageSpec {
@@ -150,6 +160,8 @@ impl Input {
             Input::Vehicle => PlantVehicle::SPEC,
             Input::Battery => PlantBattery::SPEC,
             Input::Brakes => PlantBrakes::SPEC,
+            Input::MotorGenerator => PlantMotorGenerator::SPEC,
+            Input::Drive => PlantDrive::SPEC,
         }
     }
 
@@ -225,10 +237,13 @@ struct Values {
     soc_pct: f32,
     sun_applied_n: f32,
     ring_applied_n: f32,
+    brake_pedal_pct: f32,
+    mg: MgInputs,
+    drive_limited: bool,
 }
 
 /// Frames one step sends.
-pub type Outbox = heapless::Vec<Message, 4>;
+pub type Outbox = heapless::Vec<Message, 5>;
 
 /// The controller.
 pub struct Ecu {
@@ -254,6 +269,10 @@ pub struct Ecu {
     deadline_misses: u32,
     rx_overruns: u32,
     counters: RxCounters,
+    mg_reg: MgRegulator,
+    tx_mg: E2eSender,
+    drive_limited_since_ms: Option<u32>,
+    mg_overspeed: bool,
 }
 
 impl Ecu {
@@ -279,6 +298,9 @@ impl Ecu {
                 soc_pct: 0.0,
                 sun_applied_n: 0.0,
                 ring_applied_n: 0.0,
+                brake_pedal_pct: 0.0,
+                mg: MgInputs::default(),
+                drive_limited: false,
             },
             mode: Mode::Startup,
             mode_since_ms: 0,
@@ -296,6 +318,10 @@ impl Ecu {
             deadline_misses: 0,
             rx_overruns: 0,
             counters: RxCounters::default(),
+            mg_reg: MgRegulator::default(),
+            tx_mg: E2eSender::new(),
+            drive_limited_since_ms: None,
+            mg_overspeed: false,
         }
     }
 
@@ -479,6 +505,7 @@ impl Ecu {
                     v.key_on = m.key_on() == DriverCommandKeyOn::On;
                     v.manual_sun_n = m.manual_sun_band_force_n();
                     v.manual_ring_n = m.manual_ring_band_force_n();
+                    v.brake_pedal_pct = m.brake_pedal_pct();
                     v.manual_mg = match m.manual_mg_switch() {
                         DriverCommandManualMgSwitch::Forward => MgSwitch::Forward,
                         DriverCommandManualMgSwitch::Reverse => MgSwitch::Reverse,
@@ -499,12 +526,26 @@ impl Ecu {
             Input::Battery => {
                 if let Ok(m) = PlantBattery::from_bytes(raw) {
                     v.soc_pct = m.battery_soc_pct();
+                    v.mg.battery_v = m.battery_voltage_v();
+                    v.mg.battery_a = m.battery_current_a();
                 }
             }
             Input::Brakes => {
                 if let Ok(m) = PlantBrakes::from_bytes(raw) {
                     v.sun_applied_n = m.sun_band_force_n();
                     v.ring_applied_n = m.ring_band_force_n();
+                }
+            }
+            Input::MotorGenerator => {
+                if let Ok(m) = PlantMotorGenerator::from_bytes(raw) {
+                    v.mg.mg_speed_rpm = m.mg_speed_rpm();
+                }
+            }
+            Input::Drive => {
+                if let Ok(m) = PlantDrive::from_bytes(raw) {
+                    v.mg.discharge_limit_a = m.battery_discharge_limit_a();
+                    v.mg.charge_limit_a = m.battery_charge_limit_a();
+                    v.drive_limited = m.mg_drive_limited();
                 }
             }
         }
@@ -617,7 +658,7 @@ impl Ecu {
         let v = &self.values;
         match m {
             Mode::Charging => self.standstill() && v.soc_pct < self.cal.soc_ceiling_pct,
-            Mode::Synergy => v.soc_pct > self.cal.soc_floor_pct,
+            Mode::Synergy => v.soc_pct > self.cal.soc_floor_pct && !self.mg_overspeed,
             _ => true,
         }
     }
@@ -637,7 +678,7 @@ impl Ecu {
             v.throttle_pct >= c.synergy_throttle_min_pct - h && v.soc_pct > c.soc_floor_pct
         } else {
             v.throttle_pct >= c.synergy_throttle_min_pct && v.soc_pct > c.soc_floor_pct + hs
-        };
+        } && !self.mg_overspeed;
         if charge {
             Mode::Charging
         } else if synergy {
@@ -695,7 +736,50 @@ impl Ecu {
         self.soc_and_standstill_interlocks(&mut t);
         self.band_interlock(&mut t);
         self.overspeed_cut(&mut t, now_ms);
+        self.mg_supervision(&mut t, now_ms);
+        t.mg_current_a = self.mg_current(&t, dt_s);
         self.cmd = self.ramped(&t, dt_s);
+    }
+
+    /// The current the drive is to follow: Charging regulates the battery
+    /// current, Synergy reacts the carrier, both within the BMS's limits
+    /// (`mg_control`). Grounded: none.
+    fn mg_current(&mut self, t: &Command, dt_s: f32) -> f32 {
+        let goal = match t.mg_switch {
+            MgSwitch::Grounded => MgGoal::Off,
+            MgSwitch::Forward => MgGoal::Charge,
+            MgSwitch::Reverse => MgGoal::React,
+        };
+        self.mg_reg.step(goal, &self.cal, &self.values.mg, dt_s)
+    }
+
+    /// MG over-speed (throttle cut, Synergy refused, DTC) and the drive's
+    /// limiter acting on the ECU's command for longer than the debounce
+    /// (DTC: the ECU asked for more than the hardware gives).
+    fn mg_supervision(&mut self, t: &mut Command, now_ms: u32) {
+        let c = self.cal;
+        let rpm = self.values.mg.mg_speed_rpm.abs();
+        if rpm > c.mg_overspeed_rpm {
+            if !self.mg_overspeed {
+                self.mg_overspeed = true;
+                self.set_dtc(Dtc::MgOverspeed, now_ms, PlantMotorGenerator::ID);
+            }
+        } else if rpm < c.mg_overspeed_rpm - c.overspeed_hysteresis_rpm && self.mg_overspeed {
+            self.mg_overspeed = false;
+            self.heal_dtc(Dtc::MgOverspeed);
+        }
+        if self.mg_overspeed {
+            t.throttle_pct = 0.0;
+        }
+        if self.values.drive_limited && self.cmd.mg_switch != MgSwitch::Grounded {
+            let since = *self.drive_limited_since_ms.get_or_insert(now_ms);
+            if now_ms.wrapping_sub(since) >= c.drive_limit_debounce_ms {
+                self.set_dtc(Dtc::MgDriveLimit, now_ms, PlantDrive::ID);
+            }
+        } else {
+            self.drive_limited_since_ms = None;
+            self.heal_dtc(Dtc::MgDriveLimit);
+        }
     }
 
     /// No charging above the SOC ceiling, no motoring below the floor; the
@@ -787,6 +871,7 @@ impl Ecu {
             ),
             throttle_pct: clamp(t.throttle_pct, A::ENGINE_THROTTLE_CMD_PCT_MIN, A::ENGINE_THROTTLE_CMD_PCT_MAX),
             mg_switch: t.mg_switch,
+            mg_current_a: clamp(t.mg_current_a, EcuMgCommand::MG_CURRENT_CMD_A_MIN, EcuMgCommand::MG_CURRENT_CMD_A_MAX),
         };
         // The ramp can never produce both: a band still above `released` on
         // its way down keeps the other at zero (checked above), and this
@@ -809,6 +894,12 @@ impl Ecu {
         m.set_cmd_active_mode(self.mode.command());
         let mut msg = Message::from(m);
         msg.protect(&mut self.tx_cmd);
+        let _ = out.push(msg);
+        let mut g = EcuMgCommand::new();
+        g.set_mg_current_cmd_a_saturating(if c.mg_switch == MgSwitch::Grounded { 0.0 } else { c.mg_current_a });
+        g.set_regen_brake_torque_nm_saturating(0);
+        let mut msg = Message::from(g);
+        msg.protect(&mut self.tx_mg);
         let _ = out.push(msg);
         if let Some(tick) = self.sync_tick.take() {
             let mut a = EcuSyncAck::new();
@@ -837,6 +928,8 @@ impl Ecu {
         s.set_fault_calibration(f.is_active(Dtc::CalibrationInvalid));
         s.set_fault_request_rejected(self.request_rejected);
         s.set_fault_deadline_miss(f.is_active(Dtc::DeadlineMiss));
+        s.set_fault_mg_drive_limit(f.is_active(Dtc::MgDriveLimit));
+        s.set_fault_mg_overspeed(f.is_active(Dtc::MgOverspeed));
         s.set_dtc_count_saturating(f.records.len().min(255) as u8);
         s.set_deadline_miss_count_saturating(self.deadline_misses.min(255) as u8);
         s.set_soc_target_pct_saturating(self.cal.soc_target_pct);
@@ -852,4 +945,4 @@ fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
 }
 
 /// Layout version of the calibration record.
-pub const CALIBRATION_VERSION: u16 = 1;
+pub const CALIBRATION_VERSION: u16 = 2;

@@ -39,6 +39,7 @@ pub fn command(mode: Mode, cal: &Calibration, throttle_pct: f32, manual: &Manual
         lockup_force_n: 0.0,
         throttle_pct,
         mg_switch,
+        mg_current_a: 0.0,
     };
     match mode {
         Mode::Startup | Mode::Standby | Mode::Safe => Command::SAFE,

@@ -305,12 +305,19 @@ fn ecu(can: &str, duration_s: Option<f64>, storage: &Path, lockstep: bool) -> Re
     Ok(())
 }
 
-const SUMMARY_HEADER: &str =
-    "run               engine        MG    vehicle       SOC         fuel     g/kWh     km/L  modes";
+const SUMMARY_HEADER: &str = "run               engine        MG    vehicle       SOC         fuel     g/kWh     km/L    g/kWh*   km/L*  battery  modes";
 
-/// One line of the summary: settled values, Table 2's figures, the mode sequence.
-fn summary_line(name: &str, r: &hev_plant::runs::RunResult, modes: &[&str]) -> String {
+/// What the summary's starred columns mean.
+const SUMMARY_FOOTER: &str = "  * fuel corrected for the battery's net energy (SAE J1711: raw if within 1 % of the fuel energy, else the \
+     fuel to put it back at the run's engine efficiency and the Recharge run's charge-path efficiency, eta_chg); \
+     battery: net energy drawn from the cells";
+
+/// One line of the summary: settled values, Table 2's figures raw and
+/// corrected for the charge balance, the mode sequence.
+fn summary_line(name: &str, r: &hev_plant::runs::RunResult, modes: &[&str], eta_chg: f64) -> String {
     let s = summarise(r);
+    let e = &r.plant.params().engine;
+    let c = s.corrected(eta_chg, e.fuel_density_g_per_l, e.fuel_lower_heating_value_mj_per_kg);
     let mut seq: Vec<&str> = Vec::new();
     for m in modes {
         if seq.last() != Some(m) {
@@ -318,8 +325,9 @@ fn summary_line(name: &str, r: &hev_plant::runs::RunResult, modes: &[&str]) -> S
         }
     }
     let opt = |v: Option<f64>, p: usize| v.map(|x| format!("{x:.p$}")).unwrap_or_else(|| "-".into());
+    let km_per_l = if s.rolled_back { "rolled back".to_string() } else { opt(s.mileage_km_per_l, 2) };
     format!(
-        "{:<14} {:>5.0} rpm {:>5.0} rpm {:>6.1} km/h {:>4.1}->{:<4.1} {:>8.1} g {:>9} {:>8}  {}",
+        "{:<14} {:>5.0} rpm {:>5.0} rpm {:>6.1} km/h {:>4.1}->{:<4.1} {:>8.1} g {:>9} {:>8} {:>9} {:>7} {:>5.0} kJ  {}",
         name,
         s.settled_engine_speed_rpm,
         s.settled_mg_speed_rpm,
@@ -328,7 +336,10 @@ fn summary_line(name: &str, r: &hev_plant::runs::RunResult, modes: &[&str]) -> S
         s.soc_end_pct,
         s.fuel_used_g,
         opt(s.fuel_consumption_g_per_kwh, 1),
-        opt(s.mileage_km_per_l, 2),
+        km_per_l,
+        opt(c.fuel_consumption_g_per_kwh, 1),
+        opt(c.mileage_km_per_l, 2),
+        s.battery_net_kwh * 3600.0,
         seq.join(" > ")
     )
 }
@@ -338,6 +349,7 @@ fn run(which: &str, out: &Path, log: bool, realtime: bool, params: &VehicleParam
         if which == "all" { BUILT_IN.iter().map(|(n, _)| n.to_string()).collect() } else { vec![which.to_string()] };
     let scenarios = names.iter().map(|n| Scenario::load(n)).collect::<Result<Vec<_>, _>>()?;
     std::fs::create_dir_all(out).map_err(|source| CliError::Output { path: out.to_path_buf(), source })?;
+    let eta_chg = hev_sim::open_loop::charge_path_efficiency(params)?;
     println!("{SUMMARY_HEADER}");
     for sc in scenarios {
         let mut trace = if log { Some(create(&out.join(format!("{}.log", sc.name)))?) } else { None };
@@ -351,7 +363,7 @@ fn run(which: &str, out: &Path, log: bool, realtime: bool, params: &VehicleParam
         write_samples(&csv, &r.result.samples)?;
         let s = summarise(&r.result);
         let modes: Vec<&str> = r.modes.iter().map(|m| m.name()).collect();
-        println!("{}", summary_line(&sc.name, &r.result, &modes));
+        println!("{}", summary_line(&sc.name, &r.result, &modes, eta_chg));
         eprintln!(
             "  {}: {} frames, {:.0}x real time, energy residual {:.1e}, csv {}",
             sc.name,
@@ -365,6 +377,7 @@ fn run(which: &str, out: &Path, log: bool, realtime: bool, params: &VehicleParam
             println!("  {}: real time, 10 ms tick lateness p50 {p50} us, p99 {p99} us, max {max} us", sc.name);
         }
     }
+    println!("{SUMMARY_FOOTER} (eta_chg = {eta_chg:.3})");
     Ok(())
 }
 
@@ -383,12 +396,13 @@ fn run_open_loop(which: &str, out: &Path, duration_s: Option<f64>, params: &Vehi
         return Err(CliError::Usage(format!("--duration-s must be in (0, 36000], is {d}")));
     }
     std::fs::create_dir_all(out).map_err(|source| CliError::Output { path: out.to_path_buf(), source })?;
+    let eta_chg = hev_sim::open_loop::charge_path_efficiency(params)?;
     println!("{SUMMARY_HEADER}");
     for run in runs {
         let r = run.run(params, duration_s.unwrap_or(run.default_duration_s()))?;
         write_samples(&out.join(format!("{}-open-loop.csv", run.name())), &r.samples)?;
         let modes = [run.mode().name()];
-        println!("{}", summary_line(run.name(), &r, &modes));
+        println!("{}", summary_line(run.name(), &r, &modes, eta_chg));
         let s = summarise(&r);
         eprintln!(
             "  {}: open loop, xi = {}, energy residual {:.1e}",
@@ -397,6 +411,7 @@ fn run_open_loop(which: &str, out: &Path, duration_s: Option<f64>, params: &Vehi
             s.energy_residual_rel
         );
     }
+    println!("{SUMMARY_FOOTER} (eta_chg = {eta_chg:.3})");
     Ok(())
 }
 
@@ -428,8 +443,9 @@ fn plant(
         write_samples(&path, &r.result.samples)?;
     }
     let modes: Vec<&str> = r.modes.iter().map(String::as_str).collect();
+    let eta_chg = hev_sim::open_loop::charge_path_efficiency(params)?;
     println!("{SUMMARY_HEADER}");
-    println!("{}", summary_line(&sc.name, &r.result, &modes));
+    println!("{}", summary_line(&sc.name, &r.result, &modes, eta_chg));
     // simulated time reached (a run stopped by a signal ends early) over wall time
     let simulated_s = r.result.samples.last().map_or(0.0, |x| x.time_s);
     let speed = simulated_s / r.wall_s;

@@ -63,19 +63,27 @@ pub fn mg_no_load_speed(params: &VehicleParams) -> Result<Check, StepError> {
         throttle_pct: 0.0,
         mg_switch: MgSwitch::Forward,
         lockup_force_n: 0.0,
+        mg_current_cmd_a: p.motor_generator.max_current_a,
+        ..Actuators::SAFE
     };
     let r = run_open_loop(&p, &act, &Environment::default(), 20.0, 0.1)?;
     let last = r.samples.last().copied().unwrap_or_default();
     let m = &p.motor_generator;
     let xi = p.psd.ring_to_sun_ratio;
-    let v = r.plant.open_circuit_voltage_v(last.soc_pct / 100.0);
+    let v_oc = r.plant.open_circuit_voltage_v(last.soc_pct / 100.0);
     let k = m.torque_constant_nm_per_a;
-    let r_loop = m.armature_resistance_ohm + p.battery.series_resistance_ohm;
-    // Steady eq. (1): k (V − k ω)/R = (γ + c + c/(1+ξ)²) ω, the carrier's
-    // bearing reflected to the sun.
+    // The drive at full duty D: V_a = D·V_t, V_t = V_oc − R_b·I_b with
+    // I_b = (D + s)·I (the bridge's power balance). Steady eq. (1):
+    // k·I = L·ω with L = γ + c + c/(1+ξ)² (the carrier's bearing reflected
+    // to the sun), and D·V_t = k·ω + (R + R_on)·I, so
+    // ω = k·D·V_oc / (k² + L·(R + R_on + R_b·D·(D + s))).
+    let d = p.mg_drive.max_duty;
+    let r_eff = m.armature_resistance_ohm
+        + p.mg_drive.switch_resistance_ohm
+        + p.battery.series_resistance_ohm * d * (d + p.mg_drive.switching_loss_fraction);
     let c = p.psd.bearing_damping_nm_s_per_rad;
     let load = m.damping_nm_s_per_rad + c + c / ((1.0 + xi) * (1.0 + xi));
-    Ok(Check { expected: rad_s_to_rpm(k * v / (k * k + r_loop * load)), simulated: last.mg_speed_rpm })
+    Ok(Check { expected: rad_s_to_rpm(k * d * v_oc / (k * k + r_eff * load)), simulated: last.mg_speed_rpm })
 }
 
 /// Coast-down deceleration at 25 m/s against road load (aero, rolling

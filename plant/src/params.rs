@@ -28,6 +28,9 @@ pub struct EngineParams {
     /// Brake specific fuel consumption, `[torque][speed]`.
     pub bsfc_map_g_per_kwh: Rows,
     pub fuel_density_g_per_l: f64,
+    /// Lower heating value of the fuel: the fuel energy of the charge-balance
+    /// correction (SAE J1711).
+    pub fuel_lower_heating_value_mj_per_kg: f64,
 }
 
 /// Torque converter (Fig. 4).
@@ -67,6 +70,44 @@ pub struct MotorGeneratorParams {
     pub damping_nm_s_per_rad: f64,
     pub rated_speed_rpm: f64,
     pub rated_power_kw: f64,
+    /// Largest armature current the machine and its drive carry; the drive
+    /// clamps any command beyond it.
+    pub max_current_a: f64,
+    /// Largest speed: above it the drive gives no torque that would speed
+    /// the machine up further.
+    pub max_speed_rpm: f64,
+}
+
+/// The MG's drive: a four-quadrant chopper (H-bridge) between the battery
+/// and the armature, with an inner current loop much faster than the
+/// plant's step (modelled as reaching its reference within the step).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct MgDriveParams {
+    /// On-resistance of the two switches that conduct at any time, in
+    /// series with the armature: conduction loss I²·R.
+    pub switch_resistance_ohm: f64,
+    /// Switching loss per unit of V_oc·|I_a|: f_sw · (t_rise + t_fall) / 2.
+    pub switching_loss_fraction: f64,
+    /// Largest duty the bridge reaches (dead time), 0..1.
+    pub max_duty: f64,
+}
+
+/// Friction service brakes at the wheels, worked by the driver's pedal
+/// through the hydraulics.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct ServiceBrakeParams {
+    /// Brake torque of all four wheels together at full pedal.
+    pub max_torque_nm: f64,
+    /// Share of the brake torque at the front axle.
+    pub front_share: f64,
+    /// Slip speed at which the friction reaches its full value (eq. 8's shape).
+    pub threshold_speed_rad_s: f64,
+    /// Hydraulic lag, pedal to applied torque.
+    pub actuator_time_constant_s: f64,
 }
 
 /// Battery, eq. (2).
@@ -82,6 +123,16 @@ pub struct BatteryParams {
     pub initial_soc_pct: f64,
     pub min_soc_pct: f64,
     pub max_soc_pct: f64,
+    /// SOC breakpoints of the current and power limits (the BMS's tables).
+    pub limit_soc_axis_pct: Axis,
+    /// Largest discharge current at each SOC breakpoint.
+    pub discharge_current_limit_a: Axis,
+    /// Largest charge current (a positive number) at each SOC breakpoint.
+    pub charge_current_limit_a: Axis,
+    /// Largest discharge power at the terminals at each SOC breakpoint.
+    pub discharge_power_limit_kw: Axis,
+    /// Largest charge power at the terminals at each SOC breakpoint.
+    pub charge_power_limit_kw: Axis,
 }
 
 /// Power split device, eq. (7).
@@ -255,6 +306,7 @@ pub struct VehicleParams {
     pub torque_converter: TorqueConverterParams,
     pub lockup_clutch: LockupClutchParams,
     pub motor_generator: MotorGeneratorParams,
+    pub mg_drive: MgDriveParams,
     pub battery: BatteryParams,
     pub psd: PsdParams,
     pub sun_band: BrakeBandParams,
@@ -263,6 +315,7 @@ pub struct VehicleParams {
     pub wheel: WheelParams,
     pub tyre: TyreParams,
     pub vehicle: VehicleBodyParams,
+    pub service_brakes: ServiceBrakeParams,
     pub solver: SolverParams,
 }
 
@@ -392,6 +445,7 @@ impl EngineParams {
             }
         }
         positive("engine.fuel_density_g_per_l", e.fuel_density_g_per_l)?;
+        positive("engine.fuel_lower_heating_value_mj_per_kg", e.fuel_lower_heating_value_mj_per_kg)?;
         Ok(())
     }
 }
@@ -445,6 +499,29 @@ impl MotorGeneratorParams {
         non_negative("motor_generator.damping_nm_s_per_rad", m.damping_nm_s_per_rad)?;
         positive("motor_generator.rated_speed_rpm", m.rated_speed_rpm)?;
         positive("motor_generator.rated_power_kw", m.rated_power_kw)?;
+        positive("motor_generator.max_current_a", m.max_current_a)?;
+        positive("motor_generator.max_speed_rpm", m.max_speed_rpm)?;
+        Ok(())
+    }
+}
+
+impl MgDriveParams {
+    /// Checks every value; the first problem found is returned with its key.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        non_negative("mg_drive.switch_resistance_ohm", self.switch_resistance_ohm)?;
+        within("mg_drive.switching_loss_fraction", self.switching_loss_fraction, 0.0, 0.2)?;
+        within("mg_drive.max_duty", self.max_duty, 0.5, 1.0)?;
+        Ok(())
+    }
+}
+
+impl ServiceBrakeParams {
+    /// Checks every value; the first problem found is returned with its key.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        non_negative("service_brakes.max_torque_nm", self.max_torque_nm)?;
+        within("service_brakes.front_share", self.front_share, 0.0, 1.0)?;
+        positive("service_brakes.threshold_speed_rad_s", self.threshold_speed_rad_s)?;
+        positive("service_brakes.actuator_time_constant_s", self.actuator_time_constant_s)?;
         Ok(())
     }
 }
@@ -461,6 +538,18 @@ impl BatteryParams {
         within("battery.initial_soc_pct", b.initial_soc_pct, 0.0, 100.0)?;
         within("battery.min_soc_pct", b.min_soc_pct, 0.0, 100.0)?;
         within("battery.max_soc_pct", b.max_soc_pct, b.min_soc_pct, 100.0)?;
+        tab("battery.limit_soc_axis_pct", table::check_axis(&b.limit_soc_axis_pct))?;
+        for (key, t) in [
+            ("battery.discharge_current_limit_a", &b.discharge_current_limit_a),
+            ("battery.charge_current_limit_a", &b.charge_current_limit_a),
+            ("battery.discharge_power_limit_kw", &b.discharge_power_limit_kw),
+            ("battery.charge_power_limit_kw", &b.charge_power_limit_kw),
+        ] {
+            tab(key, table::check_1d(&b.limit_soc_axis_pct, t))?;
+            for &v in t.iter() {
+                non_negative(key, v)?;
+            }
+        }
         Ok(())
     }
 }
@@ -536,6 +625,7 @@ impl VehicleParams {
         self.torque_converter.validate()?;
         self.lockup_clutch.validate()?;
         self.motor_generator.validate()?;
+        self.mg_drive.validate()?;
         self.battery.validate()?;
         self.psd.validate()?;
         band(
@@ -565,6 +655,7 @@ impl VehicleParams {
         self.wheel.validate()?;
         self.tyre.validate()?;
         self.vehicle.validate()?;
+        self.service_brakes.validate()?;
         self.solver.validate()
     }
 }

@@ -99,10 +99,92 @@ pub struct Summary {
     pub wheel_energy_kwh: f64,
     /// Fuel mass per energy delivered to the wheels (Table 2).
     pub fuel_consumption_g_per_kwh: Option<f64>,
-    /// Distance per litre of fuel at the vehicle file's fuel density (Table 2).
+    /// Distance per litre of fuel at the vehicle file's fuel density (Table
+    /// 2). None without fuel, and None when the car ended behind its start
+    /// (`rolled_back`): a mileage is never negative.
     pub mileage_km_per_l: Option<f64>,
+    /// The car ended behind where it started (e.g. on a grade, no brake).
+    pub rolled_back: bool,
     /// Energy balance residual over the sources.
     pub energy_residual_rel: f64,
+    /// Net chemical energy drawn from the cells, ∫ V_oc·I_b (positive:
+    /// discharged), kWh.
+    pub battery_net_kwh: f64,
+    /// Fuel energy at the lower heating value, kWh.
+    pub fuel_energy_kwh: f64,
+    /// Engine (shaft) work, kWh.
+    pub engine_work_kwh: f64,
+}
+
+/// How a run's fuel was corrected for the battery's charge balance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CorrectionMethod {
+    /// SAE J1711's criterion: the net battery energy is within ±1 % of the
+    /// fuel energy, so the raw fuel stands.
+    WithinTolerance,
+    /// The fuel the engine would burn to put the net battery energy back (or
+    /// that the surplus saved): ΔE / (η_engine · η_charge) at the run's own
+    /// engine efficiency and the car's charge-path efficiency (engine shaft
+    /// to cells, from the Recharge run).
+    Equivalent {
+        /// Engine work over fuel energy in this run.
+        engine_efficiency: f64,
+        /// Energy stored in the cells per engine work, in Charging.
+        charge_efficiency: f64,
+    },
+    /// The run burnt no fuel or did no engine work: no efficiency to
+    /// correct at.
+    NotPossible,
+}
+
+/// Table 2's figures corrected for the charge balance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FuelCorrection {
+    /// How.
+    pub method: CorrectionMethod,
+    /// Net battery energy over fuel energy.
+    pub net_energy_share: f64,
+    /// Fuel plus (or less) the fuel-equivalent of the net battery energy.
+    pub corrected_fuel_g: f64,
+    /// Corrected fuel per wheel energy.
+    pub fuel_consumption_g_per_kwh: Option<f64>,
+    /// Distance per litre of corrected fuel.
+    pub mileage_km_per_l: Option<f64>,
+}
+
+/// SAE J1711's net-energy-change tolerance: ±1 % of the fuel energy.
+pub const J1711_TOLERANCE: f64 = 0.01;
+
+impl Summary {
+    /// Corrects the fuel for the net battery energy (SAE J1711's criterion,
+    /// then the equivalent fuel at the run's own engine efficiency and the
+    /// given charge-path efficiency).
+    pub fn corrected(&self, charge_efficiency: f64, fuel_density_g_per_l: f64, lhv_mj_per_kg: f64) -> FuelCorrection {
+        let share = if self.fuel_energy_kwh > 0.0 { self.battery_net_kwh / self.fuel_energy_kwh } else { 0.0 };
+        let eta_e = if self.fuel_energy_kwh > 0.0 { self.engine_work_kwh / self.fuel_energy_kwh } else { 0.0 };
+        let (method, fuel) = if self.fuel_energy_kwh > 0.0 && share.abs() <= J1711_TOLERANCE {
+            (CorrectionMethod::WithinTolerance, self.fuel_used_g)
+        } else if eta_e > 0.0 && charge_efficiency > 0.0 && charge_efficiency.is_finite() {
+            // kWh of battery energy -> kWh of fuel energy -> grams.
+            let fuel_kwh = self.battery_net_kwh / (eta_e * charge_efficiency);
+            let g = fuel_kwh * 3.6 / lhv_mj_per_kg * 1000.0;
+            (
+                CorrectionMethod::Equivalent { engine_efficiency: eta_e, charge_efficiency },
+                (self.fuel_used_g + g).max(0.0),
+            )
+        } else {
+            (CorrectionMethod::NotPossible, self.fuel_used_g)
+        };
+        let wheel = self.wheel_energy_kwh;
+        FuelCorrection {
+            method,
+            net_energy_share: share,
+            corrected_fuel_g: fuel,
+            fuel_consumption_g_per_kwh: (wheel > 1e-6 && method != CorrectionMethod::NotPossible).then(|| fuel / wheel),
+            mileage_km_per_l: (fuel > 1e-9 && self.distance_m > 0.0 && method != CorrectionMethod::NotPossible)
+                .then(|| (self.distance_m / 1000.0) / (fuel / fuel_density_g_per_l)),
+        }
+    }
 }
 
 /// Summarises a run.
@@ -127,7 +209,11 @@ pub fn summarise(r: &RunResult) -> Summary {
         distance_m: last.distance_m,
         wheel_energy_kwh: wheel_kwh,
         fuel_consumption_g_per_kwh: (wheel_kwh > 1e-6).then(|| fuel / wheel_kwh),
-        mileage_km_per_l: (fuel > 1e-9).then(|| (last.distance_m / 1000.0) / (fuel / density)),
+        mileage_km_per_l: (fuel > 1e-9 && last.distance_m > 0.0).then(|| (last.distance_m / 1000.0) / (fuel / density)),
+        rolled_back: last.distance_m < 0.0,
         energy_residual_rel: if sources > 0.0 { r.plant.energy_residual_j() / sources } else { 0.0 },
+        battery_net_kwh: e.battery_chemical_j / 3.6e6,
+        fuel_energy_kwh: fuel / 1000.0 * r.plant.params().engine.fuel_lower_heating_value_mj_per_kg / 3.6,
+        engine_work_kwh: e.engine_j / 3.6e6,
     }
 }

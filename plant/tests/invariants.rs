@@ -20,18 +20,27 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(48))]
     #[test]
     fn every_step_leaves_a_finite_state(
-        cmds in prop::collection::vec((any_f64(), any_f64(), any_f64(), switch(), any_f64(), any_f64(), 1u32..400), 1..8)
+        cmds in prop::collection::vec((any_f64(), any_f64(), any_f64(), switch(), any_f64(), any_f64(), any_f64(), any_f64(), 1u32..400), 1..8)
     ) {
         let mut plant = Plant::new(VehicleParams::paper());
-        for (sun, ring, thr, sw, lockup, grade, steps) in cmds {
-            let act = Actuators { sun_band_force_n: sun, ring_band_force_n: ring, throttle_pct: thr, mg_switch: sw, lockup_force_n: lockup };
+        for (sun, ring, thr, sw, lockup, grade, mg_a, brake, steps) in cmds {
+            let act = Actuators {
+                sun_band_force_n: sun,
+                ring_band_force_n: ring,
+                throttle_pct: thr,
+                mg_switch: sw,
+                lockup_force_n: lockup,
+                mg_current_cmd_a: mg_a,
+                brake_pedal_pct: brake,
+                regen_brake_torque_nm: 0.0,
+            };
             let env = Environment { grade_pct: grade.clamp(-30.0, 30.0), wind_speed_mps: 0.0 };
             for _ in 0..steps {
                 let before = *plant.state();
                 match plant.advance(&act, &env) {
                     Ok(()) => {}
                     Err(StepError::BadInput(_)) => {
-                        prop_assert!(!(sun.is_finite() && ring.is_finite() && thr.is_finite() && lockup.is_finite() && grade.is_finite()));
+                        prop_assert!(![sun, ring, thr, lockup, grade, mg_a, brake].iter().all(|x| x.is_finite()));
                         prop_assert_eq!(&before, plant.state());
                         break;
                     }

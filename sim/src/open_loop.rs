@@ -54,10 +54,19 @@ impl PaperRun {
         }
     }
 
-    /// Table 1's actuator settings for this run, with the default calibration.
+    /// Table 1's actuator settings for this run, with the default
+    /// calibration. Open loop there is no regulator: the MG's drive holds a
+    /// fixed armature current, the calibration's charge current (generating)
+    /// in Recharge and its reaction current in Synergy.
     pub fn actuators(self) -> Actuators {
         let cal = Calibration::default();
-        actuators_from(&table1::command(self.mode(), &cal, self.throttle_pct(), &ManualSliders::RELEASED))
+        let mut a = actuators_from(&table1::command(self.mode(), &cal, self.throttle_pct(), &ManualSliders::RELEASED));
+        a.mg_current_cmd_a = match self {
+            PaperRun::EngineDrive => 0.0,
+            PaperRun::Recharge => -(cal.charge_current_a as f64),
+            PaperRun::Synergy => -(cal.synergy_current_a as f64),
+        };
+        a
     }
 
     /// Default length of the run.
@@ -72,4 +81,15 @@ impl PaperRun {
     pub fn run(self, params: &VehicleParams, duration_s: f64) -> Result<RunResult, StepError> {
         run_open_loop(params, &self.actuators(), &Environment::default(), duration_s, 0.01)
     }
+}
+
+/// The car's charge-path efficiency: chemical energy stored in the cells
+/// per unit of engine shaft work, in the Recharge run (the car held, the
+/// engine governed, the MG generating at the calibration's current). It
+/// prices battery energy in fuel for the charge-balance correction
+/// ([`hev_plant::runs::Summary::corrected`]).
+pub fn charge_path_efficiency(params: &VehicleParams) -> Result<f64, StepError> {
+    let r = PaperRun::Recharge.run(params, PaperRun::Recharge.default_duration_s())?;
+    let e = r.plant.energy();
+    Ok(if e.engine_j > 0.0 { (-e.battery_chemical_j / e.engine_j).max(0.0) } else { 0.0 })
 }

@@ -1,6 +1,8 @@
-//! The plant as a node on the bus: takes ECU_ActuatorCommand and
-//! DRIVER_Environment (E2E-checked), sends its frames at their DBC cycle
-//! times, and applies safe actuator defaults when the ECU goes quiet.
+//! The plant as a node on the bus: takes ECU_ActuatorCommand, ECU_MgCommand,
+//! DRIVER_Environment and the brake pedal of DRIVER_Command (E2E-checked),
+//! sends its frames at their DBC cycle times, and applies safe actuator
+//! defaults when the ECU goes quiet. The brake pedal works the friction
+//! brakes through the hydraulics whatever the ECU does.
 use embedded_can::{Frame, nb::Can};
 use hev_plant::{Actuators, Environment, MgSwitch, Plant, VehicleParams};
 use hev_protocol::Message;
@@ -17,9 +19,15 @@ pub struct PlantNode {
     act: Actuators,
     env: Environment,
     last_cmd_ms: Option<u64>,
+    last_mg_ms: Option<u64>,
+    /// ECU_MgCommand's values: armature current, regenerative wheel torque.
+    mg_cmd: (f64, f64),
+    brake_pedal_pct: f64,
     rx_cmd: E2eReceiver,
+    rx_mg: E2eReceiver,
     rx_env: E2eReceiver,
-    tx: [E2eSender; 9],
+    rx_drv: E2eReceiver,
+    tx: [E2eSender; 10],
     /// Frames refused (E2E, DLC, range).
     pub rejected: u64,
     /// Whether the safe defaults are in force.
@@ -35,6 +43,8 @@ pub fn actuators_from(c: &hev_ecu::Command) -> Actuators {
         throttle_pct: c.throttle_pct as f64,
         mg_switch: mg_switch_from(c.mg_switch.wire()),
         lockup_force_n: c.lockup_force_n as f64,
+        mg_current_cmd_a: c.mg_current_a as f64,
+        ..Actuators::SAFE
     }
 }
 
@@ -58,9 +68,14 @@ impl PlantNode {
             act: Actuators::SAFE,
             env: Environment::default(),
             last_cmd_ms: None,
+            last_mg_ms: None,
+            mg_cmd: (0.0, 0.0),
+            brake_pedal_pct: 0.0,
             rx_cmd: E2eReceiver::new(3),
+            rx_mg: E2eReceiver::new(3),
             rx_env: E2eReceiver::new(3),
-            tx: [E2eSender::new(); 9],
+            rx_drv: E2eReceiver::new(3),
+            tx: [E2eSender::new(); 10],
             rejected: 0,
             safe_defaults: true,
         }
@@ -92,9 +107,34 @@ impl PlantNode {
                     throttle_pct: m.engine_throttle_cmd_pct() as f64,
                     mg_switch: mg_switch_from(m.mg_switch_cmd()),
                     lockup_force_n: m.lockup_clutch_force_cmd_n() as f64,
+                    ..Actuators::SAFE
                 };
                 self.last_cmd_ms = Some(now_ms);
                 self.safe_defaults = false;
+            }
+            EcuMgCommand::ID => {
+                let ok = EcuMgCommand::from_bytes(data).ok().filter(|m| {
+                    EcuMgCommand::SPEC.e2e.is_some_and(|c| self.rx_mg.check(c.data_id, m.as_bytes()).is_ok())
+                        && EcuMgCommand::SPEC.check_ranges(m.as_bytes()).is_ok()
+                });
+                match ok {
+                    Some(m) => {
+                        self.mg_cmd = (m.mg_current_cmd_a() as f64, m.regen_brake_torque_nm() as f64);
+                        self.last_mg_ms = Some(now_ms);
+                    }
+                    None => self.rejected += 1,
+                }
+            }
+            DriverCommand::ID => {
+                // The hydraulic path: only the brake pedal matters here.
+                let ok = DriverCommand::from_bytes(data).ok().filter(|m| {
+                    DriverCommand::SPEC.e2e.is_some_and(|c| self.rx_drv.check(c.data_id, m.as_bytes()).is_ok())
+                        && DriverCommand::SPEC.check_ranges(m.as_bytes()).is_ok()
+                });
+                match ok {
+                    Some(m) => self.brake_pedal_pct = m.brake_pedal_pct() as f64,
+                    None => self.rejected += 1,
+                }
             }
             DriverEnvironment::ID => {
                 let Ok(m) = DriverEnvironment::from_bytes(data) else {
@@ -120,7 +160,18 @@ impl PlantNode {
             self.safe_defaults = true;
             self.rx_cmd.reset();
         }
-        self.plant.advance(&self.act, &self.env)
+        let mg_stale = self.last_mg_ms.is_none_or(|t| now_ms.saturating_sub(t) > COMMAND_TIMEOUT_MS);
+        if mg_stale {
+            self.mg_cmd = (0.0, 0.0);
+            self.rx_mg.reset();
+        }
+        let act = Actuators {
+            mg_current_cmd_a: self.mg_cmd.0,
+            regen_brake_torque_nm: self.mg_cmd.1,
+            brake_pedal_pct: self.brake_pedal_pct,
+            ..self.act
+        };
+        self.plant.advance(&act, &self.env)
     }
 
     /// The frames due at `now_ms` (a multiple of 10), each at its own DBC cycle time.
@@ -186,6 +237,16 @@ impl PlantNode {
             m.set_slip_rear_pct_saturating((s.slip_rear * 100.0) as f32);
             out.push(m.into());
         }
+        if due(PlantDrive::SPEC) {
+            let mut m = PlantDrive::new();
+            m.set_battery_discharge_limit_a_saturating(o.battery_discharge_limit_a as f32);
+            m.set_battery_charge_limit_a_saturating(o.battery_charge_limit_a as f32);
+            m.set_mg_drive_limited(o.drive_limits.limited());
+            m.set_mg_drive_saturated(o.drive_limits.saturated);
+            m.set_mg_duty_pct_saturating((o.mg_duty * 100.0) as f32);
+            m.set_service_brake_torque_nm_saturating(o.service_brake_torque_nm as f32);
+            out.push(m.into());
+        }
         if due(PlantStatus::SPEC) {
             let mut m = PlantStatus::new();
             m.set_sim_time_s_saturating(s.time_s);
@@ -202,7 +263,7 @@ impl PlantNode {
         out
     }
 
-    /// Counter and CRC, one alive counter per message (PLANT_* IDs are 0x300..=0x308).
+    /// Counter and CRC, one alive counter per message (PLANT_* IDs are 0x300..=0x309).
     fn protect(&mut self, m: &mut Message) {
         let slot = m.spec().id.wrapping_sub(PlantEngine::ID) as usize;
         if let Some(tx) = self.tx.get_mut(slot) {

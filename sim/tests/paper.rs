@@ -56,19 +56,58 @@ fn recharge_with_xi_2_5_gives_fig_8s_3850_rpm() {
 }
 
 #[test]
-fn synergy_turns_the_mg_backwards_and_beats_engine_drive_on_fuel() {
+fn synergy_turns_the_mg_backwards_while_the_car_accelerates() {
     let (r, syn) = run(PaperRun::Synergy, &paper());
-    let (_, eng) = run(PaperRun::EngineDrive, &paper());
     assert!((1400.0..=1650.0).contains(&syn.settled_engine_speed_rpm), "{syn:?}");
-    for x in r.samples.iter().filter(|x| x.vehicle_speed_kph > 1.0) {
-        assert!(x.mg_speed_rpm < 0.0, "MG negative once the car moves: {x:?}");
+    // The MG reacts the carrier with a negative torque throughout. At
+    // launch the converter spins the carrier up faster than the ring, so
+    // the sun turns forwards and the MG generates (power split); the sun
+    // turns backwards once the ring outruns (1 + xi)/xi times the carrier
+    // (about 26 km/h, 11 s, with the calibration's 150 A), and from there
+    // the MG motors: Fig. 9's negative MG speed over the second half.
+    let half = r.samples.len() / 2;
+    assert!(r.samples.iter().skip(10).all(|x| x.mg_torque_nm < 0.0));
+    for x in &r.samples[half..] {
+        assert!(x.mg_speed_rpm < -100.0, "MG negative over the second half: {x:?}");
     }
+    assert!(r.samples[..half].iter().any(|x| x.mg_speed_rpm > 100.0), "the launch generates");
     let n = r.samples.len();
     assert!(r.samples[n - 1].vehicle_speed_kph > r.samples[n / 2].vehicle_speed_kph + 2.0);
-    let (ge, gs) = (eng.fuel_consumption_g_per_kwh.unwrap(), syn.fuel_consumption_g_per_kwh.unwrap());
-    let (ke, ks) = (eng.mileage_km_per_l.unwrap(), syn.mileage_km_per_l.unwrap());
-    assert!(gs < ge, "g/kWh: synergy {gs} vs engine drive {ge}");
-    assert!(ks > ke, "km/L: synergy {ks} vs engine drive {ke}");
+}
+
+/// The fuel figures count the battery: the correction adds the fuel that
+/// would put the net battery energy back, at the run's own engine
+/// efficiency and the Recharge run's charge-path efficiency, recomputed
+/// here from the energy accounts (not from the summary's own fields).
+#[test]
+fn table_2_counts_the_battery_energy() {
+    let p = paper();
+    let eta_chg = hev_sim::open_loop::charge_path_efficiency(&p).unwrap();
+    assert!((0.3..0.95).contains(&eta_chg), "charge path {eta_chg}");
+    let lhv = p.engine.fuel_lower_heating_value_mj_per_kg;
+    for which in PaperRun::ALL {
+        let (r, s) = run(which, &p);
+        let e = r.plant.energy();
+        let fuel_j = s.fuel_used_g / 1000.0 * lhv * 1e6;
+        let eta_e = e.engine_j / fuel_j;
+        let c = s.corrected(eta_chg, p.engine.fuel_density_g_per_l, lhv);
+        let share = e.battery_chemical_j / fuel_j;
+        assert!((c.net_energy_share - share).abs() < 1e-12, "{which:?}");
+        let want = if share.abs() <= 0.01 {
+            s.fuel_used_g
+        } else {
+            (s.fuel_used_g + e.battery_chemical_j / (eta_e * eta_chg) / (lhv * 1e6) * 1000.0).max(0.0)
+        };
+        assert!((c.corrected_fuel_g - want).abs() < 1e-9 * want.max(1.0), "{which:?}: {c:?} vs {want}");
+        match which {
+            // ICE only: the MG is grounded and held, no battery energy
+            PaperRun::EngineDrive => assert_eq!(c.method, hev_plant::runs::CorrectionMethod::WithinTolerance),
+            // charged: the correction credits the fuel
+            PaperRun::Recharge => assert!(e.battery_chemical_j < 0.0 && c.corrected_fuel_g < s.fuel_used_g),
+            // discharged: the correction charges it
+            PaperRun::Synergy => assert!(e.battery_chemical_j > 0.0 && c.corrected_fuel_g > s.fuel_used_g),
+        }
+    }
 }
 
 #[test]

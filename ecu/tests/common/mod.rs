@@ -36,11 +36,27 @@ pub struct Car {
     pub soc_pct: f32,
     pub sun_applied_n: f32,
     pub ring_applied_n: f32,
+    pub mg_rpm: f32,
+    pub battery_a: f32,
+    pub discharge_limit_a: f32,
+    pub charge_limit_a: f32,
+    pub drive_limited: bool,
 }
 
 impl Default for Car {
     fn default() -> Self {
-        Car { engine_rpm: 800.0, vehicle_kph: 0.0, soc_pct: 50.0, sun_applied_n: 0.0, ring_applied_n: 0.0 }
+        Car {
+            engine_rpm: 800.0,
+            vehicle_kph: 0.0,
+            soc_pct: 50.0,
+            sun_applied_n: 0.0,
+            ring_applied_n: 0.0,
+            mg_rpm: 0.0,
+            battery_a: 0.0,
+            discharge_limit_a: 100.0,
+            charge_limit_a: 60.0,
+            drive_limited: false,
+        }
     }
 }
 
@@ -54,7 +70,7 @@ pub struct Bench {
     pub driver_on: bool,
     /// The applied band forces follow the commands (an ideal plant).
     pub follow: bool,
-    tx: [E2eSender; 6],
+    tx: [E2eSender; 8],
     pub last: Vec<Message>,
 }
 
@@ -78,7 +94,7 @@ impl Bench {
             plant_on: true,
             driver_on: true,
             follow: true,
-            tx: [E2eSender::new(); 6],
+            tx: [E2eSender::new(); 8],
             last: Vec::new(),
         }
     }
@@ -104,6 +120,13 @@ impl Bench {
         let mut b = PlantBattery::new();
         b.set_battery_soc_pct(c.soc_pct).unwrap();
         b.set_battery_voltage_v(180.0).unwrap();
+        b.set_battery_current_a(c.battery_a).unwrap();
+        let mut g = PlantMotorGenerator::new();
+        g.set_mg_speed_rpm(c.mg_rpm).unwrap();
+        let mut d = PlantDrive::new();
+        d.set_battery_discharge_limit_a(c.discharge_limit_a).unwrap();
+        d.set_battery_charge_limit_a(c.charge_limit_a).unwrap();
+        d.set_mg_drive_limited(c.drive_limited);
         let mut k = PlantBrakes::new();
         k.set_sun_band_force_n(c.sun_applied_n.min(8000.0)).unwrap();
         k.set_ring_band_force_n(c.ring_applied_n.min(8000.0)).unwrap();
@@ -111,6 +134,8 @@ impl Bench {
             (PlantEngine::ID, encode(e, &mut self.tx[1])),
             (PlantVehicle::ID, encode(v, &mut self.tx[2])),
             (PlantBattery::ID, encode(b, &mut self.tx[3])),
+            (PlantMotorGenerator::ID, encode(g, &mut self.tx[5])),
+            (PlantDrive::ID, encode(d, &mut self.tx[6])),
         ];
         if self.now_ms.is_multiple_of(20) {
             out.push((PlantBrakes::ID, encode(k, &mut self.tx[4])));

@@ -2,17 +2,19 @@
 //! road and air (DRIVER_Environment), and why a step may be refused.
 
 /// The MG switch: the paper "either electrifies or grounds the motor
-/// generator circuit". A DC machine on a battery needs a polarity too.
+/// generator circuit". Electrified, the drive follows the armature current
+/// command whatever its sign; Forward and Reverse name Table 1's intent
+/// (generating in Charging, motoring backwards in Synergy), which the ECU's
+/// current regulator carries out.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum MgSwitch {
     /// Terminals shorted: the armature closes through its resistance.
     #[default]
     Grounded,
-    /// On the battery, forward polarity: generates above its no-load speed
-    /// (Charging), motors below it.
+    /// Electrified, Table 1's Charging: the MG generates into the battery.
     Forward,
-    /// On the battery, reverse polarity: motors backwards (Synergy, MG speed
-    /// negative).
+    /// Electrified, Table 1's Synergy: the MG reacts the carrier's torque
+    /// (MG speed negative once the car moves).
     Reverse,
 }
 
@@ -29,6 +31,15 @@ pub struct Actuators {
     pub mg_switch: MgSwitch,
     /// Commanded apply force of the converter's lock-up clutch.
     pub lockup_force_n: f64,
+    /// Armature current the MG's drive is to follow (ECU_MgCommand),
+    /// positive motoring forwards.
+    pub mg_current_cmd_a: f64,
+    /// The driver's brake pedal, 0..=100 (DRIVER_Command, through the
+    /// hydraulics).
+    pub brake_pedal_pct: f64,
+    /// Wheel torque the ECU takes by regeneration (ECU_MgCommand): the
+    /// friction brakes apply the pedal's demand less this.
+    pub regen_brake_torque_nm: f64,
 }
 
 impl Actuators {
@@ -39,6 +50,9 @@ impl Actuators {
         throttle_pct: 0.0,
         mg_switch: MgSwitch::Grounded,
         lockup_force_n: 0.0,
+        mg_current_cmd_a: 0.0,
+        brake_pedal_pct: 0.0,
+        regen_brake_torque_nm: 0.0,
     };
 }
 

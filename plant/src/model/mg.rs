@@ -1,84 +1,278 @@
-//! The DC motor-generator, eq. (1), on the sun, with its switch (grounded,
-//! or on the battery with either polarity) and the pack's own contactor at
-//! the SOC limits. Integrated by the midpoint rule, so the machine's
-//! balance V_oc·I_b = I²R + T·ω + γω² holds over every step.
+//! The DC motor-generator, eq. (1), on the sun, and its drive: a
+//! four-quadrant chopper (H-bridge) between the battery and the armature.
+//!
+//! The paper's V is "battery or applied voltage". Here the bridge applies
+//! V_a = d·V_t (duty d in [−d_max, d_max] of the terminal voltage V_t), and
+//! its inner current loop, much faster than the plant's 1 ms step, sets d so
+//! that the armature current follows the ECU's command (ECU_MgCommand):
+//!
+//! - **Grounded** (Table 1's "grounds the motor generator circuit"): the
+//!   bridge's low switches short the armature: I_a = −k ω / (R + R_on).
+//! - **Electrified** (Forward or Reverse; Table 1 names the intent, the
+//!   command's sign carries the direction): I_a = the command, clamped by the
+//!   drive to ±`max_current_a`, to the battery's charge and discharge
+//!   limits (the BMS tables) and to no further speed-up above
+//!   `max_speed_rpm`. Where even full duty cannot reach it (the back-EMF is
+//!   too close to V_t) the bridge saturates at ±d_max and the current is what
+//!   eq. (1) then gives.
+//!
+//! Power at the battery: V_t·I_b = V_a·I_a + P_sw with V_a = kω + (R + R_on)·I_a
+//! and P_sw = s·V_oc·|I_a| (switching), and V_t = V_oc − R_b·I_b (eq. 2 with
+//! the series resistor). So I_b solves R_b·I_b² − V_oc·I_b + P = 0. The step
+//! uses the midpoint rule, so V_oc·I_b = I_b²R_b + I_a²(R + R_on) + P_sw + T·ω
+//! holds over every step (booked in `book_mg`).
 use super::system::{Lin, Vec6};
 use super::{EnergyAccounts, MgSwitch, Plant};
+use crate::table::interp1;
+use crate::units::RAD_S_PER_RPM;
+
+/// What limited the drive at the step's start, if anything.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct DriveLimits {
+    /// The command was beyond the machine's current limit.
+    pub current: bool,
+    /// The command would have taken the battery beyond its charge or
+    /// discharge limit.
+    pub battery: bool,
+    /// Above the machine's top speed: no torque that speeds it up.
+    pub speed: bool,
+    /// Full duty could not reach the command.
+    pub saturated: bool,
+}
+
+impl DriveLimits {
+    /// Whether the drive gave less than the ECU asked for because of a
+    /// limit (saturation is physics, not a refused request).
+    pub fn limited(&self) -> bool {
+        self.current || self.battery || self.speed
+    }
+}
 
 /// The machine's contribution to a step.
 pub(super) struct MgTerm {
     /// Torque on the sun (weight ½: midpoint rule).
     pub lin: Lin,
-    /// +1 forward, −1 reverse, 0 grounded.
-    pub polarity: f64,
+    /// The bridge is driving (Forward or Reverse); grounded otherwise.
+    pub enabled: bool,
     /// Armature current at the step's start, and its slope in ω_s.
     i_arm0: f64,
     di_dw: f64,
     w_sun: f64,
     /// Open-circuit voltage of the pack, eq. (2), at the step's start.
     pub v_oc: f64,
+    /// The battery's limits at the step's start (A, both positive).
+    pub discharge_limit_a: f64,
+    pub charge_limit_a: f64,
+    /// What limited the drive.
+    pub limits: DriveLimits,
 }
 
-/// Currents over a step (at the midpoint).
-#[derive(Clone, Copy)]
+/// Currents and powers over a step (at the midpoint).
+#[derive(Clone, Copy, Default)]
 pub(super) struct MgCurrents {
     /// Armature current.
     pub armature_a: f64,
     /// Battery current, positive discharging.
     pub battery_a: f64,
+    /// Bridge duty, V_a / V_t, signed.
+    pub duty: f64,
+    /// Conduction loss of the bridge.
+    pub conduction_w: f64,
+    /// Switching loss of the bridge.
+    pub switching_w: f64,
 }
 
-impl MgTerm {
-    /// The currents at the midpoint sun speed.
-    pub fn currents(&self, w_sun_mid: f64) -> MgCurrents {
-        let i_arm = self.i_arm0 + self.di_dw * (w_sun_mid - self.w_sun);
-        MgCurrents { armature_a: i_arm, battery_a: self.polarity * i_arm }
+/// Electrical constants the drive's equations need.
+#[derive(Clone, Copy)]
+struct Circuit {
+    k: f64,
+    r_arm: f64,
+    r_on: f64,
+    r_b: f64,
+    s_sw: f64,
+    v_oc: f64,
+}
+
+impl Circuit {
+    /// Battery current for armature current `i_a` at sun speed `w`:
+    /// the physical (smaller) root of R_b·I_b² − V_oc·I_b + P = 0, written so
+    /// that it holds for R_b = 0 and either sign of P. Beyond the pack's
+    /// largest power (no real root) it returns the current at that power.
+    fn battery_current(&self, i_a: f64, w: f64) -> f64 {
+        let p = (self.k * w + (self.r_arm + self.r_on) * i_a) * i_a + self.s_sw * self.v_oc * i_a.abs();
+        let disc = (self.v_oc * self.v_oc - 4.0 * self.r_b * p).max(0.0);
+        2.0 * p / (self.v_oc + libm::sqrt(disc))
+    }
+
+    fn terminal_v(&self, i_b: f64) -> f64 {
+        self.v_oc - self.r_b * i_b
     }
 }
 
 impl Plant {
-    /// The MG's term at the step's start: I_arm = (polarity·V_oc − k ω)/R;
-    /// the battery supplies I_b = polarity·I_arm.
-    pub(super) fn mg_term(&self, switch: MgSwitch, soc: f64, v: &Vec6) -> MgTerm {
+    /// The battery's discharge and charge current limits at `soc` (0..1),
+    /// positive amperes: the lower of the current and the power table (at
+    /// V_oc), zero past the pack's SOC cut-offs.
+    pub fn battery_limits_a(&self, soc: f64) -> (f64, f64) {
+        let b = &self.params.battery;
+        let soc_pct = soc * 100.0;
+        let v_oc = self.open_circuit_voltage_v(soc).max(1.0);
+        let at = |t: &[f64]| interp1(&b.limit_soc_axis_pct, t, soc_pct).max(0.0);
+        let mut dis = at(&b.discharge_current_limit_a).min(at(&b.discharge_power_limit_kw) * 1000.0 / v_oc);
+        let mut chg = at(&b.charge_current_limit_a).min(at(&b.charge_power_limit_kw) * 1000.0 / v_oc);
+        if soc_pct <= b.min_soc_pct {
+            dis = 0.0;
+        }
+        if soc_pct >= b.max_soc_pct {
+            chg = 0.0;
+        }
+        (dis, chg)
+    }
+
+    fn circuit(&self, v_oc: f64) -> Circuit {
+        let p = &self.params;
+        Circuit {
+            k: p.motor_generator.torque_constant_nm_per_a,
+            r_arm: p.motor_generator.armature_resistance_ohm,
+            r_on: p.mg_drive.switch_resistance_ohm,
+            r_b: p.battery.series_resistance_ohm,
+            s_sw: p.mg_drive.switching_loss_fraction,
+            v_oc,
+        }
+    }
+
+    /// The MG's term at the step's start.
+    pub(super) fn mg_term(&self, switch: MgSwitch, current_cmd_a: f64, soc: f64, v: &Vec6) -> MgTerm {
         let p = &self.params;
         let mg = &p.motor_generator;
         let v_oc = self.open_circuit_voltage_v(soc);
-        let r_b = p.battery.series_resistance_ohm;
-        let (polarity, r_loop) = match switch {
-            MgSwitch::Grounded => (0.0, mg.armature_resistance_ohm),
-            MgSwitch::Forward => (1.0, mg.armature_resistance_ohm + r_b),
-            MgSwitch::Reverse => (-1.0, mg.armature_resistance_ohm + r_b),
-        };
-        let k = mg.torque_constant_nm_per_a;
+        let c = self.circuit(v_oc);
         let g_sun = self.g_sun();
-        let w_sun = g_sun.dot(v);
-        let mut i_arm0 = (polarity * v_oc - k * w_sun) / r_loop;
-        let mut di_dw = -k / r_loop;
-        let i_b0 = polarity * i_arm0;
-        let soc_pct = soc * 100.0;
-        let contactor_open = polarity != 0.0
-            && ((i_b0 > 0.0 && soc_pct <= p.battery.min_soc_pct) || (i_b0 < 0.0 && soc_pct >= p.battery.max_soc_pct));
-        if contactor_open {
-            // The pack's own protection opens the circuit.
-            i_arm0 = 0.0;
-            di_dw = 0.0;
+        let w = g_sun.dot(v);
+        let (dis, chg) = self.battery_limits_a(soc);
+        let r_loop = c.r_arm + c.r_on;
+        let mut limits = DriveLimits::default();
+        let (i_arm0, di_dw) = if switch == MgSwitch::Grounded {
+            (-c.k * w / r_loop, -c.k / r_loop)
+        } else {
+            let i_ref = self.limited_current(current_cmd_a, w, &c, (dis, chg), &mut limits);
+            let (i, di) = self.bridge_current(i_ref, w, &c, &mut limits);
+            if limits.saturated && i * i_ref >= 0.0 && i.abs() < i_ref.abs() {
+                // Full duty gives less than the limited reference: the
+                // limits did not act.
+                limits.current = false;
+                limits.battery = false;
+            }
+            (i, di)
+        };
+        let gamma = mg.damping_nm_s_per_rad;
+        let lin = Lin { g: g_sun, f0: c.k * i_arm0 - gamma * w, df: c.k * di_dw - gamma };
+        MgTerm {
+            lin,
+            enabled: switch != MgSwitch::Grounded,
+            i_arm0,
+            di_dw,
+            w_sun: w,
+            v_oc,
+            discharge_limit_a: dis,
+            charge_limit_a: chg,
+            limits,
         }
-        let lin =
-            Lin { g: g_sun, f0: k * i_arm0 - mg.damping_nm_s_per_rad * w_sun, df: k * di_dw - mg.damping_nm_s_per_rad };
-        MgTerm { lin, polarity, i_arm0, di_dw, w_sun, v_oc }
     }
 
-    /// Books where the battery's energy went: chemical energy drawn, armature
-    /// and pack resistance heat, the machine's damping. With k_t = k_v its
+    /// The command after the drive's limits: machine current, top speed,
+    /// battery current (found by bisection on the armature current, as the
+    /// battery current is monotone in it between 0 and the command on the
+    /// physical branch).
+    fn limited_current(&self, cmd_a: f64, w: f64, c: &Circuit, (dis, chg): (f64, f64), l: &mut DriveLimits) -> f64 {
+        let mg = &self.params.motor_generator;
+        let cmd = if cmd_a.is_finite() { cmd_a } else { 0.0 };
+        let mut i = cmd.clamp(-mg.max_current_a, mg.max_current_a);
+        l.current = i != cmd;
+        let w_max = mg.max_speed_rpm * RAD_S_PER_RPM;
+        if w.abs() > w_max && i * w > 0.0 {
+            i = 0.0;
+            l.speed = true;
+        }
+        let i_b = c.battery_current(i, w);
+        let bound = if i_b > dis {
+            Some(dis)
+        } else if i_b < -chg {
+            Some(-chg)
+        } else {
+            None
+        };
+        if let Some(target) = bound {
+            l.battery = true;
+            let (mut lo, mut hi) = (0.0, i);
+            for _ in 0..48 {
+                let mid = 0.5 * (lo + hi);
+                let over =
+                    if target >= 0.0 { c.battery_current(mid, w) > target } else { c.battery_current(mid, w) < target };
+                if over {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            i = lo;
+        }
+        i
+    }
+
+    /// The armature current the bridge gives for reference `i_ref`: the
+    /// reference itself (a current source: no slope in ω) unless full duty
+    /// cannot reach it. Then V_a = D·V_t with D = ±d_max, and as V_t·I_b =
+    /// V_a·I_a + s·V_oc·|I_a| gives I_b = D·I_a + s·|I_a| (V_oc/V_t ≈ 1 in
+    /// the small switching term), eq. (1) with V_t = V_oc − R_b·I_b is linear:
+    /// I_a = (D·V_oc − kω) / (R + R_on + R_b·D·(D + s·σ)), σ = sign(I_a).
+    fn bridge_current(&self, i_ref: f64, w: f64, c: &Circuit, l: &mut DriveLimits) -> (f64, f64) {
+        let d_max = self.params.mg_drive.max_duty;
+        let r_loop = c.r_arm + c.r_on;
+        let v_a = c.k * w + r_loop * i_ref;
+        let v_t = c.terminal_v(c.battery_current(i_ref, w));
+        if v_a.abs() <= d_max * v_t {
+            return (i_ref, 0.0);
+        }
+        l.saturated = true;
+        let d = d_max * v_a.signum();
+        let sigma = (d * c.v_oc - c.k * w).signum();
+        let r_eff = r_loop + c.r_b * d * (d + c.s_sw * sigma);
+        ((d * c.v_oc - c.k * w) / r_eff, -c.k / r_eff)
+    }
+
+    /// Books where the battery's energy went: chemical energy drawn, armature,
+    /// bridge and pack losses, the machine's damping. With k_t = k_v its
     /// mechanical power is accounted for by these.
-    pub(super) fn book_mg(&self, e: &mut EnergyAccounts, t: &MgTerm, i: MgCurrents, w_sun_mid: f64, dt_s: f64) {
+    pub(super) fn book_mg(&self, e: &mut EnergyAccounts, i: MgCurrents, w_sun_mid: f64, v_oc: f64, dt_s: f64) {
         let p = &self.params;
         let mg = &p.motor_generator;
-        e.battery_chemical_j += t.v_oc * i.battery_a * dt_s;
+        e.battery_chemical_j += v_oc * i.battery_a * dt_s;
         e.armature_loss_j += i.armature_a * i.armature_a * mg.armature_resistance_ohm * dt_s;
-        if t.polarity != 0.0 {
-            e.battery_resistance_loss_j += i.battery_a * i.battery_a * p.battery.series_resistance_ohm * dt_s;
-        }
+        e.drive_loss_j += (i.conduction_w + i.switching_w) * dt_s;
+        e.battery_resistance_loss_j += i.battery_a * i.battery_a * p.battery.series_resistance_ohm * dt_s;
         e.damping_loss_j += mg.damping_nm_s_per_rad * w_sun_mid * w_sun_mid * dt_s;
+    }
+}
+
+impl MgTerm {
+    /// The currents at the midpoint sun speed.
+    pub fn currents(&self, plant: &Plant, w_sun_mid: f64) -> MgCurrents {
+        let i_a = self.i_arm0 + self.di_dw * (w_sun_mid - self.w_sun);
+        let c = plant.circuit(self.v_oc);
+        if !self.enabled {
+            // Shorted through the low switches: no battery current.
+            return MgCurrents { armature_a: i_a, conduction_w: i_a * i_a * c.r_on, ..MgCurrents::default() };
+        }
+        let i_b = c.battery_current(i_a, w_sun_mid);
+        let v_t = c.terminal_v(i_b);
+        let v_a = c.k * w_sun_mid + (c.r_arm + c.r_on) * i_a;
+        MgCurrents {
+            armature_a: i_a,
+            battery_a: i_b,
+            duty: if v_t > 0.0 { v_a / v_t } else { 0.0 },
+            conduction_w: i_a * i_a * c.r_on,
+            switching_w: c.s_sw * c.v_oc * i_a.abs(),
+        }
     }
 }

@@ -33,7 +33,8 @@
 //! | engine: map, idle governor, fuel-cut limiter, BSFC | Fig. 3 | `engine.rs` |
 //! | torque converter | Fig. 4 | `converter.rs` |
 //! | brake bands BB1, BB2 and the lock-up clutch | eq. (8) | `friction.rs` |
-//! | DC motor-generator and its switch | eq. (1) | `mg.rs` |
+//! | DC motor-generator, its switch and its drive (H-bridge) | eq. (1) | `mg.rs` |
+//! | friction service brakes at the wheels | eq. (8)'s shape | `brakes.rs` |
 //! | battery | eq. (2) | `battery.rs` |
 //! | power split device | eq. (7) | the coordinates here (`g_sun`, the mass matrix) |
 //! | driveline: bearings, propeller shaft, final drive | eq. (10) | `driveline.rs` |
@@ -48,6 +49,7 @@
 //! state returns [`StepError::NotFinite`] and leaves the state as it was.
 mod battery;
 mod body;
+mod brakes;
 mod converter;
 mod driveline;
 mod engine;
@@ -59,6 +61,7 @@ mod system;
 mod tyres;
 
 pub use inputs::{Actuators, Environment, MgSwitch, StepError};
+pub use mg::DriveLimits;
 pub use state::{EnergyAccounts, Outputs, Sample, State};
 
 use crate::params::VehicleParams;
@@ -116,6 +119,7 @@ struct Terms {
     converter: converter::ConverterTerm,
     friction: friction::FrictionTerms,
     mg: mg::MgTerm,
+    brakes: brakes::BrakeTerms,
     driveline: driveline::DrivelineTerms,
     tyres: tyres::TyreTerms,
     body: body::BodyTerms,
@@ -131,6 +135,8 @@ impl Terms {
         sys.add(&self.mg.lin, 0.5);
         sys.add(&self.friction.sun_band, 1.0);
         sys.add(&self.friction.ring_band, 1.0);
+        sys.add(&self.brakes.rear, 1.0);
+        sys.add(&self.brakes.front, 1.0);
         for l in &self.driveline.dampers {
             sys.add(l, 1.0);
         }
@@ -152,6 +158,9 @@ fn check_inputs(dt_s: f64, act: &Actuators, env: &Environment) -> Result<(), Ste
         ("ring_band_force_n", act.ring_band_force_n),
         ("throttle_pct", act.throttle_pct),
         ("lockup_force_n", act.lockup_force_n),
+        ("mg_current_cmd_a", act.mg_current_cmd_a),
+        ("brake_pedal_pct", act.brake_pedal_pct),
+        ("regen_brake_torque_nm", act.regen_brake_torque_nm),
         ("grade_pct", env.grade_pct),
         ("wind_speed_mps", env.wind_speed_mps),
         ("dt_s", dt_s),
@@ -179,6 +188,7 @@ impl Plant {
             sun_band_force_n: 0.0,
             ring_band_force_n: 0.0,
             lockup_force_n: 0.0,
+            service_brake_torque_nm: 0.0,
             soc: params.battery.initial_soc_pct / 100.0,
             fuel_used_g: 0.0,
             distance_m: 0.0,
@@ -318,11 +328,13 @@ impl Plant {
         let v = Vec6::from(s0.v);
         let mut next = s0;
         self.lag_actuators(&mut next, &s0, act, dt_s);
+        self.lag_service_brakes(&mut next, &s0, act, dt_s);
         let t = Terms {
             engine: self.engine_term(&v, act.throttle_pct),
             converter: self.converter_term(&v),
             friction: self.friction_terms(&next, &v),
-            mg: self.mg_term(act.mg_switch, s0.soc, &v),
+            mg: self.mg_term(act.mg_switch, act.mg_current_cmd_a, s0.soc, &v),
+            brakes: self.brake_terms(&next, &v),
             driveline: self.driveline_terms(&s0, &v, dt_s),
             tyres: self.tyre_terms(&v),
             body: self.body_terms(&v, env),
@@ -334,7 +346,7 @@ impl Plant {
             return Err(StepError::NotFinite);
         }
         let w_sun_mid = self.g_sun().dot(&vm);
-        let currents = t.mg.currents(w_sun_mid);
+        let currents = t.mg.currents(self, w_sun_mid);
         let energy = self.book(&t, &dv, &vm, currents, w_sun_mid, dt_s);
         let p = &self.params;
         next.v = [v1[0], v1[1], v1[2], v1[3], v1[4], v1[5]];
@@ -360,7 +372,8 @@ impl Plant {
         let mut e = self.energy;
         e.engine_j += pw(&t.engine.lin);
         e.converter_loss_j += t.converter.loss_j(dv, vm, dt_s);
-        self.book_mg(&mut e, &t.mg, i, w_sun_mid, dt_s);
+        self.book_mg(&mut e, i, w_sun_mid, t.mg.v_oc, dt_s);
+        e.service_brake_loss_j -= pw(&t.brakes.rear) + pw(&t.brakes.front);
         e.sun_band_loss_j -= pw(&t.friction.sun_band);
         e.lockup_clutch_loss_j -= pw(&t.friction.lockup);
         e.ring_band_loss_j -= pw(&t.friction.ring_band);
@@ -387,8 +400,13 @@ impl Plant {
             mg_torque_nm: p.motor_generator.torque_constant_nm_per_a * i.armature_a,
             mg_current_a: i.armature_a,
             battery_open_circuit_v: v_oc,
-            battery_voltage_v: if t.mg.polarity != 0.0 { v_oc - p.battery.series_resistance_ohm * i_b } else { v_oc },
+            battery_voltage_v: v_oc - p.battery.series_resistance_ohm * i_b,
             battery_current_a: i_b,
+            mg_duty: i.duty,
+            battery_discharge_limit_a: t.mg.discharge_limit_a,
+            battery_charge_limit_a: t.mg.charge_limit_a,
+            drive_limits: t.mg.limits,
+            service_brake_torque_nm: t.brakes.rear.applied(dv).abs() + t.brakes.front.applied(dv).abs(),
             sun_band_torque_nm: t.friction.sun_band.applied(dv),
             ring_band_torque_nm: t.friction.ring_band.applied(dv),
             slip_rear: t.tyres.slip_rear,
@@ -400,7 +418,14 @@ impl Plant {
 
     fn evaluate_outputs(&self) -> Outputs {
         let v_oc = self.open_circuit_voltage_v(self.state.soc);
-        Outputs { battery_open_circuit_v: v_oc, battery_voltage_v: v_oc, ..Outputs::default() }
+        let (dis, chg) = self.battery_limits_a(self.state.soc);
+        Outputs {
+            battery_open_circuit_v: v_oc,
+            battery_voltage_v: v_oc,
+            battery_discharge_limit_a: dis,
+            battery_charge_limit_a: chg,
+            ..Outputs::default()
+        }
     }
 
     /// The state as the DBC's signals see it.
@@ -433,6 +458,11 @@ impl Plant {
             fuel_rate_g_per_s: o.fuel_rate_g_per_s,
             fuel_used_g: s.fuel_used_g,
             distance_m: s.distance_m,
+            mg_duty: o.mg_duty,
+            battery_discharge_limit_a: o.battery_discharge_limit_a,
+            battery_charge_limit_a: o.battery_charge_limit_a,
+            mg_drive_limited: o.drive_limits.limited(),
+            service_brake_torque_nm: o.service_brake_torque_nm,
         }
     }
 

@@ -21,7 +21,11 @@ pub struct EnergyAccounts {
     /// Bearing and shaft damping, MG γ.
     pub damping_loss_j: f64,
     pub armature_loss_j: f64,
+    /// The MG drive's conduction and switching losses.
+    pub drive_loss_j: f64,
     pub battery_resistance_loss_j: f64,
+    /// Friction service brakes.
+    pub service_brake_loss_j: f64,
     pub rolling_resistance_j: f64,
     pub aero_j: f64,
     pub grade_j: f64,
@@ -40,7 +44,9 @@ impl EnergyAccounts {
             + self.tyre_slip_loss_j
             + self.damping_loss_j
             + self.armature_loss_j
+            + self.drive_loss_j
             + self.battery_resistance_loss_j
+            + self.service_brake_loss_j
             + self.rolling_resistance_j
             + self.aero_j
             + self.grade_j
@@ -60,6 +66,8 @@ pub struct State {
     pub ring_band_force_n: f64,
     /// Applied lock-up clutch force, after the actuator lag.
     pub lockup_force_n: f64,
+    /// Applied service brake torque, all wheels, after the hydraulic lag.
+    pub service_brake_torque_nm: f64,
     /// State of charge x of eq. (2), 0..=1.
     pub soc: f64,
     /// Fuel used.
@@ -79,6 +87,7 @@ impl State {
                 self.sun_band_force_n,
                 self.ring_band_force_n,
                 self.lockup_force_n,
+                self.service_brake_torque_nm,
                 self.soc,
                 self.fuel_used_g,
                 self.distance_m,
@@ -107,6 +116,15 @@ pub struct Outputs {
     pub slip_front: f64,
     pub fuel_rate_g_per_s: f64,
     pub shaft_torque_nm: f64,
+    /// Bridge duty V_a / V_t, signed.
+    pub mg_duty: f64,
+    /// The battery's discharge and charge current limits (both positive).
+    pub battery_discharge_limit_a: f64,
+    pub battery_charge_limit_a: f64,
+    /// What limited the MG's drive.
+    pub drive_limits: super::mg::DriveLimits,
+    /// Friction torque of the service brakes at the wheels (positive).
+    pub service_brake_torque_nm: f64,
 }
 
 /// A snapshot for logging: speeds in rpm and km/h, as the DBC carries them.
@@ -137,4 +155,10 @@ pub struct Sample {
     pub fuel_rate_g_per_s: f64,
     pub fuel_used_g: f64,
     pub distance_m: f64,
+    pub mg_duty: f64,
+    pub battery_discharge_limit_a: f64,
+    pub battery_charge_limit_a: f64,
+    /// The drive gave less than commanded (current, battery or speed limit).
+    pub mg_drive_limited: bool,
+    pub service_brake_torque_nm: f64,
 }
