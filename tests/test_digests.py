@@ -12,16 +12,16 @@ import pytest
 
 PINNED = {
     "engine-drive": {
-        "csv": "b2161bb9b8b62b5084023cf50d18cb98caada9d5aa93e8ecbef0775d2c52b2d4",
-        "log": "a0728140df68af07ad5a24c8a8eb2a926979f8f77d2f923b735a3a879213602d",
+        "csv": "253325b1862628f6d00837bb95907feb168e1124677ebb58f60e2b2bfb2543c1",
+        "log": "d4607c6dd3cb07adee60e20ba74041fc68f6407a9abdb3b8f467f129588885cb",
     },
     "recharge": {
-        "csv": "cbe3f008c165b31b4ebf7b4fdc18f670231ad4473b64285f26d8108fe64d6f27",
-        "log": "c4a6997991df4e6666a85debd332fa1151e824285a8b9336b2ca7b26210814a5",
+        "csv": "26ad8dd502b33a436ae4f684a5956c0b80aae0b35b978bd05ed10b6fbe580a08",
+        "log": "651796e28cb1ed679a44fe672790f370332d2e97947a44c1dbf0ad123e131e89",
     },
     "synergy": {
-        "csv": "f1724f09ad064bebc3fe5c610de5166abf655ba919f03abdd045632f9e098dd9",
-        "log": "9dee557496472e2e1b2a92b044d9bda8dbec88bec8b0cfd60bb0a14fe91cad0e",
+        "csv": "cf26e2ecbd0ffee0090e5e16deff216145dd59e30b2b7723e1e6fca8341e6d28",
+        "log": "f7ca0b80e3841e0243516d4c207940ecac25edb75de46cc8fb0903df563f1f57",
     },
 }
 

@@ -18,6 +18,8 @@ pub mod table;
 pub mod units;
 
 #[cfg(feature = "std")]
+pub mod audit;
+#[cfg(feature = "std")]
 pub mod checks;
 #[cfg(feature = "std")]
 pub mod load;

@@ -13,6 +13,8 @@ use crate::scenario::Scenario;
 pub struct DriverInputs {
     /// Throttle pedal.
     pub throttle_pct: f32,
+    /// Brake pedal.
+    pub brake_pct: f32,
     /// Mode request.
     pub request: DriverCommandModeRequest,
     /// Key.
@@ -34,6 +36,7 @@ impl Default for DriverInputs {
     fn default() -> Self {
         DriverInputs {
             throttle_pct: 0.0,
+            brake_pct: 0.0,
             request: DriverCommandModeRequest::Auto,
             key_on: true,
             sun_band_force_n: 0.0,
@@ -50,6 +53,7 @@ impl DriverInputs {
     pub fn from_scenario(sc: &Scenario, t_s: f64) -> Self {
         DriverInputs {
             throttle_pct: sc.throttle_at(t_s) as f32,
+            brake_pct: sc.brake_at(t_s) as f32,
             request: sc.mode_request(),
             grade_pct: sc.grade_pct as f32,
             wind_speed_mps: sc.wind_speed_mps as f32,
@@ -92,7 +96,8 @@ impl DriverNode {
                 .set_key_on(if i.key_on { DriverCommandKeyOn::On } else { DriverCommandKeyOn::Off })
                 .set_manual_sun_band_force_n_saturating(i.sun_band_force_n)
                 .set_manual_ring_band_force_n_saturating(i.ring_band_force_n)
-                .set_manual_mg_switch(i.mg_switch);
+                .set_manual_mg_switch(i.mg_switch)
+                .set_brake_pedal_pct_saturating(i.brake_pct);
             let mut msg: Message = m.into();
             msg.protect(&mut self.tx_command);
             let _ = out.push(msg); // capacity 2: room for both

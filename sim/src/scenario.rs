@@ -18,6 +18,10 @@ pub struct Scenario {
     pub mode_request: String,
     /// Throttle profile: `[time_s, throttle_pct]` points, held between them.
     pub throttle: Vec<[f64; 2]>,
+    /// Brake pedal profile, `[time_s, brake_pct]` points held between them
+    /// (optional: no braking).
+    #[serde(default)]
+    pub brake: Vec<[f64; 2]>,
     /// Road grade.
     pub grade_pct: f64,
     /// Tail wind.
@@ -86,6 +90,14 @@ impl Scenario {
                 return bad(&format!("throttle point {i}: times must increase"));
             }
         }
+        for (i, [t, p]) in s.brake.iter().enumerate() {
+            if !t.is_finite() || !(0.0..=100.0).contains(p) {
+                return bad(&format!("brake point {i} must have a finite time and 0..100 %"));
+            }
+            if i > 0 && *t <= s.brake[i - 1][0] {
+                return bad(&format!("brake point {i}: times must increase"));
+            }
+        }
         if !(-30.0..=30.0).contains(&s.grade_pct) || !(-50.0..=50.0).contains(&s.wind_speed_mps) {
             return bad("grade_pct must be in [-30, 30] and wind_speed_mps in [-50, 50]");
         }
@@ -122,14 +134,25 @@ impl Scenario {
 
     /// Throttle at a time (held from each point to the next).
     pub fn throttle_at(&self, t_s: f64) -> f64 {
-        let mut v = self.throttle[0][1];
-        for [t, p] in &self.throttle {
-            if *t <= t_s {
-                v = *p;
-            }
-        }
-        v
+        held_at(&self.throttle, t_s)
     }
+
+    /// Brake pedal at a time (held from each point to the next; 0 before
+    /// the first and without a profile).
+    pub fn brake_at(&self, t_s: f64) -> f64 {
+        if self.brake.first().is_none_or(|p| p[0] > t_s) { 0.0 } else { held_at(&self.brake, t_s) }
+    }
+}
+
+/// A profile's value at `t_s`: each point's value holds until the next.
+fn held_at(points: &[[f64; 2]], t_s: f64) -> f64 {
+    let mut v = points.first().map_or(0.0, |p| p[1]);
+    for [t, p] in points {
+        if *t <= t_s {
+            v = *p;
+        }
+    }
+    v
 }
 
 #[cfg(test)]

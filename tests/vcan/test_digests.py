@@ -17,16 +17,16 @@ from test_rig import ecu_proc, stop
 
 PINNED = {
     "engine-drive": {
-        "csv": "e95c39b805ec924cde70775ef8c83a2242213a48e331915a57100f9cae42a4b8",
-        "log": "b9ddeca48e7f9dae3a8ad1ec41af45741c3332552aa50617919073cfc17b3928",
+        "csv": "9c68fdba3506b382d0da8efadcf306bbc1398c71337a931bb111669f0d6214be",
+        "log": "b6f78b7dd3fb3fd616a045b5dd389003f30d73b35ec6126edf37ec5eba482a32",
     },
     "recharge": {
-        "csv": "a5fbb1bb30696ed9c58857310cf38656dbf7bccf65e060997b18934a9e0f2cc5",
-        "log": "00b73e347b378b29a9d321dd7614132c1f0732aed2b482e1eeff368896f54f05",
+        "csv": "db03fe58632d253b8f704da0a432c6b5a3bd9452f90ab4c782321714f61e2b87",
+        "log": "7a3bd98e5744472503a9765e0a237d3359edf82f7e73f9ee05591a2d9baf7119",
     },
     "synergy": {
-        "csv": "8ba88293c72752bdeebe7319c66439e5ca35cb708194014f294eafff742dffe5",
-        "log": "3330c0600332cb3d95a389bca36fc01afa0933689536a70358eb12de093a2e63",
+        "csv": "5b66d581de674b63bfb951c0b64d0f6abfd038c3ee06216dead51b121a071dce",
+        "log": "f9eb72f485c1c23e845d5df0da167a4d0a4513b94189ebe1d4bf1e0b605c465b",
     },
 }
 

@@ -169,10 +169,18 @@ def test_replayed_driver_inputs_reproduce_the_run(tmp_path):
             assert why and why.get("FaultDeadlineMiss"), (name, seq, why)
     # The replay starts a moment after the plant: compare the runs at the same
     # time after the ECU's switch to SYNERGY, not at the same plant time.
+    # The two runs are aligned only to within ALIGN_S: the switch is seen at
+    # 10 ms ticks, and the replayed frames jitter on a loaded (emulated)
+    # machine. A signal still moving is compared with a tolerance that
+    # includes how far it moves in ALIGN_S (measured on the recording).
     t_rec, t_rep = switch_time(rec, "SYNERGY"), switch_time(tmp_path / "rep.log", "SYNERGY")
     for col in ["engine_speed_rpm", "mg_speed_rpm", "vehicle_speed_kph"]:
         a, b = value_at(tmp_path / "rep.csv", col, t_rep + 2.5), value_at(rec_csv, col, t_rec + 2.5)
-        assert abs(a - b) <= 0.03 * max(abs(b), 1.0) + 1.0, (col, a, b, t_rec, t_rep)
+        drift = max(abs(value_at(rec_csv, col, t_rec + 2.5 + d) - b) for d in (-ALIGN_S, ALIGN_S))
+        assert abs(a - b) <= 0.03 * max(abs(b), 1.0) + 1.0 + drift, (col, a, b, drift, t_rec, t_rep)
+
+
+ALIGN_S = 0.1
 
 
 def switch_time(trace, to_mode):

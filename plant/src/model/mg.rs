@@ -7,7 +7,11 @@
 //! that the armature current follows the ECU's command (ECU_MgCommand):
 //!
 //! - **Grounded** (Table 1's "grounds the motor generator circuit"): the
-//!   bridge's low switches short the armature: I_a = −k ω / (R + R_on).
+//!   bridge is off, the armature de-energised: no current while the
+//!   back-EMF stays below V_t (the free-wheeling diodes block), and above it
+//!   the diodes conduct into the battery, as at full duty. (Shorting the
+//!   armature instead would pass k·ω/(R + R_on), some 670 A at 1000 rpm
+//!   through this 0.06 Ω circuit: no drive does that.)
 //! - **Electrified** (Forward or Reverse; Table 1 names the intent, the
 //!   command's sign carries the direction): I_a = the command, clamped by the
 //!   drive to ±`max_current_a`, to the battery's charge and discharge
@@ -52,8 +56,6 @@ impl DriveLimits {
 pub(super) struct MgTerm {
     /// Torque on the sun (weight ½: midpoint rule).
     pub lin: Lin,
-    /// The bridge is driving (Forward or Reverse); grounded otherwise.
-    pub enabled: bool,
     /// Armature current at the step's start, and its slope in ω_s.
     i_arm0: f64,
     di_dw: f64,
@@ -150,10 +152,14 @@ impl Plant {
         let g_sun = self.g_sun();
         let w = g_sun.dot(v);
         let (dis, chg) = self.battery_limits_a(soc);
-        let r_loop = c.r_arm + c.r_on;
         let mut limits = DriveLimits::default();
         let (i_arm0, di_dw) = if switch == MgSwitch::Grounded {
-            (-c.k * w / r_loop, -c.k / r_loop)
+            // Bridge off: a zero reference, which only the diodes (the
+            // saturated branch, above base speed) can override.
+            let mut diodes = DriveLimits::default();
+            let r = self.bridge_current(0.0, w, &c, &mut diodes);
+            limits.saturated = diodes.saturated;
+            r
         } else {
             let i_ref = self.limited_current(current_cmd_a, w, &c, (dis, chg), &mut limits);
             let (i, di) = self.bridge_current(i_ref, w, &c, &mut limits);
@@ -167,17 +173,7 @@ impl Plant {
         };
         let gamma = mg.damping_nm_s_per_rad;
         let lin = Lin { g: g_sun, f0: c.k * i_arm0 - gamma * w, df: c.k * di_dw - gamma };
-        MgTerm {
-            lin,
-            enabled: switch != MgSwitch::Grounded,
-            i_arm0,
-            di_dw,
-            w_sun: w,
-            v_oc,
-            discharge_limit_a: dis,
-            charge_limit_a: chg,
-            limits,
-        }
+        MgTerm { lin, i_arm0, di_dw, w_sun: w, v_oc, discharge_limit_a: dis, charge_limit_a: chg, limits }
     }
 
     /// The command after the drive's limits: machine current, top speed,
@@ -260,10 +256,6 @@ impl MgTerm {
     pub fn currents(&self, plant: &Plant, w_sun_mid: f64) -> MgCurrents {
         let i_a = self.i_arm0 + self.di_dw * (w_sun_mid - self.w_sun);
         let c = plant.circuit(self.v_oc);
-        if !self.enabled {
-            // Shorted through the low switches: no battery current.
-            return MgCurrents { armature_a: i_a, conduction_w: i_a * i_a * c.r_on, ..MgCurrents::default() };
-        }
         let i_b = c.battery_current(i_a, w_sun_mid);
         let v_t = c.terminal_v(i_b);
         let v_a = c.k * w_sun_mid + (c.r_arm + c.r_on) * i_a;

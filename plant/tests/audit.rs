@@ -1,0 +1,68 @@
+//! The audit's checks pass on the paper's vehicle and FAIL on vehicles
+//! broken on purpose: each check can fail.
+use std::path::Path;
+
+use hev_plant::VehicleParams;
+use hev_plant::audit;
+
+fn load(name: &str) -> VehicleParams {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("vehicles").join(name);
+    VehicleParams::from_toml_file(&p).unwrap()
+}
+
+#[test]
+fn every_check_passes_on_the_papers_vehicle() {
+    let checks = audit::all(&VehicleParams::paper()).unwrap();
+    assert_eq!(checks.len(), 9);
+    for c in &checks {
+        println!(
+            "{:<70} expected {:>12.5} simulated {:>12.5} tol {:.3e} {}",
+            c.name,
+            c.expected,
+            c.simulated,
+            c.tolerance,
+            if c.pass { "PASS" } else { "FAIL" }
+        );
+    }
+    for c in &checks {
+        assert!(c.pass, "{c:?}");
+    }
+}
+
+#[test]
+fn a_300_percent_efficient_converter_fails_the_balance() {
+    let checks = audit::all(&load("broken/tr3.toml")).unwrap();
+    let failed: Vec<_> = checks.iter().filter(|c| !c.pass).map(|c| c.name).collect();
+    println!("{failed:?}");
+    assert!(failed.iter().any(|n| n.starts_with("power-train balance")), "{checks:#?}");
+}
+
+#[test]
+fn a_converter_with_the_wrong_overrun_sign_fails() {
+    let checks = audit::all(&load("broken/overrun-sign.toml")).unwrap();
+    let failed: Vec<_> = checks.iter().filter(|c| !c.pass).map(|c| c.name).collect();
+    println!("{failed:?}");
+    assert!(failed.iter().any(|n| n.contains("engine braking")), "{checks:#?}");
+}
+
+#[test]
+fn a_wrong_drag_figure_fails_the_closed_forms() {
+    // The model given twice the drag of the closed form's vehicle: the top
+    // speed no longer matches the road-load balance computed for the file.
+    let p = VehicleParams::paper();
+    let mut model = p.clone();
+    model.vehicle.drag_coefficient *= 2.0;
+    let r = hev_plant::runs::run_open_loop(
+        &model,
+        &hev_plant::Actuators { sun_band_force_n: 8000.0, throttle_pct: 30.0, ..hev_plant::Actuators::SAFE },
+        &hev_plant::Environment::default(),
+        40.0,
+        0.01,
+    )
+    .unwrap();
+    let c = audit::powertrain_balance(&p, &r.samples, 0.0);
+    let ok = audit::powertrain_balance(&model, &r.samples, 0.0);
+    assert!(ok.pass, "{ok:?}");
+    // with the file's (lower) drag the road took less: the balance moves
+    assert!(c.simulated > ok.simulated, "{c:?} vs {ok:?}");
+}
