@@ -21,3 +21,21 @@ def test_bad_usage_and_bad_input_exit_2_failures_exit_1(hev, tmp_path):
     assert subprocess.run([hev, "run", "--set", "vehicle.mass_kg=-1", "synergy"], capture_output=True).returncode == 2
     r = subprocess.run([hev, "ecu", "--can", "nosuch0", "--duration-s", "1"], capture_output=True, text=True)
     assert r.returncode == 1 and "ip link add dev nosuch0 type vcan" in r.stderr, r.stderr
+
+
+def test_audit_passes_the_papers_vehicle_and_fails_a_broken_one(hev):
+    ok = subprocess.run([hev, "audit"], capture_output=True, text=True)
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    assert ok.stdout.count("PASS") == 9 and "FAIL" not in ok.stdout, ok.stdout
+    # a 300 %-efficient converter: the power-train balance fails, exit 1
+    bad = subprocess.run([hev, "audit", "--vehicle", str(ROOT / "plant/vehicles/broken/tr3.toml")],
+                         capture_output=True, text=True)
+    assert bad.returncode == 1, bad.stdout + bad.stderr
+    failed = [line for line in bad.stdout.splitlines() if line.endswith("FAIL")]
+    assert failed and all(line.startswith("power-train balance") for line in failed), bad.stdout
+    assert "checks failed" in bad.stderr
+    # the converter with the wrong overrun sign fails the engine-braking balance
+    bad = subprocess.run([hev, "audit", "--vehicle", str(ROOT / "plant/vehicles/broken/overrun-sign.toml")],
+                         capture_output=True, text=True)
+    assert bad.returncode == 1 and any("engine braking" in line and line.endswith("FAIL")
+                                       for line in bad.stdout.splitlines()), bad.stdout

@@ -63,6 +63,22 @@ def test_report_renders_in_chromium_with_every_image_and_table_2_from_the_csvs(h
         n = row["run"]
         assert page.text_by_id[f"t2-{n}-g_per_kwh"].strip() == row["rig_g_per_kwh"]
         assert page.text_by_id[f"t2-{n}-km_per_l"].strip() == row["rig_km_per_l"]
+        assert page.text_by_id[f"t2-{n}-corrected_g_per_kwh"].strip() == row["rig_corrected_g_per_kwh"]
+        assert page.text_by_id[f"t2-{n}-corrected_km_per_l"].strip() == row["rig_corrected_km_per_l"]
+    # The battery is counted: Synergy draws energy from it, so its corrected
+    # fuel per wheel energy is above its raw figure; engine drive's is not.
+    by_run = {r["run"]: r for r in rows}
+    assert float(by_run["synergy"]["battery_net_kj"]) > 0
+    assert float(by_run["synergy"]["rig_corrected_g_per_kwh"]) > float(by_run["synergy"]["rig_g_per_kwh"])
+    assert by_run["engine-drive"]["rig_corrected_g_per_kwh"] == by_run["engine-drive"]["rig_g_per_kwh"]
+    # The checks table: the page shows the CSV's results; identities are
+    # marked as such, and every check that could fail passed.
+    checks = list(csv.DictReader(open(out / "checks.csv")))
+    for i, c in enumerate(checks):
+        assert page.text_by_id[f"check-{i}-result"].strip() == c["result"]
+    results = [c["result"] for c in checks]
+    assert set(results) <= {"PASS", "identity"}, checks
+    assert results.count("PASS") >= 9
     # and the table says what the runs' own CSVs say
     for n in ("engine-drive", "synergy"):
         data = list(csv.DictReader(open(out / f"{n}.csv")))

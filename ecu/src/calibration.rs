@@ -66,6 +66,12 @@ pub struct Calibration {
     pub drive_limit_debounce_ms: u32,
     /// MG over-speed: above it Synergy is left and the throttle cut (DTC).
     pub mg_overspeed_rpm: f32,
+    /// Synergy's speed governor: above this |MG speed| the reaction current
+    /// grows to its largest over one band, then the throttle is taken back
+    /// over the next band.
+    pub mg_governor_rpm: f32,
+    /// Width of each of the governor's bands.
+    pub mg_governor_band_rpm: f32,
 }
 
 impl Default for Calibration {
@@ -101,6 +107,8 @@ impl Default for Calibration {
             battery_limit_margin: 0.9,
             drive_limit_debounce_ms: 300,
             mg_overspeed_rpm: 4300.0,
+            mg_governor_rpm: 3000.0,
+            mg_governor_band_rpm: 500.0,
         }
     }
 }
@@ -133,6 +141,8 @@ impl Calibration {
             self.mg_current_ki_per_s,
             self.battery_limit_margin,
             self.mg_overspeed_rpm,
+            self.mg_governor_rpm,
+            self.mg_governor_band_rpm,
         ]
         .iter()
         .all(|v| v.is_finite() && *v >= 0.0);

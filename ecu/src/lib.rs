@@ -768,6 +768,9 @@ impl Ecu {
             self.mg_overspeed = false;
             self.heal_dtc(Dtc::MgOverspeed);
         }
+        if t.mg_switch == MgSwitch::Reverse {
+            t.throttle_pct *= mg_control::synergy_throttle_share(&c, rpm);
+        }
         if self.mg_overspeed {
             t.throttle_pct = 0.0;
         }

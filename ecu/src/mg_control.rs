@@ -97,7 +97,10 @@ impl MgRegulator {
             }
             MgGoal::React => {
                 self.trim_a = 0.0;
-                -cal.synergy_current_a
+                // Above the governor speed the reaction grows towards the
+                // largest current, to hold the carrier back.
+                let over = governor_share(cal, x.mg_speed_rpm, cal.mg_governor_rpm);
+                -(cal.synergy_current_a + (i_max - cal.synergy_current_a).max(0.0) * over)
             }
         };
         let mut i = clamp(want, -i_max, i_max);
@@ -123,6 +126,22 @@ impl MgRegulator {
         self.cmd_a = i;
         i
     }
+}
+
+/// How far |MG speed| is into the governor's band above `from_rpm`, 0..1.
+pub fn governor_share(cal: &Calibration, mg_rpm: f32, from_rpm: f32) -> f32 {
+    let band = cal.mg_governor_band_rpm.max(1.0);
+    clamp((mg_rpm.abs() - from_rpm) / band, 0.0, 1.0)
+}
+
+/// Synergy's engine torque limit: the share of the driver's throttle the
+/// MG can still react. At launch the converter can drive the carrier harder
+/// than (1 + ξ) times the MG's torque, and the sun, at (1 + ξ) times the
+/// carrier with the car slow, then runs up towards its over-speed: from one
+/// governor band above `mg_governor_rpm` the throttle is taken back, to
+/// nothing two bands above it.
+pub fn synergy_throttle_share(cal: &Calibration, mg_rpm: f32) -> f32 {
+    1.0 - governor_share(cal, mg_rpm, cal.mg_governor_rpm + cal.mg_governor_band_rpm.max(1.0))
 }
 
 fn clamp(x: f32, lo: f32, hi: f32) -> f32 {

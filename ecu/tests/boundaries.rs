@@ -557,3 +557,118 @@ fn a_record_fills_its_buffer_exactly_or_is_refused() {
     let mut short = vec![0u8; n - 1];
     assert!(storage::encode_record(&fm, 1, &mut short).is_err(), "one byte short is refused");
 }
+
+/// The MG command the ECU sent in its last step.
+fn mg_command(b: &Bench) -> f32 {
+    for m in &b.last {
+        if let Message::EcuMgCommand(c) = m {
+            return c.mg_current_cmd_a();
+        }
+    }
+    panic!("no ECU_MgCommand in {:?}", b.last)
+}
+
+#[test]
+fn the_drive_limiting_the_command_sets_a_dtc_after_its_debounce_not_before() {
+    // Charging at 3300 rpm: electrified
+    let mut b = auto(5.0, 50.0);
+    b.car.mg_rpm = 3300.0;
+    b.run_ms(200);
+    assert_eq!(b.ecu.mode(), Mode::Charging);
+    b.car.drive_limited = true;
+    b.run_ms(290);
+    assert!(!b.ecu.faults().is_active(Dtc::MgDriveLimit), "before the 300 ms debounce");
+    b.run_ms(20);
+    assert!(b.ecu.faults().is_active(Dtc::MgDriveLimit), "after it");
+    assert!(last_status(&mut b).fault_mg_drive_limit());
+    // a short limiting episode, then clear: no new occurrence, and it heals
+    b.car.drive_limited = false;
+    b.run_ms(20);
+    assert!(!b.ecu.faults().is_active(Dtc::MgDriveLimit), "heals once the drive stops limiting");
+    b.car.drive_limited = true;
+    b.run_ms(200);
+    b.car.drive_limited = false;
+    b.run_ms(20);
+    let r = b.ecu.faults().records.iter().find(|r| r.dtc == Dtc::MgDriveLimit).unwrap();
+    assert_eq!(r.occurrences, 1, "200 ms of limiting is under the debounce");
+}
+
+#[test]
+fn mg_overspeed_leaves_synergy_cuts_the_throttle_and_sets_a_dtc() {
+    let mut b = auto(30.0, 50.0);
+    b.car.vehicle_kph = 40.0;
+    b.run_ms(800);
+    assert_eq!(b.ecu.mode(), Mode::Synergy);
+    b.car.mg_rpm = -4300.0;
+    b.run_ms(50);
+    assert_eq!(b.ecu.mode(), Mode::Synergy, "at the limit itself: no action");
+    b.car.mg_rpm = -4300.5;
+    b.run_ms(50);
+    assert!(b.ecu.faults().is_active(Dtc::MgOverspeed));
+    assert_eq!(b.sent_command().engine_throttle_cmd_pct(), 0.0);
+    assert_eq!(b.ecu.mode(), Mode::IceOnly, "Synergy refused: the sun band holds the sun");
+    b.car.mg_rpm = -4100.0;
+    b.run_ms(50);
+    assert!(b.ecu.faults().is_active(Dtc::MgOverspeed), "inside the 300 rpm hysteresis");
+    b.car.mg_rpm = -3999.5;
+    b.run_ms(50);
+    assert!(!b.ecu.faults().is_active(Dtc::MgOverspeed), "below it: healed");
+}
+
+#[test]
+fn charging_regulates_the_battery_current_and_grounding_commands_nothing() {
+    let mut b = auto(5.0, 50.0);
+    b.car.mg_rpm = 3300.0;
+    // An ideal drive: the battery current follows the command by the power
+    // balance at 180 V, with the circuit's 0.06 ohm.
+    let mut i_b = 0.0f32;
+    for _ in 0..300 {
+        b.car.battery_a = i_b;
+        b.tick();
+        let i_a = mg_command(&b);
+        let w = 3300.0 * std::f32::consts::PI / 30.0;
+        i_b = (0.40 * w * i_a + 0.06 * i_a * i_a) / 180.0;
+    }
+    assert_eq!(b.ecu.mode(), Mode::Charging);
+    assert!((i_b + 20.0).abs() < 0.3, "settles on the 20 A charge current: {i_b}");
+    // a lower charge limit from the BMS is kept, with the 10 % margin
+    b.car.charge_limit_a = 10.0;
+    for _ in 0..300 {
+        b.car.battery_a = i_b;
+        b.tick();
+        let i_a = mg_command(&b);
+        let w = 3300.0 * std::f32::consts::PI / 30.0;
+        i_b = (0.40 * w * i_a + 0.06 * i_a * i_a) / 180.0;
+    }
+    assert!((i_b + 9.0).abs() < 0.3, "0.9 x the 10 A limit: {i_b}");
+    // ICE only: MG grounded, no current asked
+    b.driver.throttle_pct = 12.0;
+    b.run_ms(800);
+    assert_eq!(b.ecu.mode(), Mode::IceOnly);
+    assert_eq!(mg_command(&b), 0.0);
+}
+
+#[test]
+fn synergy_governs_the_mg_speed_with_the_reaction_current_then_the_throttle() {
+    let mut b = auto(30.0, 50.0);
+    b.car.vehicle_kph = 10.0;
+    // limits wide enough that the battery does not cut the reaction here
+    b.car.discharge_limit_a = 400.0;
+    b.car.charge_limit_a = 400.0;
+    b.run_ms(800);
+    assert_eq!(b.ecu.mode(), Mode::Synergy);
+    let thr = |b: &Bench| b.sent_command().engine_throttle_cmd_pct();
+    b.car.mg_rpm = 3000.0;
+    b.run_ms(30);
+    assert_eq!((mg_command(&b), thr(&b)), (-150.0, 30.0), "at the governor speed itself: untouched");
+    b.car.mg_rpm = 3250.0;
+    b.run_ms(30);
+    assert_eq!((mg_command(&b), thr(&b)), (-175.0, 30.0), "half a band in: half the extra reaction");
+    b.car.mg_rpm = -3750.0;
+    b.run_ms(30);
+    assert_eq!((mg_command(&b), thr(&b)), (-200.0, 15.0), "second band: full reaction, half the throttle");
+    b.car.mg_rpm = 4000.0;
+    b.run_ms(30);
+    assert_eq!(thr(&b), 0.0, "two bands in: no throttle");
+    assert_eq!(b.ecu.mode(), Mode::Synergy, "below the over-speed: still Synergy");
+}

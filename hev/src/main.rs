@@ -171,6 +171,14 @@ enum Cmd {
     },
     /// Bus load of the DBC's schedule at 500 kbit/s and 1 Mbit/s.
     Busload,
+    /// The checks that could fail, on a vehicle: energy balances recomputed
+    /// from the logged signals, closed forms (top speed, converter stall, MG
+    /// no-load, coast-down), step halving. Each with its tolerance; exits 1
+    /// if any fails (try plant/vehicles/broken/tr3.toml).
+    Audit {
+        #[command(flatten)]
+        vehicle: VehicleArgs,
+    },
 }
 
 /// Why a command failed; [`CliError::exit_code`] tells usage from failure.
@@ -186,6 +194,8 @@ enum CliError {
     Input { path: PathBuf, source: std::io::Error },
     #[error("{path}: {source}")]
     Output { path: PathBuf, source: std::io::Error },
+    #[error("{failed} of {total} checks failed")]
+    Audit { failed: usize, total: usize },
     #[error("{count} line(s) not {what}")]
     Lines { count: u64, what: &'static str },
     #[error(transparent)]
@@ -221,6 +231,7 @@ fn main() -> ExitCode {
         Cmd::Report { .. } => "report",
         Cmd::Console { .. } => "console",
         Cmd::Busload => "busload",
+        Cmd::Audit { .. } => "audit",
     };
     match dispatch(cli.cmd) {
         Ok(()) => ExitCode::SUCCESS,
@@ -261,6 +272,7 @@ fn dispatch(cmd: Cmd) -> Result<(), CliError> {
             rt_priority.map(hev_host::pacing::set_realtime_priority).transpose().map_err(CliError::Usage)?;
             ecu(&can, duration_s, &storage, lockstep)
         }
+        Cmd::Audit { vehicle } => audit(&vehicle.load()?),
         Cmd::Busload => {
             println!("{:<22} {:>5} {:>6} {:>5} {:>9}", "message", "id", "cycle", "bits", "bit/s");
             for r in busload::rows() {
@@ -281,6 +293,26 @@ fn create(path: &Path) -> Result<BufWriter<File>, CliError> {
 fn write_samples(path: &Path, samples: &[hev_plant::Sample]) -> Result<(), CliError> {
     let w = create(path)?;
     write_csv(w, samples).map_err(|source| CliError::Output { path: path.to_path_buf(), source })
+}
+
+fn audit(params: &VehicleParams) -> Result<(), CliError> {
+    let checks = hev_plant::audit::all(params)?;
+    println!("{:<84} {:>12} {:>12} {:>10}  result", "check", "expected", "simulated", "tolerance");
+    for c in &checks {
+        println!(
+            "{:<84} {:>12.5} {:>12.5} {:>10.3e}  {}",
+            c.name,
+            c.expected,
+            c.simulated,
+            c.tolerance,
+            if c.pass { "PASS" } else { "FAIL" }
+        );
+    }
+    for c in &checks {
+        println!("  {}: {}", c.name, c.reason);
+    }
+    let failed = checks.iter().filter(|c| !c.pass).count();
+    if failed > 0 { Err(CliError::Audit { failed, total: checks.len() }) } else { Ok(()) }
 }
 
 fn ecu(can: &str, duration_s: Option<f64>, storage: &Path, lockstep: bool) -> Result<(), CliError> {

@@ -152,6 +152,12 @@ pub struct FuelCorrection {
     pub mileage_km_per_l: Option<f64>,
 }
 
+/// Below 1 kJ at the wheels (a held car creeping) there is no fuel
+/// consumption per wheel energy to speak of.
+pub const MIN_WHEEL_KWH: f64 = 1.0 / 3600.0;
+/// Below 1 m travelled there is no mileage to speak of.
+pub const MIN_DISTANCE_M: f64 = 1.0;
+
 /// SAE J1711's net-energy-change tolerance: ±1 % of the fuel energy.
 pub const J1711_TOLERANCE: f64 = 0.01;
 
@@ -180,8 +186,11 @@ impl Summary {
             method,
             net_energy_share: share,
             corrected_fuel_g: fuel,
-            fuel_consumption_g_per_kwh: (wheel > 1e-6 && method != CorrectionMethod::NotPossible).then(|| fuel / wheel),
-            mileage_km_per_l: (fuel > 1e-9 && self.distance_m > 0.0 && method != CorrectionMethod::NotPossible)
+            fuel_consumption_g_per_kwh: (wheel > MIN_WHEEL_KWH && method != CorrectionMethod::NotPossible)
+                .then(|| fuel / wheel),
+            mileage_km_per_l: (fuel > 1e-9
+                && self.distance_m > MIN_DISTANCE_M
+                && method != CorrectionMethod::NotPossible)
                 .then(|| (self.distance_m / 1000.0) / (fuel / fuel_density_g_per_l)),
         }
     }
@@ -208,8 +217,9 @@ pub fn summarise(r: &RunResult) -> Summary {
         fuel_used_g: fuel,
         distance_m: last.distance_m,
         wheel_energy_kwh: wheel_kwh,
-        fuel_consumption_g_per_kwh: (wheel_kwh > 1e-6).then(|| fuel / wheel_kwh),
-        mileage_km_per_l: (fuel > 1e-9 && last.distance_m > 0.0).then(|| (last.distance_m / 1000.0) / (fuel / density)),
+        fuel_consumption_g_per_kwh: (wheel_kwh > MIN_WHEEL_KWH).then(|| fuel / wheel_kwh),
+        mileage_km_per_l: (fuel > 1e-9 && last.distance_m > MIN_DISTANCE_M)
+            .then(|| (last.distance_m / 1000.0) / (fuel / density)),
         rolled_back: last.distance_m < 0.0,
         energy_residual_rel: if sources > 0.0 { r.plant.energy_residual_j() / sources } else { 0.0 },
         battery_net_kwh: e.battery_chemical_j / 3.6e6,

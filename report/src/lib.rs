@@ -6,7 +6,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use hev_plant::VehicleParams;
-use hev_plant::checks::{self, Check};
+use hev_plant::checks;
 use hev_plant::runs::{Summary, summarise, write_csv};
 use plotters::prelude::*;
 
@@ -35,6 +35,11 @@ pub struct CheckRow {
     pub simulated: String,
     /// Error.
     pub error: String,
+    /// Largest accepted error, or "identity" for a figure that holds by
+    /// construction (shown, not counted as a validation).
+    pub tolerance: String,
+    /// PASS, FAIL, or "identity".
+    pub result: String,
 }
 
 /// What `write` produced.
@@ -45,6 +50,10 @@ pub struct Report {
     pub runs: Vec<(String, Summary)>,
     /// Table 2: (run, our g/kWh, our km/L).
     pub table2: Vec<(String, f64, f64)>,
+    /// Table 2 corrected for the charge balance: (g/kWh, km/L, net battery kJ).
+    pub table2_corrected: Vec<(f64, f64, f64)>,
+    /// The charge-path efficiency the correction used.
+    pub eta_chg: f64,
     /// The checks.
     pub checks: Vec<CheckRow>,
     /// Fig. 8: MG speed with ξ = 2 and ξ = 2.5.
@@ -251,17 +260,25 @@ pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop) -> Result<(), ReportEr
     root.present().map_err(|x| ReportError::Plot(format!("{}: {x}", path.display())))
 }
 
-fn fmt_check(name: &str, c: &Check, unit: &str, digits: usize) -> CheckRow {
+/// A figure that holds by construction: shown, marked "identity".
+fn identity(name: String, expected: String, simulated: String, error: String) -> CheckRow {
+    CheckRow { name, expected, simulated, error, tolerance: "identity".into(), result: "identity".into() }
+}
+
+fn audit_row(a: &hev_plant::audit::Audit) -> CheckRow {
     CheckRow {
-        name: name.into(),
-        expected: format!("{:.digits$} {unit}", c.expected),
-        simulated: format!("{:.digits$} {unit}", c.simulated),
-        error: format!("{:.2e}", c.rel_error()),
+        name: a.name.into(),
+        expected: format!("{:.4}", a.expected),
+        simulated: format!("{:.4}", a.simulated),
+        error: format!("{:.2e}", (a.simulated - a.expected).abs()),
+        tolerance: format!("{:.2e}: {}", a.tolerance, a.reason),
+        result: if a.pass { "PASS" } else { "FAIL" }.into(),
     }
 }
 
-/// The analytical checks of the runs: eq. (7) at every sample, eq. (1)'s
-/// no-load speed, eq. (2) across SOC, the coast-down, the energy balance.
+/// The checks of the runs: the identities (eq. 7 at every sample, eq. 2
+/// across SOC, the booked energy residual), shown as such, then the audit's
+/// checks that could fail, with PASS/FAIL.
 fn check_rows(
     params: &VehicleParams,
     runs: &[(String, ClosedLoop)],
@@ -271,33 +288,33 @@ fn check_rows(
     let xi_runs = runs.iter().map(|(n, r)| (n.as_str(), r, params.psd.ring_to_sun_ratio));
     for (name, r, xi) in xi_runs.chain(std::iter::once(("recharge-xi-2.5", r25, 2.5))) {
         let e = checks::eq7_max_rel_error(&r.result.samples, xi);
-        checks_rows.push(CheckRow {
-            name: format!("eq. (7), {name}: (1+ξ)ω_c = ω_s + ξω_r at every sample"),
-            expected: "0".into(),
-            simulated: format!("max residual {e:.1e}"),
-            error: format!("{e:.1e}"),
-        });
+        checks_rows.push(identity(
+            format!("eq. (7), {name}: (1+ξ)ω_c = ω_s + ξω_r at every sample (the sun's speed is eliminated by it)"),
+            "0".into(),
+            format!("max residual {e:.1e}"),
+            format!("{e:.1e}"),
+        ));
     }
-    let nl = checks::mg_no_load_speed(params)?;
-    checks_rows.push(fmt_check("eq. (1): MG steady no-load speed", &nl, "rpm", 1));
     let syn = &runs[2].1;
     let e2 = checks::eq2_max_error_v(params, &syn.result.samples);
-    checks_rows.push(CheckRow {
-        name: "eq. (2): terminal voltage across SOC (synergy run)".into(),
-        expected: "V_o(1 − α(1−x)/(1 − β(1−x))) − R·I".into(),
-        simulated: format!("max deviation {e2:.4} V"),
-        error: format!("{e2:.1e} V"),
-    });
-    let cd = checks::coast_down(params)?;
-    checks_rows.push(fmt_check("coast-down at 25 m/s vs road load", &cd, "m/s²", 4));
+    checks_rows.push(identity(
+        "eq. (2): terminal voltage across SOC (synergy run; the model's own formula)".into(),
+        "V_o(1 − α(1−x)/(1 − β(1−x))) − R·I".into(),
+        format!("max deviation {e2:.4} V"),
+        format!("{e2:.1e} V"),
+    ));
     for (name, r) in runs {
         let s = summarise(&r.result);
-        checks_rows.push(CheckRow {
-            name: format!("energy balance, {name}"),
-            expected: "sources = Δstored + losses".into(),
-            simulated: format!("residual {:.1e} of the sources", s.energy_residual_rel),
-            error: format!("{:.1e}", s.energy_residual_rel.abs()),
-        });
+        checks_rows.push(identity(
+            format!("booked energy residual, {name} (sums the solve's own forces)"),
+            "sources = Δstored + losses".into(),
+            format!("residual {:.1e} of the sources", s.energy_residual_rel),
+            format!("{:.1e}", s.energy_residual_rel.abs()),
+        ));
+    }
+    // The checks that could fail (plant::audit; `hev audit`).
+    for a in hev_plant::audit::all(params)? {
+        checks_rows.push(audit_row(&a));
     }
     Ok(checks_rows)
 }
@@ -349,24 +366,52 @@ pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str))
             (n.to_string(), s.fuel_consumption_g_per_kwh.unwrap_or(f64::NAN), s.mileage_km_per_l.unwrap_or(f64::NAN))
         })
         .collect();
-    let mut t2 = String::from("run,paper_g_per_kwh,rig_g_per_kwh,paper_km_per_l,rig_km_per_l\n");
-    for ((n, pg, pk), (_, g, k)) in PAPER_TABLE2.iter().zip(&table2) {
-        let _ = writeln!(t2, "{n},{pg},{g:.1},{pk},{k:.2}");
+    let eta_chg = hev_sim::open_loop::charge_path_efficiency(params)?;
+    let table2_corrected: Vec<(f64, f64, f64)> = PAPER_TABLE2
+        .iter()
+        .map(|(n, _, _)| {
+            let s = summaries.iter().find(|(m, _)| m == n).map(|(_, s)| *s).unwrap_or_else(|| summaries[0].1);
+            let e = &params.engine;
+            let c = s.corrected(eta_chg, e.fuel_density_g_per_l, e.fuel_lower_heating_value_mj_per_kg);
+            (
+                c.fuel_consumption_g_per_kwh.unwrap_or(f64::NAN),
+                c.mileage_km_per_l.unwrap_or(f64::NAN),
+                s.battery_net_kwh * 3600.0,
+            )
+        })
+        .collect();
+    let mut t2 = String::from(
+        "run,paper_g_per_kwh,rig_g_per_kwh,paper_km_per_l,rig_km_per_l,rig_corrected_g_per_kwh,rig_corrected_km_per_l,battery_net_kj\n",
+    );
+    for (((n, pg, pk), (_, g, k)), (cg, ck, kj)) in PAPER_TABLE2.iter().zip(&table2).zip(&table2_corrected) {
+        let _ = writeln!(t2, "{n},{pg},{g:.1},{pk},{k:.2},{cg:.1},{ck:.2},{kj:.0}");
     }
     write_file(dir.join("table2.csv"), t2)?;
-    let mut ck = String::from("check,expected,simulated,error\n");
+    let mut ck = String::from("check,expected,simulated,error,tolerance,result\n");
     for c in &checks_rows {
-        let _ = writeln!(ck, "\"{}\",\"{}\",\"{}\",{}", c.name, c.expected, c.simulated, c.error);
+        let _ = writeln!(
+            ck,
+            "\"{}\",\"{}\",\"{}\",{},\"{}\",{}",
+            c.name, c.expected, c.simulated, c.error, c.tolerance, c.result
+        );
     }
     write_file(dir.join("checks.csv"), ck)?;
-    let report = Report { dir: dir.to_path_buf(), runs: summaries, table2, checks: checks_rows, fig8_mg_rpm: fig8 };
+    let report = Report {
+        dir: dir.to_path_buf(),
+        runs: summaries,
+        table2,
+        table2_corrected,
+        eta_chg,
+        checks: checks_rows,
+        fig8_mg_rpm: fig8,
+    };
     write_file(dir.join("report.md"), markdown(&report))?;
     write_file(dir.join("report.html"), html(&report))?;
     Ok(report)
 }
 
 const DEFINITIONS: &str = "Fuel consumption is the fuel mass over the energy the half shafts delivered to the driven wheels (∫ max(M_d·Ω, 0) dt), in g/kWh; mileage is the distance over the fuel volume at 745 g/L, in km/L. Both runs are 40 s from rest, 30 % throttle.";
-const DIFFERENCE: &str = "The rig's figures keep the paper's direction (Synergy better on both) but not its size: ours include the launch through the torque converter, our MG is the soft machine that Figs. 8-9 require (6.6 kW at 2000 rpm, not 25 kW), and the paper says neither over what distance nor with which definitions it measured.";
+const DIFFERENCE: &str = "Raw, Synergy looks better, as in the paper: but it takes its extra wheel energy from the battery, which the raw figures do not count. Corrected for the charge balance (the starred columns: the fuel the engine would burn to put the net battery energy back, at the run's own engine efficiency and the Recharge run's charge-path efficiency eta_chg), engine drive wins: the engine runs the same point in both modes, and a kWh that goes fuel, engine, MG, battery, MG, wheels loses more than one that goes fuel, engine, wheels. The paper's Synergy figures cannot be reached by any accounting that counts the battery: 16.65 km/L at its 1.145 g/s needs 92 km/h mean speed, and with its 313.5 g/kWh a 48 % tank-to-wheel efficiency, above the engine's own best (35 % at 236 g/kWh). Both runs are 40 s from rest, launch included.";
 
 const FIG8_NOTE: &str = "With the ring held, eq. (7) gives MG = (1 + ξ) × carrier: 3 × 1100 = 3300 rpm with ξ = 2; Fig. 8's 3850/1100 = 3.5 means ξ = 2.5.";
 
@@ -401,17 +446,22 @@ fn markdown(r: &Report) -> String {
     );
     let _ = writeln!(
         s,
-        "## Table 2\n\n| run | g/kWh, paper | g/kWh, rig | km/L, paper | km/L, rig |\n|---|---|---|---|---|"
+        "## Table 2\n\n| run | g/kWh, paper | g/kWh, rig | g/kWh*, rig | km/L, paper | km/L, rig | km/L*, rig | battery net |\n|---|---|---|---|---|---|---|---|"
     );
-    for ((n, pg, pk), (_, g, k)) in PAPER_TABLE2.iter().zip(&r.table2) {
-        let _ = writeln!(s, "| {n} | {pg} | {g:.1} | {pk} | {k:.2} |");
+    for (((n, pg, pk), (_, g, k)), (cg, ck, kj)) in PAPER_TABLE2.iter().zip(&r.table2).zip(&r.table2_corrected) {
+        let _ = writeln!(s, "| {n} | {pg} | {g:.1} | {cg:.1} | {pk} | {k:.2} | {ck:.2} | {kj:.0} kJ |");
     }
+    let _ = writeln!(s, "\n\\* corrected for the charge balance, eta_chg = {:.3}.", r.eta_chg);
     let _ = writeln!(
         s,
-        "\n{DEFINITIONS}\n\n{DIFFERENCE}\n\nData: [table2.csv](table2.csv).\n\n## Analytical checks\n\n| check | expected | simulated | error |\n|---|---|---|---|"
+        "\n{DEFINITIONS}\n\n{DIFFERENCE}\n\nData: [table2.csv](table2.csv).\n\n## Analytical checks\n\nRows marked identity hold by construction and validate nothing; the PASS/FAIL rows are recomputed from the logged signals and closed forms and fail on a broken vehicle (`hev audit --vehicle plant/vehicles/broken/tr3.toml`).\n\n| check | expected | simulated | error | tolerance | result |\n|---|---|---|---|---|---|"
     );
     for c in &r.checks {
-        let _ = writeln!(s, "| {} | {} | {} | {} |", c.name, c.expected, c.simulated, c.error);
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} |",
+            c.name, c.expected, c.simulated, c.error, c.tolerance, c.result
+        );
     }
     let _ = writeln!(s, "\nData: [checks.csv](checks.csv).\n");
     s.push_str(&CONTRADICTIONS.replacen("# ", "## ", 1));
@@ -504,28 +554,31 @@ fn html(r: &Report) -> String {
         r.fig8_mg_rpm.1,
         esc(FIG8_NOTE)
     );
-    s.push_str("<h2>Table 2</h2><table id=\"table2\"><tr><th>run</th><th>g/kWh, paper</th><th>g/kWh, rig</th><th>km/L, paper</th><th>km/L, rig</th></tr>");
-    for ((n, pg, pk), (_, g, k)) in PAPER_TABLE2.iter().zip(&r.table2) {
+    s.push_str("<h2>Table 2</h2><table id=\"table2\"><tr><th>run</th><th>g/kWh, paper</th><th>g/kWh, rig</th><th>g/kWh*, rig</th><th>km/L, paper</th><th>km/L, rig</th><th>km/L*, rig</th><th>battery net</th></tr>");
+    for (((n, pg, pk), (_, g, k)), (cg, ck, kj)) in PAPER_TABLE2.iter().zip(&r.table2).zip(&r.table2_corrected) {
         let _ = write!(
             s,
-            "<tr><td>{n}</td><td>{pg}</td><td id=\"t2-{n}-g_per_kwh\">{g:.1}</td><td>{pk}</td><td id=\"t2-{n}-km_per_l\">{k:.2}</td></tr>"
+            "<tr><td>{n}</td><td>{pg}</td><td id=\"t2-{n}-g_per_kwh\">{g:.1}</td><td id=\"t2-{n}-corrected_g_per_kwh\">{cg:.1}</td><td>{pk}</td><td id=\"t2-{n}-km_per_l\">{k:.2}</td><td id=\"t2-{n}-corrected_km_per_l\">{ck:.2}</td><td>{kj:.0} kJ</td></tr>"
         );
     }
     let _ = write!(
         s,
-        "</table><p>{}</p><p>{}</p><p>Data: <a href=\"table2.csv\">table2.csv</a>.</p>",
+        "</table><p>* corrected for the charge balance, eta_chg = {:.3}.</p><p>{}</p><p>{}</p><p>Data: <a href=\"table2.csv\">table2.csv</a>.</p>",
+        r.eta_chg,
         esc(DEFINITIONS),
         esc(DIFFERENCE)
     );
-    s.push_str("<h2>Analytical checks</h2><table id=\"checks\"><tr><th>check</th><th>expected</th><th>simulated</th><th>error</th></tr>");
-    for c in &r.checks {
+    s.push_str("<h2>Analytical checks</h2><p>Rows marked identity hold by construction and validate nothing; the PASS/FAIL rows are recomputed from the logged signals and closed forms and fail on a broken vehicle (hev audit --vehicle plant/vehicles/broken/tr3.toml).</p><table id=\"checks\"><tr><th>check</th><th>expected</th><th>simulated</th><th>error</th><th>tolerance</th><th>result</th></tr>");
+    for (i, c) in r.checks.iter().enumerate() {
         let _ = write!(
             s,
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td id=\"check-{i}-result\">{}</td></tr>",
             esc(&c.name),
             esc(&c.expected),
             esc(&c.simulated),
-            esc(&c.error)
+            esc(&c.error),
+            esc(&c.tolerance),
+            esc(&c.result)
         );
     }
     s.push_str("</table><p>Data: <a href=\"checks.csv\">checks.csv</a>.</p>");

@@ -138,3 +138,23 @@ fn a_car_that_rolls_back_prints_no_mileage() {
         assert!(!s.rolled_back || s.distance_m > -0.05, "{grade} %: held: {s:?}");
     }
 }
+
+#[test]
+fn from_charging_to_synergy_the_governor_keeps_the_mg_below_its_overspeed() {
+    // Charging leaves the sun at 3300 rpm; released into Synergy at 30 %
+    // the converter would drive the carrier, and the sun at three times it,
+    // past 4300 rpm (it did, before the governor: 4321 rpm, and an
+    // over-speed DTC). The ECU's governor raises the reaction current, then
+    // takes the throttle back.
+    let mut sc = scenario("two-modes", 50.0, "AUTO", 5.0, 0.0, 0.0, 8.0);
+    sc.throttle = vec![[0.0, 5.0], [4.0, 30.0]];
+    let r = run(&sc);
+    let mut seq = r.modes.clone();
+    seq.dedup();
+    assert_eq!(seq, [Mode::Startup, Mode::Charging, Mode::Synergy]);
+    let cal = hev_ecu::Calibration::default();
+    let max = r.result.samples.iter().map(|x| x.mg_speed_rpm.abs()).fold(0.0, f64::max);
+    assert!(max < cal.mg_overspeed_rpm as f64 - 300.0, "max |MG| {max} rpm");
+    assert!(!r.ecu.faults().records.iter().any(|d| d.dtc == Dtc::MgOverspeed));
+    assert_mg_within_limits(&r, "charging to synergy");
+}

@@ -39,7 +39,10 @@ class Restbus:
     at its DBC cycle time, with a real Profile 11 counter and CRC. Records
     what the ECU sends, decoded with cantools."""
 
-    PLANT = ["PLANT_Engine", "PLANT_Vehicle", "PLANT_Battery", "PLANT_Brakes"]
+    # Every cyclic plant frame the ECU receives, as the DBC's receivers say
+    # (the lockstep tick excepted): a new input in the DBC is played here too.
+    PLANT = [m.name for m in DB.messages
+             if m.senders == ["PLANT"] and "ECU" in m.receivers and m.cycle_time and m.name != "PLANT_Sync"]
 
     def __init__(self, bus):
         self.bus = bus
@@ -54,6 +57,9 @@ class Restbus:
             "EngineSpeed": 800.0,
             "VehicleSpeed": 0.0,
             "BatterySoc": 50.0,
+            "BatteryVoltage": 180.0,
+            "BatteryDischargeLimit": 100.0,
+            "BatteryChargeLimit": 60.0,
         }
         self.plant_on = True
         self.driver_on = True
