@@ -615,31 +615,30 @@ fn mg_overspeed_leaves_synergy_cuts_the_throttle_and_sets_a_dtc() {
     assert!(!b.ecu.faults().is_active(Dtc::MgOverspeed), "below it: healed");
 }
 
+/// An ideal drive for `ticks` steps: the battery current follows the ECU's
+/// armature current command by the power balance at 180 V and 3300 rpm,
+/// with the circuit's 0.06 ohm. Returns the last battery current.
+fn ideal_drive(b: &mut Bench, mut i_b: f32, ticks: u32) -> f32 {
+    let w = 3300.0 * std::f32::consts::PI / 30.0;
+    for _ in 0..ticks {
+        b.car.battery_a = i_b;
+        b.tick();
+        let i_a = mg_command(b);
+        i_b = (0.40 * w * i_a + 0.06 * i_a * i_a) / 180.0;
+    }
+    i_b
+}
+
 #[test]
 fn charging_regulates_the_battery_current_and_grounding_commands_nothing() {
     let mut b = auto(5.0, 50.0);
     b.car.mg_rpm = 3300.0;
-    // An ideal drive: the battery current follows the command by the power
-    // balance at 180 V, with the circuit's 0.06 ohm.
-    let mut i_b = 0.0f32;
-    for _ in 0..300 {
-        b.car.battery_a = i_b;
-        b.tick();
-        let i_a = mg_command(&b);
-        let w = 3300.0 * std::f32::consts::PI / 30.0;
-        i_b = (0.40 * w * i_a + 0.06 * i_a * i_a) / 180.0;
-    }
+    let i_b = ideal_drive(&mut b, 0.0, 300);
     assert_eq!(b.ecu.mode(), Mode::Charging);
     assert!((i_b + 20.0).abs() < 0.3, "settles on the 20 A charge current: {i_b}");
     // a lower charge limit from the BMS is kept, with the 10 % margin
     b.car.charge_limit_a = 10.0;
-    for _ in 0..300 {
-        b.car.battery_a = i_b;
-        b.tick();
-        let i_a = mg_command(&b);
-        let w = 3300.0 * std::f32::consts::PI / 30.0;
-        i_b = (0.40 * w * i_a + 0.06 * i_a * i_a) / 180.0;
-    }
+    let i_b = ideal_drive(&mut b, i_b, 300);
     assert!((i_b + 9.0).abs() < 0.3, "0.9 x the 10 A limit: {i_b}");
     // ICE only: MG grounded, no current asked
     b.driver.throttle_pct = 12.0;

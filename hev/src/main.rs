@@ -297,16 +297,9 @@ fn write_samples(path: &Path, samples: &[hev_plant::Sample]) -> Result<(), CliEr
 
 fn audit(params: &VehicleParams) -> Result<(), CliError> {
     let checks = hev_plant::audit::all(params)?;
-    println!("{:<84} {:>12} {:>12} {:>10}  result", "check", "expected", "simulated", "tolerance");
+    println!("{}", hev_plant::audit::HEADER);
     for c in &checks {
-        println!(
-            "{:<84} {:>12.5} {:>12.5} {:>10.3e}  {}",
-            c.name,
-            c.expected,
-            c.simulated,
-            c.tolerance,
-            if c.pass { "PASS" } else { "FAIL" }
-        );
+        println!("{c}");
     }
     for c in &checks {
         println!("  {}: {}", c.name, c.reason);

@@ -32,6 +32,24 @@ pub struct Audit {
     pub pass: bool,
 }
 
+impl core::fmt::Display for Audit {
+    /// One row: name, expected, simulated, tolerance, PASS or FAIL.
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "{:<84} {:>12.5} {:>12.5} {:>10.3e}  {}",
+            self.name,
+            self.expected,
+            self.simulated,
+            self.tolerance,
+            if self.pass { "PASS" } else { "FAIL" }
+        )
+    }
+}
+
+/// The header over [`Audit`]'s rows.
+pub const HEADER: &str = "check                                                                                    expected    simulated  tolerance  result";
+
 /// Kinetic energy of the car from one logged sample: the body and every
 /// rotating inertia at its logged speed.
 fn kinetic_energy_j(p: &VehicleParams, x: &Sample) -> f64 {

@@ -15,34 +15,27 @@ fn every_check_passes_on_the_papers_vehicle() {
     let checks = audit::all(&VehicleParams::paper()).unwrap();
     assert_eq!(checks.len(), 9);
     for c in &checks {
-        println!(
-            "{:<70} expected {:>12.5} simulated {:>12.5} tol {:.3e} {}",
-            c.name,
-            c.expected,
-            c.simulated,
-            c.tolerance,
-            if c.pass { "PASS" } else { "FAIL" }
-        );
-    }
-    for c in &checks {
+        println!("{c}");
         assert!(c.pass, "{c:?}");
     }
 }
 
+/// The names of the checks a vehicle file fails.
+fn failed(file: &str) -> Vec<&'static str> {
+    let checks = audit::all(&load(file)).unwrap();
+    checks.iter().filter(|c| !c.pass).map(|c| c.name).collect()
+}
+
 #[test]
 fn a_300_percent_efficient_converter_fails_the_balance() {
-    let checks = audit::all(&load("broken/tr3.toml")).unwrap();
-    let failed: Vec<_> = checks.iter().filter(|c| !c.pass).map(|c| c.name).collect();
-    println!("{failed:?}");
-    assert!(failed.iter().any(|n| n.starts_with("power-train balance")), "{checks:#?}");
+    let f = failed("broken/tr3.toml");
+    assert!(!f.is_empty() && f.iter().all(|n| n.starts_with("power-train balance")), "{f:?}");
 }
 
 #[test]
 fn a_converter_with_the_wrong_overrun_sign_fails() {
-    let checks = audit::all(&load("broken/overrun-sign.toml")).unwrap();
-    let failed: Vec<_> = checks.iter().filter(|c| !c.pass).map(|c| c.name).collect();
-    println!("{failed:?}");
-    assert!(failed.iter().any(|n| n.contains("engine braking")), "{checks:#?}");
+    let f = failed("broken/overrun-sign.toml");
+    assert!(f.iter().any(|n| n.contains("engine braking")), "{f:?}");
 }
 
 #[test]
