@@ -10,18 +10,20 @@ import subprocess
 
 import pytest
 
+T0 = 1765000000  # 2025-12-06 05:46:40 UTC
+
 PINNED = {
     "engine-drive": {
-        "csv": "253325b1862628f6d00837bb95907feb168e1124677ebb58f60e2b2bfb2543c1",
-        "log": "d4607c6dd3cb07adee60e20ba74041fc68f6407a9abdb3b8f467f129588885cb",
+        "csv": "1b3e6e5f6c340d973c1baf4a267114d945c259e815269f390e9eeb4c601b077d",
+        "log": "96cc158427ff935b3ea6869ad574ad718776a3cfabb17bfe6712d8a09c91913e",
     },
     "recharge": {
-        "csv": "26ad8dd502b33a436ae4f684a5956c0b80aae0b35b978bd05ed10b6fbe580a08",
-        "log": "651796e28cb1ed679a44fe672790f370332d2e97947a44c1dbf0ad123e131e89",
+        "csv": "3102d60f8f9bccbab1085c0dc76e7cb63bf0b4956e00a02fd049c04728d293ba",
+        "log": "fd686c9c87f2fe2367bc07c4249a8caa3f4afaf0ccf1b43172c16c7b77f4a953",
     },
     "synergy": {
-        "csv": "cf26e2ecbd0ffee0090e5e16deff216145dd59e30b2b7723e1e6fca8341e6d28",
-        "log": "f7ca0b80e3841e0243516d4c207940ecac25edb75de46cc8fb0903df563f1f57",
+        "csv": "b44bab72d825e0bb4e6ad762b44e51a6e02a00e2a7468aac1cbd38873bd8a9dd",
+        "log": "a816c97c96893f84db1957fb71cdd019f68fa6a9569f02f08c81d519fe131994",
     },
 }
 
@@ -33,7 +35,8 @@ def sha256(path):
 @pytest.fixture(scope="module")
 def runs(hev, tmp_path_factory):
     out = tmp_path_factory.mktemp("pinned")
-    subprocess.run([hev, "run", "all", "--out", str(out), "--log"], check=True, capture_output=True)
+    # a fixed start time: the default (now) would change every run's bytes
+    subprocess.run([hev, "run", "all", "--out", str(out), "--log", "--t0", str(T0)], check=True, capture_output=True)
     return out
 
 

@@ -183,6 +183,18 @@ def test_cantools_decode_command_and_logconvert_read_the_trace(hev, tmp_path):
         back = list(reader(str(dst)))
         assert len(back) == n, ext
         assert bytes(back[-1].data) == bytes(list(can.LogReader(str(trace)))[-1].data)
+    # The trace carries absolute time (default: the run's start), so the ASC
+    # header carries today's date, not 1970's.
+    import datetime
+    today = datetime.datetime.now()
+    head = (tmp_path / "recharge.asc").read_text().splitlines()[:3]
+    assert any(line.startswith("date ") and today.strftime("%b") in line and str(today.year) in line for line in head), head
+    # every frame has its own timestamp, in send order, on channel vcan0
+    msgs = list(can.LogReader(str(trace)))
+    stamps = [m.timestamp for m in msgs]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
+    assert abs(stamps[0] - today.timestamp()) < 3600
+    assert {m.channel for m in msgs} == {"vcan0"}
 
 
 def test_encode_e2e_protects_every_frame_as_the_ecu_and_profile_11_expect(hev, db):

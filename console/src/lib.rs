@@ -115,6 +115,10 @@ pub struct Console<B: Can> {
     recording: Option<(std::io::BufWriter<std::fs::File>, String)>,
     record_inputs: Option<std::io::BufWriter<std::fs::File>>,
     status: String,
+    /// The interface named on the traces' lines.
+    trace_channel: String,
+    /// The last trace stamp: each line's is later by at least 1 µs.
+    last_stamp_us: u64,
 }
 
 fn epoch_us() -> u64 {
@@ -144,11 +148,22 @@ where
             recording: None,
             record_inputs: record_inputs.map(std::io::BufWriter::new),
             status: String::new(),
+            trace_channel: name.replace(' ', "-"),
+            last_stamp_us: 0,
         }
     }
 
+    /// The interface its traces name on every line (default: the bus's
+    /// name), so that `canplayer` replays them with no mapping.
+    pub fn with_trace_channel(mut self, channel: &str) -> Self {
+        self.trace_channel = channel.to_string();
+        self
+    }
+
     fn log_frame(&mut self, id: u16, data: &[u8], sent: bool) {
-        let line = candump::format_line(epoch_us(), &self.name.replace(' ', "-"), id as u32, false, data);
+        let stamp = epoch_us().max(self.last_stamp_us + 1);
+        self.last_stamp_us = stamp;
+        let line = candump::format_line(stamp, &self.trace_channel, id as u32, false, data);
         if let Some((w, _)) = self.recording.as_mut() {
             let _ = writeln!(w, "{line}");
         }

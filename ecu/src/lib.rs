@@ -26,8 +26,9 @@ pub mod table1;
 use hev_protocol::e2e::{E2eReceiver, E2eSender};
 use hev_protocol::messages::{
     DriverCommand, DriverCommandKeyOn, DriverCommandManualMgSwitch, DriverCommandModeRequest, EcuActuatorCommand,
-    EcuActuatorCommandCmdActiveMode, EcuActuatorCommandMgSwitchCmd, EcuMgCommand, EcuStatus, EcuStatusActiveMode,
-    EcuSyncAck, PlantBattery, PlantBrakes, PlantDrive, PlantEngine, PlantMotorGenerator, PlantSync, PlantVehicle,
+    EcuActuatorCommandCmdActiveMode, EcuActuatorCommandEngineRunCmd, EcuActuatorCommandMgSwitchCmd, EcuMgCommand,
+    EcuStatus, EcuStatusActiveMode, EcuSyncAck, PlantBattery, PlantBrakes, PlantDrive, PlantEngine,
+    PlantMotorGenerator, PlantSync, PlantVehicle,
 };
 use hev_protocol::{Message, MessageSpec};
 use serde::{Deserialize, Serialize};
@@ -115,10 +116,13 @@ pub struct Command {
     pub mg_switch: MgSwitch,
     /// Armature current the MG's drive is to follow (ECU_MgCommand).
     pub mg_current_a: f32,
+    /// Ignition (ECU_ActuatorCommand.EngineRunCmd): off with the key.
+    pub engine_run: bool,
 }
 
 impl Command {
-    /// Bands released, MG grounded, throttle to idle.
+    /// Bands released, MG grounded, throttle to idle (the engine keeps
+    /// running).
     pub const SAFE: Command = Command {
         sun_band_force_n: 0.0,
         ring_band_force_n: 0.0,
@@ -126,6 +130,7 @@ impl Command {
         throttle_pct: 0.0,
         mg_switch: MgSwitch::Grounded,
         mg_current_a: 0.0,
+        engine_run: true,
     };
 }
 
@@ -875,6 +880,7 @@ impl Ecu {
             throttle_pct: clamp(t.throttle_pct, A::ENGINE_THROTTLE_CMD_PCT_MIN, A::ENGINE_THROTTLE_CMD_PCT_MAX),
             mg_switch: t.mg_switch,
             mg_current_a: clamp(t.mg_current_a, EcuMgCommand::MG_CURRENT_CMD_A_MIN, EcuMgCommand::MG_CURRENT_CMD_A_MAX),
+            engine_run: t.engine_run,
         };
         // The ramp can never produce both: a band still above `released` on
         // its way down keeps the other at zero (checked above), and this
@@ -894,6 +900,11 @@ impl Ecu {
         m.set_lockup_clutch_force_cmd_n_saturating(c.lockup_force_n);
         m.set_engine_throttle_cmd_pct_saturating(c.throttle_pct);
         m.set_mg_switch_cmd(c.mg_switch.wire());
+        m.set_engine_run_cmd(if c.engine_run {
+            EcuActuatorCommandEngineRunCmd::Run
+        } else {
+            EcuActuatorCommandEngineRunCmd::Off
+        });
         m.set_cmd_active_mode(self.mode.command());
         let mut msg = Message::from(m);
         msg.protect(&mut self.tx_cmd);

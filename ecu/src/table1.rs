@@ -40,9 +40,12 @@ pub fn command(mode: Mode, cal: &Calibration, throttle_pct: f32, manual: &Manual
         throttle_pct,
         mg_switch,
         mg_current_a: 0.0,
+        engine_run: true,
     };
     match mode {
-        Mode::Startup | Mode::Standby | Mode::Safe => Command::SAFE,
+        Mode::Startup | Mode::Safe => Command::SAFE,
+        // Key off: the ignition too.
+        Mode::Standby => Command { engine_run: false, ..Command::SAFE },
         Mode::Charging => Command {
             ring_band_force_n: cal.ring_band_apply_n,
             lockup_force_n: cal.lockup_apply_n,
@@ -80,8 +83,9 @@ mod tests {
         assert_eq!((c.lockup_force_n, c.throttle_pct), (0.0, 30.0));
         let c = command(Mode::Synergy, &cal, 30.0, &m);
         assert_eq!((c.sun_band_force_n, c.ring_band_force_n, c.mg_switch), (0.0, 0.0, MgSwitch::Reverse));
-        for mode in [Mode::Startup, Mode::Standby, Mode::Safe] {
+        for mode in [Mode::Startup, Mode::Safe] {
             assert_eq!(command(mode, &cal, 50.0, &m), Command::SAFE);
         }
+        assert_eq!(command(Mode::Standby, &cal, 50.0, &m), Command { engine_run: false, ..Command::SAFE });
     }
 }

@@ -50,6 +50,26 @@ struct VehicleArgs {
     ring_sun_ratio: Option<f64>,
 }
 
+/// The clock of a trace's timestamps.
+#[derive(clap::Args)]
+struct ClockArgs {
+    /// Time of the run's start in the trace, seconds since the Unix epoch
+    /// (default: now), so ASC and BLF conversions carry a real date; give a
+    /// fixed value for traces that must compare byte for byte.
+    #[arg(long)]
+    t0: Option<f64>,
+}
+
+impl ClockArgs {
+    fn t0_us(&self) -> Result<u64, CliError> {
+        match self.t0 {
+            None => Ok(closed_loop::epoch_now_us()),
+            Some(t) if t.is_finite() && (0.0..1e11).contains(&t) => Ok((t * 1e6).round() as u64),
+            Some(t) => Err(CliError::Usage(format!("--t0 must be seconds since the epoch in [0, 1e11), is {t}"))),
+        }
+    }
+}
+
 impl VehicleArgs {
     fn load(&self) -> Result<VehicleParams, CliError> {
         let mut sets = self.sets.clone();
@@ -83,6 +103,11 @@ enum Cmd {
         /// Open loop: run length (default: the paper's, 40 s or 20 s).
         #[arg(long)]
         duration_s: Option<f64>,
+        /// The interface named on the trace's lines (where a replay goes).
+        #[arg(long, default_value = "vcan0")]
+        channel: String,
+        #[command(flatten)]
+        clock: ClockArgs,
         #[command(flatten)]
         vehicle: VehicleArgs,
     },
@@ -144,6 +169,9 @@ enum Cmd {
         /// Run under SCHED_FIFO at this priority (1-99), ahead of ordinary processes.
         #[arg(long)]
         rt_priority: Option<i32>,
+        /// Lockstep: the trace's time of simulated 0 (real time uses the wall clock).
+        #[command(flatten)]
+        clock: ClockArgs,
         #[command(flatten)]
         vehicle: VehicleArgs,
     },
@@ -244,7 +272,7 @@ fn main() -> ExitCode {
 
 fn dispatch(cmd: Cmd) -> Result<(), CliError> {
     match cmd {
-        Cmd::Run { scenario, out, log, realtime, open_loop, duration_s, vehicle } => {
+        Cmd::Run { scenario, out, log, realtime, open_loop, duration_s, channel, clock, vehicle } => {
             let params = vehicle.load()?;
             if open_loop {
                 run_open_loop(&scenario, &out, duration_s, &params)
@@ -254,18 +282,20 @@ fn dispatch(cmd: Cmd) -> Result<(), CliError> {
                         "--duration-s is for --open-loop; a scenario sets its own length".into(),
                     ));
                 }
-                run(&scenario, &out, log, realtime, &params)
+                let trace = log.then(|| clock.t0_us()).transpose()?.map(|t0| (t0, channel.as_str()));
+                run(&scenario, &out, trace, realtime, &params)
             }
         }
         Cmd::Decode { file, json } => lines::decode(file.as_deref(), json),
         Cmd::Encode { e2e } => lines::encode(e2e),
         Cmd::Console { can, record_inputs, initial_soc_pct } => console(can, record_inputs, initial_soc_pct),
         Cmd::Report { out, vehicle } => report(&out, &vehicle.load()?),
-        Cmd::Plant { scenario, can, lockstep, no_driver, log, csv, rt_priority, vehicle } => {
+        Cmd::Plant { scenario, can, lockstep, no_driver, log, csv, rt_priority, clock, vehicle } => {
             let params = vehicle.load()?;
+            let t0_us = clock.t0_us()?;
             rt_priority.map(hev_host::pacing::set_realtime_priority).transpose().map_err(CliError::Usage)?;
             hev_host::stop_on_signals();
-            plant(&scenario, &can, lockstep, !no_driver, log, csv, &params)
+            plant(&scenario, &can, lockstep, !no_driver, PlantFiles { log, csv, t0_us }, &params)
         }
         Cmd::Ecu { can, duration_s, storage, lockstep, rt_priority } => {
             hev_host::stop_on_signals();
@@ -369,7 +399,13 @@ fn summary_line(name: &str, r: &hev_plant::runs::RunResult, modes: &[&str], eta_
     )
 }
 
-fn run(which: &str, out: &Path, log: bool, realtime: bool, params: &VehicleParams) -> Result<(), CliError> {
+fn run(
+    which: &str,
+    out: &Path,
+    log: Option<(u64, &str)>,
+    realtime: bool,
+    params: &VehicleParams,
+) -> Result<(), CliError> {
     let names: Vec<String> =
         if which == "all" { BUILT_IN.iter().map(|(n, _)| n.to_string()).collect() } else { vec![which.to_string()] };
     let scenarios = names.iter().map(|n| Scenario::load(n)).collect::<Result<Vec<_>, _>>()?;
@@ -377,9 +413,14 @@ fn run(which: &str, out: &Path, log: bool, realtime: bool, params: &VehicleParam
     let eta_chg = hev_sim::open_loop::charge_path_efficiency(params)?;
     println!("{SUMMARY_HEADER}");
     for sc in scenarios {
-        let mut trace = if log { Some(create(&out.join(format!("{}.log", sc.name)))?) } else { None };
+        let mut trace = if log.is_some() { Some(create(&out.join(format!("{}.log", sc.name)))?) } else { None };
         let t0 = std::time::Instant::now();
-        let r = closed_loop::run(&sc, params, trace.as_mut().map(|w| w as &mut dyn Write), realtime)?;
+        let tr = trace.as_mut().zip(log).map(|(w, (t0_us, channel))| closed_loop::Trace {
+            out: w as &mut dyn Write,
+            t0_us,
+            channel,
+        });
+        let r = closed_loop::run(&sc, params, tr, realtime)?;
         if let Some(w) = trace.as_mut() {
             w.flush().map_err(|source| CliError::Output { path: out.join(format!("{}.log", sc.name)), source })?;
         }
@@ -440,15 +481,22 @@ fn run_open_loop(which: &str, out: &Path, duration_s: Option<f64>, params: &Vehi
     Ok(())
 }
 
+/// What `hev plant` writes: its trace (with its clock) and its CSV.
+struct PlantFiles {
+    log: Option<PathBuf>,
+    csv: Option<PathBuf>,
+    t0_us: u64,
+}
+
 fn plant(
     scenario: &str,
     can: &str,
     lockstep: bool,
     drive: bool,
-    log: Option<PathBuf>,
-    csv: Option<PathBuf>,
+    files: PlantFiles,
     params: &VehicleParams,
 ) -> Result<(), CliError> {
+    let PlantFiles { log, csv, t0_us } = files;
     let sc = Scenario::load(scenario)?;
     let mut trace = log.as_deref().map(create).transpose()?;
     use hev_host::plant_host::{PlantHostOptions, Timing, run};
@@ -459,6 +507,7 @@ fn plant(
         timing: if lockstep { Timing::Lockstep } else { Timing::RealTime },
         params,
         log: trace.as_mut().map(|w| w as &mut dyn Write),
+        t0_us,
         ack_timeout: std::time::Duration::from_millis(200),
     })?;
     if let (Some(w), Some(path)) = (trace.as_mut(), log.as_ref()) {
@@ -554,7 +603,8 @@ fn console(can: Option<String>, record_inputs: Option<PathBuf>, initial_soc_pct:
         }
         None => {
             let bus = InProcessBus::new(&VehicleParams::paper(), initial_soc_pct)?;
-            hev_console::run(Console::new(bus, "in-process rig", rec))?;
+            // Its traces name vcan0, where `canplayer` would replay them.
+            hev_console::run(Console::new(bus, "in-process rig", rec).with_trace_channel("vcan0"))?;
         }
     }
     Ok(())

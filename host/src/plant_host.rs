@@ -42,6 +42,9 @@ pub struct PlantHostOptions<'a> {
     pub params: &'a VehicleParams,
     /// Where every frame sent and received goes, in candump format.
     pub log: Option<&'a mut dyn Write>,
+    /// Lockstep: the trace's time of simulated 0, µs since the epoch (real
+    /// time stamps with the wall clock).
+    pub t0_us: u64,
     /// Lockstep: how long to wait for the ECU's answer before going on.
     pub ack_timeout: Duration,
 }
@@ -105,6 +108,7 @@ struct Host<'a> {
     sync_tx: E2eSender,
     seen: Seen,
     epoch_us: u64,
+    last_stamp_us: Option<u64>,
     start: Instant,
     step_ms: u64,
     sent: u64,
@@ -113,11 +117,18 @@ struct Host<'a> {
 
 impl Host<'_> {
     /// A trace timestamp: simulated time in lockstep, the wall clock else.
-    fn stamp(&self, t_sim_ms: u64) -> u64 {
-        match self.o.timing {
-            Timing::Lockstep => t_sim_ms * 1000,
+    /// The trace's time for a frame at simulated `t_sim_ms`: t0 plus
+    /// simulated time in lockstep, the wall clock in real time; strictly
+    /// increasing either way, so the frames of one tick keep their order
+    /// with distinct stamps (1 µs apart in lockstep).
+    fn stamp(&mut self, t_sim_ms: u64) -> u64 {
+        let t = match self.o.timing {
+            Timing::Lockstep => self.o.t0_us + t_sim_ms * 1000,
             Timing::RealTime => self.epoch_us + self.start.elapsed().as_micros() as u64,
-        }
+        };
+        let t = t.max(self.last_stamp_us.map_or(0, |l| l + 1));
+        self.last_stamp_us = Some(t);
+        t
     }
 
     fn log(&mut self, t_ms: u64, line: impl FnOnce(u64, &str) -> String) {
@@ -203,6 +214,7 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
         sync_tx: E2eSender::new(),
         seen: Seen { last_mode: String::from("-"), ack_rx: E2eReceiver::new(14) },
         epoch_us: SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_micros() as u64).unwrap_or(0),
+        last_stamp_us: None,
         start: Instant::now(),
         step_ms,
         sent: 0,

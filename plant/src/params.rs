@@ -31,6 +31,14 @@ pub struct EngineParams {
     /// Lower heating value of the fuel: the fuel energy of the charge-balance
     /// correction (SAE J1711).
     pub fuel_lower_heating_value_mj_per_kg: f64,
+    /// The starter's torque on the crankshaft while it cranks.
+    pub starter_torque_nm: f64,
+    /// Friction and pumping torque with the ignition off: a + b·rpm.
+    pub friction_torque_nm: f64,
+    /// Friction and pumping torque with the ignition off: a + b·rpm.
+    pub friction_torque_per_rpm_nm: f64,
+    /// The starter lets go at this speed.
+    pub starter_cutout_rpm: f64,
 }
 
 /// Torque converter (Fig. 4).
@@ -446,6 +454,10 @@ impl EngineParams {
         }
         positive("engine.fuel_density_g_per_l", e.fuel_density_g_per_l)?;
         positive("engine.fuel_lower_heating_value_mj_per_kg", e.fuel_lower_heating_value_mj_per_kg)?;
+        non_negative("engine.starter_torque_nm", e.starter_torque_nm)?;
+        non_negative("engine.friction_torque_nm", e.friction_torque_nm)?;
+        non_negative("engine.friction_torque_per_rpm_nm", e.friction_torque_per_rpm_nm)?;
+        within("engine.starter_cutout_rpm", e.starter_cutout_rpm, 0.0, e.idle_speed_rpm)?;
         Ok(())
     }
 }

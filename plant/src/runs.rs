@@ -40,14 +40,30 @@ pub fn run_open_loop(
 /// The CSV columns, in order (see the README for sign conventions).
 pub const CSV_HEADER: &str = "time_s,engine_speed_rpm,engine_torque_nm,turbine_speed_rpm,mg_speed_rpm,mg_torque_nm,mg_current_a,carrier_speed_rpm,ring_speed_rpm,sun_speed_rpm,rear_wheel_speed_rpm,front_wheel_speed_rpm,vehicle_speed_kph,soc_pct,fuel_rate_g_per_s,fuel_used_g,distance_m,battery_voltage_v,battery_current_a,sun_band_force_n,ring_band_force_n,sun_band_torque_nm,ring_band_torque_nm,slip_rear";
 
-/// Writes samples as CSV with a header row (full precision).
+/// A sample's time as the integer number of microseconds it stands for
+/// (steps × step): the sum of many 1 ms steps drifts in its last digits
+/// (`1.9999999999998905`), the step count does not.
+pub fn exact_time(time_s: f64) -> String {
+    let us = (time_s * 1e6).round() as i64;
+    let (sign, us) = if us < 0 { ("-", -us) } else { ("", us) };
+    let (s, frac) = (us / 1_000_000, us % 1_000_000);
+    if frac == 0 {
+        format!("{sign}{s}")
+    } else {
+        let digits = format!("{frac:06}");
+        format!("{sign}{s}.{}", digits.trim_end_matches('0'))
+    }
+}
+
+/// Writes samples as CSV with a header row (full precision; time as
+/// [`exact_time`]).
 pub fn write_csv<W: Write>(mut w: W, samples: &[Sample]) -> io::Result<()> {
     writeln!(w, "{CSV_HEADER}")?;
     for s in samples {
         writeln!(
             w,
             "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            s.time_s,
+            exact_time(s.time_s),
             s.engine_speed_rpm,
             s.engine_torque_nm,
             s.turbine_speed_rpm,
@@ -74,6 +90,25 @@ pub fn write_csv<W: Write>(mut w: W, samples: &[Sample]) -> io::Result<()> {
         )?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::exact_time;
+
+    #[test]
+    fn times_print_as_the_steps_they_stand_for() {
+        assert_eq!(exact_time(1.9999999999998905), "2");
+        assert_eq!(exact_time(0.010000000000000002), "0.01");
+        assert_eq!(exact_time(12.345), "12.345");
+        assert_eq!(exact_time(0.0), "0");
+        assert_eq!(exact_time(-0.5), "-0.5");
+        let mut t = 0.0;
+        for _ in 0..1_369_000 {
+            t += 0.001;
+        }
+        assert_eq!(exact_time(t), "1369");
+    }
 }
 
 /// The figures a run is judged by.

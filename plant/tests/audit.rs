@@ -59,3 +59,16 @@ fn a_wrong_drag_figure_fails_the_closed_forms() {
     // with the file's (lower) drag the road took less: the balance moves
     assert!(c.simulated > ok.simulated, "{c:?} vs {ok:?}");
 }
+
+#[test]
+fn the_broken_vehicles_differ_from_the_papers_only_where_they_say() {
+    let paper = VehicleParams::paper();
+    let mut tr3 = load("broken/tr3.toml");
+    tr3.name = paper.name.clone();
+    tr3.torque_converter.torque_ratio = paper.torque_converter.torque_ratio.clone();
+    assert_eq!(tr3, paper);
+    let mut sign = load("broken/overrun-sign.toml");
+    sign.name = paper.name.clone();
+    sign.torque_converter.capacity_nm_s2_per_rad2 = paper.torque_converter.capacity_nm_s2_per_rad2.clone();
+    assert_eq!(sign, paper);
+}

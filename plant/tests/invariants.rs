@@ -20,10 +20,10 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(48))]
     #[test]
     fn every_step_leaves_a_finite_state(
-        cmds in prop::collection::vec((any_f64(), any_f64(), any_f64(), switch(), any_f64(), any_f64(), any_f64(), any_f64(), 1u32..400), 1..8)
+        cmds in prop::collection::vec((any_f64(), any_f64(), any_f64(), switch(), any_f64(), any_f64(), any_f64(), any_f64(), any::<bool>(), 1u32..400), 1..8)
     ) {
         let mut plant = Plant::new(VehicleParams::paper());
-        for (sun, ring, thr, sw, lockup, grade, mg_a, brake, steps) in cmds {
+        for (sun, ring, thr, sw, lockup, grade, mg_a, brake, ignition_on, steps) in cmds {
             let act = Actuators {
                 sun_band_force_n: sun,
                 ring_band_force_n: ring,
@@ -33,6 +33,7 @@ proptest! {
                 mg_current_cmd_a: mg_a,
                 brake_pedal_pct: brake,
                 regen_brake_torque_nm: 0.0,
+                ignition_on,
             };
             let env = Environment { grade_pct: grade.clamp(-30.0, 30.0), wind_speed_mps: 0.0 };
             for _ in 0..steps {

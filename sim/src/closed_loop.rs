@@ -163,12 +163,29 @@ impl<E: Can<Frame = BusFrame>> Rig<E> {
     }
 }
 
+/// Where a run's frames go as candump lines, and the trace's clock.
+pub struct Trace<'a> {
+    /// The lines.
+    pub out: &'a mut dyn Write,
+    /// Time of simulated 0, µs since the epoch: the k-th frame of the tick
+    /// at t ms is stamped t0 + t·1000 + k µs (absolute, distinct, in send
+    /// order).
+    pub t0_us: u64,
+    /// The channel written on each line (the interface a replay goes to).
+    pub channel: &'a str,
+}
+
+/// The wall clock now, µs since the epoch (a trace's default t0).
+pub fn epoch_now_us() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_micros() as u64)
+}
+
 /// Runs a scenario; `log` receives every frame as a candump line. With
 /// `realtime` each 10 ms tick starts at its absolute wall-clock deadline.
 pub fn run(
     sc: &Scenario,
     params: &VehicleParams,
-    mut log: Option<&mut dyn Write>,
+    mut log: Option<Trace<'_>>,
     realtime: bool,
 ) -> Result<ClosedLoop, SimError> {
     let mut rig = Rig::new(params, sc.initial_soc_pct)?;
@@ -184,10 +201,10 @@ pub fn run(
         }
         let inputs = DriverInputs::from_scenario(sc, t as f64 / 1000.0);
         let bus = rig.tick(Some(&inputs))?;
-        if let Some(w) = log.as_deref_mut() {
-            for f in &bus {
-                let line = candump::format_frame(t * 1000, "vcan0", f);
-                writeln!(w, "{line}").map_err(SimError::Trace)?;
+        if let Some(tr) = log.as_mut() {
+            for (k, f) in bus.iter().enumerate() {
+                let line = candump::format_frame(tr.t0_us + t * 1000 + k as u64, tr.channel, f);
+                writeln!(tr.out, "{line}").map_err(SimError::Trace)?;
             }
         }
         frames += bus.len() as u64;

@@ -44,6 +44,7 @@ pub fn actuators_from(c: &hev_ecu::Command) -> Actuators {
         mg_switch: mg_switch_from(c.mg_switch.wire()),
         lockup_force_n: c.lockup_force_n as f64,
         mg_current_cmd_a: c.mg_current_a as f64,
+        ignition_on: c.engine_run,
         ..Actuators::SAFE
     }
 }
@@ -107,6 +108,8 @@ impl PlantNode {
                     throttle_pct: m.engine_throttle_cmd_pct() as f64,
                     mg_switch: mg_switch_from(m.mg_switch_cmd()),
                     lockup_force_n: m.lockup_clutch_force_cmd_n() as f64,
+                    // An unknown value keeps the engine running (the safe default).
+                    ignition_on: m.engine_run_cmd() != EcuActuatorCommandEngineRunCmd::Off,
                     ..Actuators::SAFE
                 };
                 self.last_cmd_ms = Some(now_ms);

@@ -158,3 +158,33 @@ fn from_charging_to_synergy_the_governor_keeps_the_mg_below_its_overspeed() {
     assert!(!r.ecu.faults().records.iter().any(|d| d.dtc == Dtc::MgOverspeed));
     assert_mg_within_limits(&r, "charging to synergy");
 }
+
+#[test]
+fn key_off_stops_the_engine_and_key_on_starts_it_again() {
+    let mut rig = Rig::new(&VehicleParams::paper(), 50.0).unwrap();
+    let drive = |rig: &mut Rig, key_on: bool, until_ms: u64| {
+        let mut samples = Vec::new();
+        while rig.time_ms() < until_ms {
+            let i = DriverInputs {
+                key_on,
+                request: hev_protocol::messages::DriverCommandModeRequest::IceOnly,
+                ..DriverInputs::default()
+            };
+            rig.tick(Some(&i)).unwrap();
+            samples.push(rig.plant.node.plant.sample());
+        }
+        samples
+    };
+    let on = drive(&mut rig, true, 3_000);
+    assert!((on.last().unwrap().engine_speed_rpm - 800.0).abs() < 20.0, "idling: {:?}", on.last());
+    let off = drive(&mut rig, false, 8_000);
+    assert_eq!(rig.ecu.ecu.mode(), Mode::Standby);
+    let last = off.last().unwrap();
+    assert!(last.engine_speed_rpm.abs() < 1.0, "spun down: {last:?}");
+    // no fuel once the ignition is off (one frame's delay allowed)
+    assert!(off.iter().skip(5).all(|x| x.fuel_rate_g_per_s == 0.0), "fuel cut");
+    let again = drive(&mut rig, true, 12_000);
+    let last = again.last().unwrap();
+    assert!((last.engine_speed_rpm - 800.0).abs() < 20.0, "cranked and idling again: {last:?}");
+    assert!(again.iter().any(|x| x.engine_speed_rpm > 100.0 && x.engine_speed_rpm < 350.0), "cranking seen");
+}

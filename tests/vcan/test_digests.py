@@ -35,7 +35,8 @@ PINNED = {
 def test_lockstep_run_is_byte_identical(name, tmp_path):
     ecu = ecu_proc(tmp_path, "--lockstep")
     trace, out_csv = tmp_path / f"{name}.log", tmp_path / f"{name}.csv"
-    r = subprocess.run([str(HEV), "plant", name, "--can", CHANNEL, "--lockstep", "--log", str(trace), "--csv", str(out_csv)],
+    r = subprocess.run([str(HEV), "plant", name, "--can", CHANNEL, "--lockstep", "--t0", "1765000000", "--log", str(trace),
+                        "--csv", str(out_csv)],
                        capture_output=True, text=True, timeout=600)
     stop(ecu)
     assert r.returncode == 0, r.stderr

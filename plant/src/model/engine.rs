@@ -1,7 +1,7 @@
 //! The engine (Fig. 3): torque map with idle governor and fuel-cut
-//! limiter, and fuel flow from the BSFC map.
+//! limiter, fuel flow from the BSFC map, the ignition and the starter.
 use super::system::{Lin, Vec6, unit};
-use super::{ENGINE, Plant};
+use super::{Actuators, ENGINE, Plant, State};
 use crate::table::interp2;
 use crate::units::rad_s_to_rpm;
 
@@ -16,11 +16,45 @@ pub(super) struct EngineTerm {
 }
 
 impl Plant {
+    /// The ignition and the starter: switched on with the engine below the
+    /// starter's cut-out speed, the starter cranks until it gets there;
+    /// switched off, neither fuel nor spark.
+    pub(super) fn ignition(&self, next: &mut State, s0: &State, act: &Actuators) {
+        let cutout = self.params.engine.starter_cutout_rpm;
+        let rpm = rad_s_to_rpm(s0.v[ENGINE]);
+        next.ignition_on = act.ignition_on;
+        next.cranking = act.ignition_on && rpm < cutout && (s0.cranking || !s0.ignition_on);
+    }
+
     /// Engine brake torque at a speed and pedal: map (Fig. 3), idle governor,
     /// fuel-cut limiter. Returns (torque, effective throttle).
     pub fn engine_torque_nm(&self, speed_rad_s: f64, pedal_pct: f64) -> (f64, f64) {
+        self.engine_torque_with_nm(speed_rad_s, pedal_pct, true, false)
+    }
+
+    /// As [`Plant::engine_torque_nm`], with the ignition off (friction only:
+    /// the closed-throttle curve, no governor) or the starter cranking (its
+    /// torque added below its cut-out speed).
+    pub fn engine_torque_with_nm(
+        &self,
+        speed_rad_s: f64,
+        pedal_pct: f64,
+        ignition: bool,
+        cranking: bool,
+    ) -> (f64, f64) {
         let e = &self.params.engine;
         let rpm = rad_s_to_rpm(speed_rad_s);
+        if !ignition {
+            // Neither fuel nor spark: the friction the map was built with
+            // (plant/tools/engine_map.py), faded in over the first
+            // 10 rad/s so that the engine comes to rest smoothly.
+            let t = if speed_rad_s < 0.0 {
+                -self.params.solver.stopped_engine_damping_nm_s_per_rad * speed_rad_s
+            } else {
+                -(e.friction_torque_nm + e.friction_torque_per_rpm_nm * rpm) * libm::tanh(speed_rad_s / 10.0)
+            };
+            return (t, 0.0);
+        }
         let pedal = pedal_pct.clamp(0.0, 100.0);
         // Idle governor over the idle range of the pedal.
         let range = e.idle_range_throttle_pct;
@@ -40,6 +74,9 @@ impl Plant {
         if over > 0.0 {
             let closed = interp2(&e.speed_axis_rpm, &e.throttle_axis_pct, &e.torque_map_nm, rpm, 0.0);
             torque += over * (closed - torque);
+        }
+        if cranking && rpm < e.starter_cutout_rpm {
+            torque += e.starter_torque_nm;
         }
         if speed_rad_s < 0.0 {
             // A stopped engine does not run backwards: strong friction.
@@ -79,12 +116,11 @@ impl Plant {
     /// The engine's term: torque at the start of the step, slope by central
     /// difference (governor included; only a falling slope is kept, so the
     /// engine never adds stiffness that would destabilise the step).
-    pub(super) fn engine_term(&self, v: &Vec6, pedal_pct: f64) -> EngineTerm {
+    pub(super) fn engine_term(&self, v: &Vec6, pedal_pct: f64, ignition: bool, cranking: bool) -> EngineTerm {
         let h = self.params.solver.engine_slope_step_rad_s;
-        let (t_e, throttle_eff) = self.engine_torque_nm(v[ENGINE], pedal_pct);
-        let slope_e = (self.engine_torque_nm(v[ENGINE] + h, pedal_pct).0
-            - self.engine_torque_nm(v[ENGINE] - h, pedal_pct).0)
-            / (2.0 * h);
+        let at = |w: f64| self.engine_torque_with_nm(w, pedal_pct, ignition, cranking);
+        let (t_e, throttle_eff) = at(v[ENGINE]);
+        let slope_e = (at(v[ENGINE] + h).0 - at(v[ENGINE] - h).0) / (2.0 * h);
         EngineTerm {
             lin: Lin { g: unit(ENGINE), f0: t_e, df: slope_e.min(0.0) },
             torque_nm: t_e,

@@ -19,7 +19,7 @@ pub enum MgSwitch {
 }
 
 /// What the controller commands (ECU_ActuatorCommand).
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Actuators {
     /// Commanded tension force of the sun-side band, BB2.
     pub sun_band_force_n: f64,
@@ -40,6 +40,9 @@ pub struct Actuators {
     /// Wheel torque the ECU takes by regeneration (ECU_MgCommand): the
     /// friction brakes apply the pedal's demand less this.
     pub regen_brake_torque_nm: f64,
+    /// Ignition (ECU_ActuatorCommand.EngineRunCmd): off cuts fuel and spark,
+    /// the engine spins down; switched on at standstill the starter cranks it.
+    pub ignition_on: bool,
 }
 
 impl Actuators {
@@ -53,7 +56,15 @@ impl Actuators {
         mg_current_cmd_a: 0.0,
         brake_pedal_pct: 0.0,
         regen_brake_torque_nm: 0.0,
+        ignition_on: true,
     };
+}
+
+impl Default for Actuators {
+    /// [`Actuators::SAFE`]: the engine idling, everything else released.
+    fn default() -> Self {
+        Actuators::SAFE
+    }
 }
 
 /// Road and air (DRIVER_Environment).

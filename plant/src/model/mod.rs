@@ -189,6 +189,8 @@ impl Plant {
             ring_band_force_n: 0.0,
             lockup_force_n: 0.0,
             service_brake_torque_nm: 0.0,
+            ignition_on: true,
+            cranking: false,
             soc: params.battery.initial_soc_pct / 100.0,
             fuel_used_g: 0.0,
             distance_m: 0.0,
@@ -329,8 +331,9 @@ impl Plant {
         let mut next = s0;
         self.lag_actuators(&mut next, &s0, act, dt_s);
         self.lag_service_brakes(&mut next, &s0, act, dt_s);
+        self.ignition(&mut next, &s0, act);
         let t = Terms {
-            engine: self.engine_term(&v, act.throttle_pct),
+            engine: self.engine_term(&v, act.throttle_pct, next.ignition_on, next.cranking),
             converter: self.converter_term(&v),
             friction: self.friction_terms(&next, &v),
             mg: self.mg_term(act.mg_switch, act.mg_current_cmd_a, s0.soc, &v),

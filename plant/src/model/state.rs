@@ -68,6 +68,11 @@ pub struct State {
     pub lockup_force_n: f64,
     /// Applied service brake torque, all wheels, after the hydraulic lag.
     pub service_brake_torque_nm: f64,
+    /// The ignition as last commanded.
+    pub ignition_on: bool,
+    /// The starter is cranking (from the ignition's switching on at
+    /// standstill until the engine reaches the starter's cut-out speed).
+    pub cranking: bool,
     /// State of charge x of eq. (2), 0..=1.
     pub soc: f64,
     /// Fuel used.
