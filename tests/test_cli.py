@@ -39,3 +39,13 @@ def test_audit_passes_the_papers_vehicle_and_fails_a_broken_one(hev):
                          capture_output=True, text=True)
     assert bad.returncode == 1 and any("engine braking" in line and line.endswith("FAIL")
                                        for line in bad.stdout.splitlines()), bad.stdout
+
+
+def test_cargo_install_puts_a_working_hev_on_a_path(tmp_path):
+    """The README's install line, into a scratch root (reusing the build)."""
+    root = tmp_path / "root"
+    r = subprocess.run(["cargo", "install", "--path", "hev", "--locked", "--offline", "--root", str(root),
+                        "--target-dir", str(ROOT / "target")], cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = subprocess.run([str(root / "bin" / "hev"), "--version"], capture_output=True, text=True, check=True).stdout
+    assert out.startswith("hev 0."), out

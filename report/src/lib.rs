@@ -473,62 +473,25 @@ fn esc(x: &str) -> String {
 }
 
 /// Markdown of the contradictions, as simple HTML (headings, numbered items, bold, code).
+/// Markdown to HTML (CommonMark, pulldown-cmark); headings moved one level
+/// down, under the report's own `<h1>`.
 fn md_to_html(md: &str) -> String {
-    let inline = |l: &str| {
-        let mut out = String::new();
-        let mut bold = false;
-        let mut code = false;
-        let mut chars = esc(l).chars().peekable().collect::<Vec<_>>().into_iter().peekable();
-        while let Some(c) = chars.next() {
-            if c == '*' && chars.peek() == Some(&'*') {
-                chars.next();
-                out.push_str(if bold { "</b>" } else { "<b>" });
-                bold = !bold;
-            } else if c == '`' {
-                out.push_str(if code { "</code>" } else { "<code>" });
-                code = !code;
-            } else {
-                out.push(c);
-            }
-        }
-        out
+    use pulldown_cmark::{Event, HeadingLevel, Parser, Tag, TagEnd};
+    let down = |l: HeadingLevel| match l {
+        HeadingLevel::H1 => HeadingLevel::H2,
+        HeadingLevel::H2 => HeadingLevel::H3,
+        HeadingLevel::H3 => HeadingLevel::H4,
+        _ => HeadingLevel::H5,
     };
+    let events = Parser::new(md).map(|e| match e {
+        Event::Start(Tag::Heading { level, id, classes, attrs }) => {
+            Event::Start(Tag::Heading { level: down(level), id, classes, attrs })
+        }
+        Event::End(TagEnd::Heading(level)) => Event::End(TagEnd::Heading(down(level))),
+        e => e,
+    });
     let mut html = String::new();
-    let mut in_list = false;
-    let mut item = String::new();
-    let flush = |html: &mut String, item: &mut String| {
-        if !item.is_empty() {
-            let _ = write!(html, "<li>{}</li>", inline(item.trim()));
-            item.clear();
-        }
-    };
-    for line in md.lines() {
-        if let Some(h) = line.strip_prefix("# ") {
-            let _ = write!(html, "<h2>{}</h2>", inline(h));
-        } else if line.chars().next().is_some_and(|c| c.is_ascii_digit()) && line.contains(". ") {
-            flush(&mut html, &mut item);
-            if !in_list {
-                html.push_str("<ol>");
-                in_list = true;
-            }
-            item.push_str(line.split_once(". ").map(|x| x.1).unwrap_or(line));
-        } else if line.trim().is_empty() {
-            flush(&mut html, &mut item);
-            if in_list {
-                html.push_str("</ol>");
-                in_list = false;
-            }
-        } else if in_list {
-            item.push(' ');
-            item.push_str(line.trim());
-        } else {
-            let _ = write!(html, "<p>{}</p>", inline(line));
-        }
-    }
-    flush(&mut html, &mut item);
-    if in_list {
-        html.push_str("</ol>");
-    }
+    pulldown_cmark::html::push_html(&mut html, events);
     html
 }
 
@@ -586,4 +549,17 @@ fn html(r: &Report) -> String {
     // A self-check a browser runs on load: how many images decoded.
     s.push_str("<script>window.addEventListener('load',function(){var i=document.images,ok=0;for(var k=0;k<i.length;k++){if(i[k].complete&&i[k].naturalWidth>0)ok++;}document.body.setAttribute('data-images-loaded',ok+'/'+i.length);});</script></body></html>\n");
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::md_to_html;
+
+    #[test]
+    fn a_paragraph_over_several_lines_stays_one_paragraph() {
+        let h = md_to_html("# Title\n\nOne sentence\nthat goes on.\n\n1. **bold** `code`\n   more\n2. two\n");
+        assert!(h.contains("<h2>Title</h2>"), "{h}");
+        assert!(h.contains("<p>One sentence\nthat goes on.</p>"), "{h}");
+        assert!(h.contains("<li><strong>bold</strong> <code>code</code>\nmore</li>"), "{h}");
+    }
 }

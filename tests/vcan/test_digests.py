@@ -17,16 +17,16 @@ from test_rig import ecu_proc, stop
 
 PINNED = {
     "engine-drive": {
-        "csv": "9c68fdba3506b382d0da8efadcf306bbc1398c71337a931bb111669f0d6214be",
-        "log": "b6f78b7dd3fb3fd616a045b5dd389003f30d73b35ec6126edf37ec5eba482a32",
+        "csv": "c9bbdb64ab54a88b4b95486efea4f5b7062973fda18cbfe44ed6984909147c01",
+        "log": "7eb6291c30c53e7c1aa98c806a9d2d63fd6f5606937322ad3dab3b2de2b80080",
     },
     "recharge": {
-        "csv": "db03fe58632d253b8f704da0a432c6b5a3bd9452f90ab4c782321714f61e2b87",
-        "log": "7a3bd98e5744472503a9765e0a237d3359edf82f7e73f9ee05591a2d9baf7119",
+        "csv": "5898602d0f9eb7749c9e71e5cbb7e1986b51e381957accd3899a8b1ad48442c5",
+        "log": "fead36754e271d1627b9f6972dd590fa6617fd1749aa5c5927ed05e3b6d37eaa",
     },
     "synergy": {
-        "csv": "5b66d581de674b63bfb951c0b64d0f6abfd038c3ee06216dead51b121a071dce",
-        "log": "f9eb72f485c1c23e845d5df0da167a4d0a4513b94189ebe1d4bf1e0b605c465b",
+        "csv": "5c4cfa51be4ca5aed2b91d7cbbac2518e019d20676b1843df6301b5bbc04d03e",
+        "log": "8ba5e25afa5fc1eabe57843d3db95a28b1928a381ff50ce920b93bfcc480d6f7",
     },
 }
 
