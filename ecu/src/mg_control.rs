@@ -46,7 +46,6 @@ pub enum MgGoal {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct MgRegulator {
     trim_a: f32,
-    cmd_a: f32,
 }
 
 const RPM_TO_RAD_S: f32 = core::f32::consts::PI / 30.0;
@@ -61,11 +60,6 @@ fn battery_current(cal: &Calibration, i_a: f32, w: f32, v_b: f32) -> f32 {
 }
 
 impl MgRegulator {
-    /// The last command.
-    pub fn command_a(&self) -> f32 {
-        self.cmd_a
-    }
-
     /// One control step of `dt_s`: the new armature current command.
     pub fn step(&mut self, goal: MgGoal, cal: &Calibration, x: &MgInputs, dt_s: f32) -> f32 {
         let i_max = cal.mg_max_current_a;
@@ -123,7 +117,6 @@ impl MgRegulator {
             }
             i = lo;
         }
-        self.cmd_a = i;
         i
     }
 }
@@ -188,6 +181,43 @@ mod tests {
         x.discharge_limit_a = 0.0;
         let i = r.step(MgGoal::React, &cal, &x, 0.01);
         assert!(battery_current(&cal, i, -1000.0 * RPM_TO_RAD_S, 182.0) <= 1e-3, "{i}");
+    }
+
+    #[test]
+    fn the_first_charging_command_is_the_power_balance_feed_forward_plus_one_trim_step() {
+        let cal = Calibration::default();
+        let mut r = MgRegulator::default();
+        let x = inputs(3300.0, 0.0);
+        let i = r.step(MgGoal::Charge, &cal, &x, 0.01);
+        // V_b·I_ref / (k·ω) with ω = 3300 rpm in rad/s, then Ki·dt·(I_ref − I_b)
+        let w = 3300.0 * core::f32::consts::PI / 30.0;
+        let want = 182.0 * -20.0 / (0.40 * w) + 20.0 * 0.01 * (-20.0 - 0.0);
+        assert!((i - want).abs() < 1e-3, "{i} vs {want}");
+    }
+
+    #[test]
+    fn below_40_v_of_back_emf_charging_asks_for_nothing_and_keeps_its_trim() {
+        let cal = Calibration::default();
+        let mut r = MgRegulator::default();
+        r.step(MgGoal::Charge, &cal, &inputs(3300.0, -5.0), 0.01);
+        let trim = r.trim_a;
+        // 900 rpm: 37.7 V of back-EMF
+        assert_eq!(r.step(MgGoal::Charge, &cal, &inputs(900.0, -5.0), 0.01), 0.0);
+        assert_eq!(r.trim_a, trim);
+    }
+
+    #[test]
+    fn the_limit_uses_the_circuits_resistance_in_its_prediction() {
+        let cal = Calibration::default();
+        let mut r = MgRegulator::default();
+        // Motoring backwards at −3000 rpm against a 50 A discharge limit:
+        // the command makes I_b = (k·ω·I + R·I²)/V exactly 0.9 × 50 A.
+        let mut x = inputs(-3000.0, 0.0);
+        x.discharge_limit_a = 50.0;
+        let i = r.step(MgGoal::React, &cal, &x, 0.01);
+        let w = -3000.0 * core::f32::consts::PI / 30.0;
+        let ib = (0.40 * w * i + 0.06 * i * i) / 182.0;
+        assert!((ib - 45.0).abs() < 0.05, "{i} A gives {ib} A");
     }
 
     #[test]

@@ -610,6 +610,9 @@ fn mg_overspeed_leaves_synergy_cuts_the_throttle_and_sets_a_dtc() {
     b.car.mg_rpm = -4100.0;
     b.run_ms(50);
     assert!(b.ecu.faults().is_active(Dtc::MgOverspeed), "inside the 300 rpm hysteresis");
+    b.car.mg_rpm = -4000.0;
+    b.run_ms(50);
+    assert!(b.ecu.faults().is_active(Dtc::MgOverspeed), "at the hysteresis' edge itself");
     b.car.mg_rpm = -3999.5;
     b.run_ms(50);
     assert!(!b.ecu.faults().is_active(Dtc::MgOverspeed), "below it: healed");

@@ -138,7 +138,8 @@ pub struct Summary {
     /// 2). None without fuel, and None when the car ended behind its start
     /// (`rolled_back`): a mileage is never negative.
     pub mileage_km_per_l: Option<f64>,
-    /// The car ended behind where it started (e.g. on a grade, no brake).
+    /// The car ended more than 1 m behind where it started (e.g. on a
+    /// grade, no brake; a held car's creep of centimetres is not).
     pub rolled_back: bool,
     /// Energy balance residual over the sources.
     pub energy_residual_rel: f64,
@@ -255,7 +256,7 @@ pub fn summarise(r: &RunResult) -> Summary {
         fuel_consumption_g_per_kwh: (wheel_kwh > MIN_WHEEL_KWH).then(|| fuel / wheel_kwh),
         mileage_km_per_l: (fuel > 1e-9 && last.distance_m > MIN_DISTANCE_M)
             .then(|| (last.distance_m / 1000.0) / (fuel / density)),
-        rolled_back: last.distance_m < 0.0,
+        rolled_back: last.distance_m < -MIN_DISTANCE_M,
         energy_residual_rel: if sources > 0.0 { r.plant.energy_residual_j() / sources } else { 0.0 },
         battery_net_kwh: e.battery_chemical_j / 3.6e6,
         fuel_energy_kwh: fuel / 1000.0 * r.plant.params().engine.fuel_lower_heating_value_mj_per_kg / 3.6,
