@@ -8,6 +8,7 @@ import subprocess
 import warnings
 
 import can
+import pytest
 import cantools
 
 import p11
@@ -223,3 +224,36 @@ def test_encode_e2e_protects_every_frame_as_the_ecu_and_profile_11_expect(hev, d
     plain = subprocess.run([hev, "encode"], input=text, capture_output=True, text=True, check=True)
     dec = subprocess.run([hev, "decode", "--json"], input=plain.stdout, capture_output=True, text=True, check=True)
     assert all("e2e_error" in json.loads(x) for x in dec.stdout.splitlines()[1:])
+
+
+def test_the_python_e2e_helper_protects_frames_hev_decode_accepts(hev, db, tmp_path):
+    """python/hev_e2e.py, as a restbus script would use it: python-can
+    Messages protected with one counter sequence per message pass the rig's
+    own E2E check in `hev decode`; a flipped byte is caught by both."""
+    from p11 import Protector
+
+    e2e = Protector(db)
+    msgs = []
+    for i in range(30):
+        for name, sig in (("DRIVER_Command", {"ThrottlePedal": i, "KeyOn": "ON"}), ("DRIVER_Environment", {"RoadGrade": i / 10})):
+            m = db.get_message_by_name(name)
+            full = {s.name: 0 for s in m.signals}
+            full.update(sig)
+            raw = can.Message(arbitration_id=m.frame_id, is_extended_id=False, data=m.encode(full, strict=True))
+            msgs.append(e2e.protect(raw))
+    assert all(e2e.crc_ok(m) for m in msgs)
+    assert [m.data[1] & 0x0F for m in msgs[0::2]][:16] == [*range(15), 0], "one counter sequence per message"
+    lines = "".join(f"({k}.000000) vcan0 {m.arbitration_id:03X}#{bytes(m.data).hex().upper()}\n" for k, m in enumerate(msgs))
+    out = subprocess.run([hev, "decode", "--json"], input=lines, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    rows = [json.loads(x) for x in out.stdout.splitlines()]
+    assert len(rows) == len(msgs) and not [r for r in rows if "e2e_error" in r], rows[:3]
+    bad = bytearray(msgs[5].data)
+    bad[3] ^= 0x01
+    flipped = can.Message(arbitration_id=msgs[5].arbitration_id, is_extended_id=False, data=bytes(bad))
+    assert not e2e.crc_ok(flipped)
+    line = f"(0.000000) vcan0 {flipped.arbitration_id:03X}#{bytes(flipped.data).hex().upper()}\n"
+    out = subprocess.run([hev, "decode", "--json"], input=line, capture_output=True, text=True)
+    assert "CRC mismatch" in json.loads(out.stdout)["e2e_error"]
+    with pytest.raises(KeyError, match="0x7FF is not a message"):
+        e2e.protect(can.Message(arbitration_id=0x7FF, is_extended_id=False, data=bytes(8)))
