@@ -364,7 +364,7 @@ const SUMMARY_HEADER: &str = "run               engine        MG    vehicle     
 
 /// What the summary's starred columns mean.
 const SUMMARY_FOOTER: &str = "  * fuel corrected for the battery's net energy (SAE J1711: raw if within 1 % of the fuel energy, else the \
-     fuel to put it back at the run's engine efficiency and the Recharge run's charge-path efficiency, eta_chg); \
+     fuel to put it back at the run's engine efficiency and the charge-path efficiency of steady Charging, eta_chg); \
      battery: net energy drawn from the cells";
 
 /// One line of the summary: settled values, Table 2's figures raw and

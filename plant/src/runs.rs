@@ -161,7 +161,7 @@ pub enum CorrectionMethod {
     /// The fuel the engine would burn to put the net battery energy back (or
     /// that the surplus saved): ΔE / (η_engine · η_charge) at the run's own
     /// engine efficiency and the car's charge-path efficiency (engine shaft
-    /// to cells, from the Recharge run).
+    /// to cells, in steady Charging).
     Equivalent {
         /// Engine work over fuel energy in this run.
         engine_efficiency: f64,

@@ -84,12 +84,25 @@ impl PaperRun {
 }
 
 /// The car's charge-path efficiency: chemical energy stored in the cells
-/// per unit of engine shaft work, in the Recharge run (the car held, the
-/// engine governed, the MG generating at the calibration's current). It
-/// prices battery energy in fuel for the charge-balance correction
-/// ([`hev_plant::runs::Summary::corrected`]).
+/// per unit of engine shaft work in steady Charging (the Recharge run's
+/// settings, the car held, the engine governed, the MG generating at the
+/// calibration's current), measured over seconds 2 to 4, after the bands,
+/// the lock-up and the regulator have settled. It prices battery energy in
+/// fuel for the charge-balance correction
+/// ([`hev_plant::runs::Summary::corrected`]). 4000 steps: cheap enough to
+/// compute wherever a summary is printed.
 pub fn charge_path_efficiency(params: &VehicleParams) -> Result<f64, StepError> {
-    let r = PaperRun::Recharge.run(params, PaperRun::Recharge.default_duration_s())?;
-    let e = r.plant.energy();
-    Ok(if e.engine_j > 0.0 { (-e.battery_chemical_j / e.engine_j).max(0.0) } else { 0.0 })
+    let mut plant = hev_plant::Plant::new(params.clone());
+    let (act, env) = (PaperRun::Recharge.actuators(), Environment::default());
+    let steps = (2.0 / params.solver.step_s).round() as usize;
+    for _ in 0..steps {
+        plant.advance(&act, &env)?;
+    }
+    let e1 = *plant.energy();
+    for _ in 0..steps {
+        plant.advance(&act, &env)?;
+    }
+    let e2 = *plant.energy();
+    let (engine, chem) = (e2.engine_j - e1.engine_j, e2.battery_chemical_j - e1.battery_chemical_j);
+    Ok(if engine > 0.0 { (-chem / engine).max(0.0) } else { 0.0 })
 }

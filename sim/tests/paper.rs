@@ -77,7 +77,7 @@ fn synergy_turns_the_mg_backwards_while_the_car_accelerates() {
 
 /// The fuel figures count the battery: the correction adds the fuel that
 /// would put the net battery energy back, at the run's own engine
-/// efficiency and the Recharge run's charge-path efficiency, recomputed
+/// efficiency and the charge-path efficiency of steady Charging, recomputed
 /// here from the energy accounts (not from the summary's own fields).
 #[test]
 fn table_2_counts_the_battery_energy() {
