@@ -5,7 +5,7 @@
 //! rolling charts. On SocketCAN, or on the in-process rig it starts.
 use std::collections::{HashMap, VecDeque};
 use std::io::Write;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use hev_plant::VehicleParams;
 use hev_protocol::Message;
@@ -121,9 +121,7 @@ pub struct Console<B: Can> {
     last_stamp_us: u64,
 }
 
-fn epoch_us() -> u64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_micros() as u64).unwrap_or(0)
-}
+use hev_sim::closed_loop::epoch_now_us as epoch_us;
 
 impl<B: Can> Console<B>
 where

@@ -1,7 +1,7 @@
 //! The plant as its own process on a SocketCAN bus, in real time or in
 //! lockstep with the ECU, optionally playing the scenario's DRIVER node too.
 use std::io::Write;
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use embedded_can::Frame;
 use hev_plant::VehicleParams;
@@ -213,7 +213,7 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
         driver: DriverNode::new(),
         sync_tx: E2eSender::new(),
         seen: Seen { last_mode: String::from("-"), ack_rx: E2eReceiver::new(14) },
-        epoch_us: SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_micros() as u64).unwrap_or(0),
+        epoch_us: hev_sim::closed_loop::epoch_now_us(),
         last_stamp_us: None,
         start: Instant::now(),
         step_ms,
