@@ -156,10 +156,7 @@ impl Plant {
         let (i_arm0, di_dw) = if switch == MgSwitch::Grounded {
             // Bridge off: a zero reference, which only the diodes (the
             // saturated branch, above base speed) can override.
-            let mut diodes = DriveLimits::default();
-            let r = self.bridge_current(0.0, w, &c, &mut diodes);
-            limits.saturated = diodes.saturated;
-            r
+            self.bridge_current(0.0, w, &c, &mut limits)
         } else {
             let i_ref = self.limited_current(current_cmd_a, w, &c, (dis, chg), &mut limits);
             let (i, di) = self.bridge_current(i_ref, w, &c, &mut limits);
