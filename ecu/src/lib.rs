@@ -764,15 +764,13 @@ impl Ecu {
     fn mg_supervision(&mut self, t: &mut Command, now_ms: u32) {
         let c = self.cal;
         let rpm = self.values.mg.mg_speed_rpm.abs();
-        if rpm > c.mg_overspeed_rpm {
-            if !self.mg_overspeed {
-                self.mg_overspeed = true;
-                self.set_dtc(Dtc::MgOverspeed, now_ms, PlantMotorGenerator::ID);
-            }
-        } else if rpm < c.mg_overspeed_rpm - c.overspeed_hysteresis_rpm && self.mg_overspeed {
-            self.mg_overspeed = false;
-            self.heal_dtc(Dtc::MgOverspeed);
-        }
+        self.mg_overspeed = self.overspeed_latch(
+            self.mg_overspeed,
+            rpm,
+            c.mg_overspeed_rpm,
+            (Dtc::MgOverspeed, PlantMotorGenerator::ID),
+            now_ms,
+        );
         if t.mg_switch == MgSwitch::Reverse {
             t.throttle_pct *= mg_control::synergy_throttle_share(&c, rpm);
         }
@@ -836,19 +834,33 @@ impl Ecu {
 
     /// Engine over-speed: throttle cut (with a DTC), restored below the hysteresis.
     fn overspeed_cut(&mut self, t: &mut Command, now_ms: u32) {
-        let c = self.cal;
         let rpm = self.values.engine_rpm;
-        if rpm > c.overspeed_rpm {
-            if !self.overspeed {
-                self.overspeed = true;
-                self.set_dtc(Dtc::EngineOverspeed, now_ms, PlantEngine::ID);
-            }
-        } else if rpm < c.overspeed_rpm - c.overspeed_hysteresis_rpm && self.overspeed {
-            self.overspeed = false;
-            self.heal_dtc(Dtc::EngineOverspeed);
-        }
+        self.overspeed = self.overspeed_latch(
+            self.overspeed,
+            rpm,
+            self.cal.overspeed_rpm,
+            (Dtc::EngineOverspeed, PlantEngine::ID),
+            now_ms,
+        );
         if self.overspeed {
             t.throttle_pct = 0.0;
+        }
+    }
+
+    /// An over-speed latch, engine's or MG's: set (with its DTC, naming the
+    /// frame) above `limit`, healed once below `limit` less the calibration's
+    /// over-speed hysteresis; returns the new state.
+    fn overspeed_latch(&mut self, latched: bool, rpm: f32, limit: f32, (dtc, can_id): (Dtc, u16), now_ms: u32) -> bool {
+        if rpm > limit {
+            if !latched {
+                self.set_dtc(dtc, now_ms, can_id);
+            }
+            true
+        } else if rpm < limit - self.cal.overspeed_hysteresis_rpm && latched {
+            self.heal_dtc(dtc);
+            false
+        } else {
+            latched
         }
     }
 
