@@ -50,6 +50,11 @@ impl core::fmt::Display for Audit {
 /// The header over [`Audit`]'s rows.
 pub const HEADER: &str = "check                                                                                    expected    simulated  tolerance  result";
 
+/// ICE only (Table 1: the sun band holds the sun) at `throttle_pct`.
+fn ice_only(p: &VehicleParams, throttle_pct: f64) -> Actuators {
+    Actuators { sun_band_force_n: p.sun_band.max_force_n, throttle_pct, ..Actuators::SAFE }
+}
+
 /// Kinetic energy of the car from one logged sample: the body and every
 /// rotating inertia at its logged speed.
 fn kinetic_energy_j(p: &VehicleParams, x: &Sample) -> f64 {
@@ -119,7 +124,7 @@ pub fn powertrain_balance(p: &VehicleParams, samples: &[Sample], grade_pct: f64)
 /// T_shaft·i_fd/r = road load + wheel bearings + m_eff·a (what is left of the
 /// acceleration).
 pub fn top_speed(p: &VehicleParams, throttle_pct: f64) -> Result<Audit, StepError> {
-    let act = Actuators { sun_band_force_n: p.sun_band.max_force_n, throttle_pct, ..Actuators::SAFE };
+    let act = ice_only(p, throttle_pct);
     let r = run_open_loop(p, &act, &Environment::default(), 400.0, 0.1)?;
     let n = r.samples.len();
     let (a, b) = (r.samples[n - 11], r.samples[n - 1]);
@@ -219,7 +224,7 @@ pub fn coast_down(p: &VehicleParams) -> Result<Audit, StepError> {
 
 /// Step halving: the engine-drive run's final speed with the step halved.
 pub fn step_halving(p: &VehicleParams) -> Result<Audit, StepError> {
-    let act = Actuators { sun_band_force_n: p.sun_band.max_force_n, throttle_pct: 30.0, ..Actuators::SAFE };
+    let act = ice_only(p, 30.0);
     let a = run_open_loop(p, &act, &Environment::default(), 40.0, 0.1)?;
     let mut q = p.clone();
     q.solver.substeps *= 2;
@@ -274,7 +279,7 @@ pub fn engine_braking(p: &VehicleParams) -> Result<Vec<Sample>, StepError> {
 pub fn all(p: &VehicleParams) -> Result<Vec<Audit>, StepError> {
     let env = Environment::default();
     let runs = [
-        ("engine drive", Actuators { sun_band_force_n: p.sun_band.max_force_n, throttle_pct: 30.0, ..Actuators::SAFE }),
+        ("engine drive", ice_only(p, 30.0)),
         (
             "recharge",
             Actuators {

@@ -194,6 +194,16 @@ pub const MIN_WHEEL_KWH: f64 = 1.0 / 3600.0;
 /// Below 1 m travelled there is no mileage to speak of.
 pub const MIN_DISTANCE_M: f64 = 1.0;
 
+/// Table 2's fuel consumption: fuel per wheel energy (none below 1 kJ).
+fn g_per_kwh(fuel_g: f64, wheel_kwh: f64) -> Option<f64> {
+    (wheel_kwh > MIN_WHEEL_KWH).then(|| fuel_g / wheel_kwh)
+}
+
+/// Table 2's mileage: distance per litre (none without fuel or below 1 m).
+fn km_per_l(distance_m: f64, fuel_g: f64, density_g_per_l: f64) -> Option<f64> {
+    (fuel_g > 1e-9 && distance_m > MIN_DISTANCE_M).then(|| (distance_m / 1000.0) / (fuel_g / density_g_per_l))
+}
+
 /// SAE J1711's net-energy-change tolerance: ±1 % of the fuel energy.
 pub const J1711_TOLERANCE: f64 = 0.01;
 
@@ -222,12 +232,9 @@ impl Summary {
             method,
             net_energy_share: share,
             corrected_fuel_g: fuel,
-            fuel_consumption_g_per_kwh: (wheel > MIN_WHEEL_KWH && method != CorrectionMethod::NotPossible)
-                .then(|| fuel / wheel),
-            mileage_km_per_l: (fuel > 1e-9
-                && self.distance_m > MIN_DISTANCE_M
-                && method != CorrectionMethod::NotPossible)
-                .then(|| (self.distance_m / 1000.0) / (fuel / fuel_density_g_per_l)),
+            fuel_consumption_g_per_kwh: g_per_kwh(fuel, wheel).filter(|_| method != CorrectionMethod::NotPossible),
+            mileage_km_per_l: km_per_l(self.distance_m, fuel, fuel_density_g_per_l)
+                .filter(|_| method != CorrectionMethod::NotPossible),
         }
     }
 }
@@ -253,9 +260,8 @@ pub fn summarise(r: &RunResult) -> Summary {
         fuel_used_g: fuel,
         distance_m: last.distance_m,
         wheel_energy_kwh: wheel_kwh,
-        fuel_consumption_g_per_kwh: (wheel_kwh > MIN_WHEEL_KWH).then(|| fuel / wheel_kwh),
-        mileage_km_per_l: (fuel > 1e-9 && last.distance_m > MIN_DISTANCE_M)
-            .then(|| (last.distance_m / 1000.0) / (fuel / density)),
+        fuel_consumption_g_per_kwh: g_per_kwh(fuel, wheel_kwh),
+        mileage_km_per_l: km_per_l(last.distance_m, fuel, density),
         rolled_back: last.distance_m < -MIN_DISTANCE_M,
         energy_residual_rel: if sources > 0.0 { r.plant.energy_residual_j() / sources } else { 0.0 },
         battery_net_kwh: e.battery_chemical_j / 3.6e6,

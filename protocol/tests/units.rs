@@ -196,18 +196,23 @@ fn errors_read_as_sentences() {
     assert!(s.contains("ThrottlePedal") && s.contains("150"), "{s}");
 }
 
-#[test]
-fn a_counter_jump_past_the_wrap_is_a_wrong_sequence_not_a_repeat() {
-    // last accepted 0, then 13: a jump of 13 (mod 15), far past max delta 2
-    let id = PlantEngine::SPEC.e2e.unwrap().data_id;
+/// `n` PLANT_Engine frames from one sender: counters 0, 1, … (mod 15).
+fn protected_engine_frames(n: usize) -> Vec<[u8; 8]> {
     let mut tx = E2eSender::new();
-    let frames: Vec<[u8; 8]> = (0..14)
+    (0..n)
         .map(|_| {
             let mut m: Message = PlantEngine::new().into();
             m.protect(&mut tx);
             *m.as_bytes()
         })
-        .collect();
+        .collect()
+}
+
+#[test]
+fn a_counter_jump_past_the_wrap_is_a_wrong_sequence_not_a_repeat() {
+    // last accepted 0, then 13: a jump of 13 (mod 15), far past max delta 2
+    let id = PlantEngine::SPEC.e2e.unwrap().data_id;
+    let frames = protected_engine_frames(14);
     let mut rx = E2eReceiver::new(2);
     rx.check(id, &frames[0]).unwrap();
     assert_eq!(rx.check(id, &frames[13]), Err(E2eError::WrongSequence { last: 0, received: 13 }));
@@ -272,14 +277,7 @@ fn without_a_dbc_range_the_bits_bound_the_physical_values() {
 #[test]
 fn a_receiver_resynchronises_on_two_consecutive_counters_across_the_wrap() {
     let id = PlantEngine::SPEC.e2e.unwrap().data_id;
-    let mut tx = E2eSender::new();
-    let frames: Vec<[u8; 8]> = (0..16)
-        .map(|_| {
-            let mut m: Message = PlantEngine::new().into();
-            m.protect(&mut tx);
-            *m.as_bytes()
-        })
-        .collect();
+    let frames = protected_engine_frames(16);
     assert_eq!((frames[14][1] & 0x0F, frames[15][1] & 0x0F), (14, 0));
     let mut rx = E2eReceiver::new(2);
     rx.check(id, &frames[5]).unwrap();

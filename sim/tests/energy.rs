@@ -32,9 +32,13 @@ fn run(sc: &Scenario) -> ClosedLoop {
 /// limits at every 1 ms sample of a run: 200 A, the paper's 25 kW rating,
 /// 4500 rpm (the vehicle file's values, read from it).
 fn assert_mg_within_limits(r: &ClosedLoop, what: &str) {
+    assert_samples_within_limits(&r.result.samples, what);
+}
+
+fn assert_samples_within_limits(samples: &[hev_plant::Sample], what: &str) {
     let p = VehicleParams::paper();
     let m = &p.motor_generator;
-    for x in &r.result.samples {
+    for x in samples {
         let w = x.mg_speed_rpm * std::f64::consts::PI / 30.0;
         assert!(x.mg_current_a.abs() <= m.max_current_a + 1e-9, "{what}: {x:?}");
         assert!((x.mg_torque_nm * w).abs() <= m.rated_power_kw * 1000.0, "{what}: {x:?}");
@@ -101,10 +105,7 @@ fn the_mg_stays_within_its_limits_through_bus_faults() {
         samples.push(rig.plant.node.plant.sample());
     }
     assert!(rig.ecu.ecu.faults().records.iter().any(|r| r.dtc == Dtc::PlantE2e), "the faults happened");
-    let m = &VehicleParams::paper().motor_generator;
-    for x in &samples {
-        assert!(x.mg_current_a.abs() <= m.max_current_a && x.mg_speed_rpm.abs() <= m.max_speed_rpm, "{x:?}");
-    }
+    assert_samples_within_limits(&samples, "synergy through bus faults");
 }
 
 #[test]
