@@ -65,7 +65,7 @@ class Restbus:
         self.driver_on = True
         self.corrupt = set()  # message names sent with a bad CRC
         self.counters = {}
-        self.rx = []  # (time, name, decoded)
+        self.rx = []  # (the kernel's receive stamp, time.time()'s epoch; name; decoded)
         self.lock = threading.Lock()
         self.stop = threading.Event()
         self.threads = [threading.Thread(target=self._send, daemon=True), threading.Thread(target=self._recv, daemon=True)]
@@ -114,7 +114,7 @@ class Restbus:
                 continue
             m = DB.get_message_by_frame_id(msg.arbitration_id)
             with self.lock:
-                self.rx.append((time.monotonic(), m.name, m.decode(msg.data, decode_choices=True)))
+                self.rx.append((msg.timestamp, m.name, m.decode(msg.data, decode_choices=True)))
 
     def last(self, name="ECU_ActuatorCommand"):
         with self.lock:

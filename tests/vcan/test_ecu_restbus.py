@@ -62,7 +62,7 @@ def test_plant_timeout_leads_to_the_safe_state_within_100_ms(restbus):
     r.values.update(ThrottlePedal=5.0)
     r.wait_for(lambda d: mode(d) == "CHARGING")
     r.plant_on = False
-    t_stop = time.monotonic()
+    t_stop = time.time()  # the clock of the kernel's stamps in r.rx
     r.wait_for(lambda d: mode(d) == "SAFE", timeout=1.0)
     with r.lock:
         t_safe = next(t for t, n, d in r.rx if n == "ECU_ActuatorCommand" and t > t_stop and mode(d) == "SAFE")
@@ -81,7 +81,7 @@ def test_a_wrong_dlc_gives_the_safe_state_within_100_ms(restbus, bus):
     r = restbus
     r.values.update(ThrottlePedal=30.0, BatterySoc=20.0)
     r.wait_for(lambda d: mode(d) == "ICE_ONLY")
-    t_bad = time.monotonic()
+    t_bad = time.time()  # the clock of the kernel's stamps in r.rx
     bus.send(can.Message(arbitration_id=0x302, is_extended_id=False, data=bytes(5)))
     r.wait_for(lambda d: mode(d) == "SAFE", timeout=1.0)
     with r.lock:

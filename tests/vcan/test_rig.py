@@ -238,13 +238,39 @@ def test_each_process_survives_the_other(tmp_path):
     while ecu_mode(bus) != "SYNERGY":
         assert time.monotonic() < deadline, "no SYNERGY"
     assert status_source(bus) == "ECU"
-    # kill the plant: the ECU is safe within 100 ms of its last frame
+    # kill the plant: the ECU is safe within 100 ms of the plant's last
+    # frame. Timed on the kernel's receive stamps of the frames themselves
+    # (the plant's last, the ECU's first SAFE command), not on this
+    # observer's clock: on a loaded machine the test reads its queue late.
+    # A socket of its own, filtered to those frames, so that its queue
+    # cannot overflow while the test is not reading.
+    watch = can.interface.Bus(interface="socketcan", channel=CHANNEL, receive_own_messages=False,
+                              can_filters=[{"can_id": 0x200, "can_mask": 0x7FF, "extended": False},
+                                           {"can_id": 0x300, "can_mask": 0x7F0, "extended": False}])
+    seen, last_plant, t_safe = {}, None, None
+    while last_plant is None:  # a plant frame on this socket before the kill
+        msg = watch.recv(1.0)
+        assert msg is not None, "nothing on the watch socket"
+        if msg.arbitration_id != 0x200:
+            last_plant = msg.timestamp
     plant.send_signal(signal.SIGKILL)
     plant.wait()
-    t_kill = time.monotonic()
-    while ecu_mode(bus) != "SAFE":
-        assert time.monotonic() - t_kill < 1.0
-    assert time.monotonic() - t_kill < 0.1 + 0.05, "safe within 100 ms (plus the reading of this test)"
+    end = time.monotonic() + 3
+    while t_safe is None:
+        assert time.monotonic() < end, f"the ECU never went SAFE; frames seen {seen}"
+        msg = watch.recv(0.1)
+        if msg is None:
+            continue
+        seen[msg.arbitration_id] = seen.get(msg.arbitration_id, 0) + 1
+        if msg.arbitration_id != 0x200:
+            last_plant = msg.timestamp
+        elif last_plant is not None:
+            mode = DB.get_message_by_frame_id(0x200).decode(msg.data, decode_choices=True)["CmdActiveMode"]
+            if str(mode) == "SAFE":
+                t_safe = msg.timestamp
+    watch.shutdown()
+    assert t_safe - last_plant < 0.1, f"SAFE {1000 * (t_safe - last_plant):.0f} ms after the plant's last frame"
+    print(f"SAFE {1000 * (t_safe - last_plant):.1f} ms after the plant's last frame")
     # restart it: it rejoins and the ECU recovers
     plant = subprocess.Popen([str(HEV), "plant", "synergy", "--can", CHANNEL], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 5
