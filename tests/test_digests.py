@@ -15,15 +15,15 @@ T0 = 1765000000  # 2025-12-06 05:46:40 UTC
 PINNED = {
     "engine-drive": {
         "csv": "1b3e6e5f6c340d973c1baf4a267114d945c259e815269f390e9eeb4c601b077d",
-        "log": "96cc158427ff935b3ea6869ad574ad718776a3cfabb17bfe6712d8a09c91913e",
+        "log": "826bf397ac3a330aaa5831238106bcdeb81cca27e32488ae01b81d2fbed4c698",
     },
     "recharge": {
         "csv": "3102d60f8f9bccbab1085c0dc76e7cb63bf0b4956e00a02fd049c04728d293ba",
-        "log": "fd686c9c87f2fe2367bc07c4249a8caa3f4afaf0ccf1b43172c16c7b77f4a953",
+        "log": "3b8a39e233d0260330b65869ab72db44351f7ce552029c831fe5e905a2cdfe6a",
     },
     "synergy": {
         "csv": "b44bab72d825e0bb4e6ad762b44e51a6e02a00e2a7468aac1cbd38873bd8a9dd",
-        "log": "a816c97c96893f84db1957fb71cdd019f68fa6a9569f02f08c81d519fe131994",
+        "log": "159b4cb5ea1878f883465414f9d28ecba6044f59add0d69d4b83841c5296223e",
     },
 }
 

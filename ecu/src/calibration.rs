@@ -46,8 +46,25 @@ pub struct Calibration {
     pub e2e_max_delta: u8,
     /// Good frames must flow this long before a failed input counts as good again.
     pub recovery_debounce_ms: u32,
-    /// SOC the AUTO strategy aims for (reported in ECU_Status).
+    /// AUTO, charge-sustaining: the SOC aimed for (reported in ECU_Status).
+    /// At a stop with the brake held AUTO charges below it and stops the
+    /// engine at or above it; moving, it uses Synergy to charge below it.
     pub soc_target_pct: f32,
+    /// AUTO: Synergy to spend a surplus of charge only from this vehicle
+    /// speed: below it the sun turns forwards against the reaction (the MG
+    /// generates, up to the governor's speed: measured at 25-55 km/h on
+    /// HWFET), above it backwards (the MG motors).
+    pub synergy_assist_min_speed_kph: f32,
+    /// AUTO: Synergy is left once the MG turns forwards faster than this
+    /// (it would charge, not assist).
+    pub synergy_sun_margin_rpm: f32,
+    /// AUTO: after leaving Synergy for its MG's speed (forwards past the
+    /// margin, or at the governor's speed), not again before this long.
+    pub synergy_retry_ms: u32,
+    /// AUTO: at a standstill with the brake pedal at or above this and the
+    /// throttle in the charging range, the engine is stopped (if the SOC
+    /// is at or above the target). Above 100: never.
+    pub engine_stop_brake_pct: f32,
     /// Charging: battery current to charge with (positive), if the BMS allows.
     pub charge_current_a: f32,
     /// Synergy: armature current with which the MG reacts the carrier (positive).
@@ -97,7 +114,11 @@ impl Default for Calibration {
             timeout_cycles: 3,
             e2e_max_delta: 2,
             recovery_debounce_ms: 200,
-            soc_target_pct: 60.0,
+            soc_target_pct: 55.0,
+            synergy_assist_min_speed_kph: 60.0,
+            synergy_sun_margin_rpm: 300.0,
+            synergy_retry_ms: 5000,
+            engine_stop_brake_pct: 5.0,
             charge_current_a: 20.0,
             synergy_current_a: 150.0,
             mg_torque_constant_nm_per_a: 0.40,
@@ -133,6 +154,9 @@ impl Calibration {
             self.overspeed_rpm,
             self.overspeed_hysteresis_rpm,
             self.soc_target_pct,
+            self.synergy_assist_min_speed_kph,
+            self.synergy_sun_margin_rpm,
+            self.engine_stop_brake_pct,
             self.charge_current_a,
             self.synergy_current_a,
             self.mg_torque_constant_nm_per_a,
@@ -152,6 +176,7 @@ impl Calibration {
             && self.e2e_max_delta > 0
             && self.e2e_max_delta <= 14
             && self.soc_floor_pct < self.soc_ceiling_pct
+            && (self.soc_floor_pct..=self.soc_ceiling_pct).contains(&self.soc_target_pct)
             && self.charge_throttle_max_pct < self.synergy_throttle_min_pct
             && self.sun_band_apply_n <= 8000.0
             && self.ring_band_apply_n <= 8000.0

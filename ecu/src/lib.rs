@@ -54,6 +54,10 @@ pub enum Mode {
     Manual,
     /// An input failed: bands released, MG grounded, throttle to idle.
     Safe,
+    /// AUTO at a standstill with the brake held and charge enough: the
+    /// engine is stopped (bands released, MG grounded, ignition off) until
+    /// the driver lifts the brake or presses the throttle.
+    EngineStop,
 }
 
 impl Mode {
@@ -71,6 +75,7 @@ impl Mode {
             Mode::Synergy => EcuStatusActiveMode::Synergy,
             Mode::Manual => EcuStatusActiveMode::Manual,
             Mode::Safe => EcuStatusActiveMode::Safe,
+            Mode::EngineStop => EcuStatusActiveMode::EngineStop,
         }
     }
 
@@ -278,6 +283,12 @@ pub struct Ecu {
     tx_mg: E2eSender,
     drive_limited_since_ms: Option<u32>,
     mg_overspeed: bool,
+    /// The brake was held since the car came to this stop (AUTO: lifting
+    /// it starts the engine for the launch instead of charging on).
+    braked_at_stop: bool,
+    /// AUTO left Synergy because of its MG's speed (forwards: it would have
+    /// charged; at the governor): not again before this time.
+    synergy_retry_at_ms: Option<u32>,
 }
 
 impl Ecu {
@@ -327,6 +338,8 @@ impl Ecu {
             tx_mg: E2eSender::new(),
             drive_limited_since_ms: None,
             mg_overspeed: false,
+            braked_at_stop: false,
+            synergy_retry_at_ms: None,
         }
     }
 
@@ -668,33 +681,64 @@ impl Ecu {
         }
     }
 
-    fn auto_choice(&self) -> Mode {
+    /// AUTO: Table 1's modes chosen to sustain the charge (`soc_target_pct`).
+    /// - At a standstill, the throttle in the charging range: with the
+    ///   brake held and charge enough, the engine stops; otherwise Charging
+    ///   (below the target with the brake held; always without it, as in
+    ///   the paper's recharge run), unless the battery is full. Lifting the
+    ///   brake held at this stop is a launch: ICE only, the engine started.
+    /// - Moving, ICE only; Synergy only to spend a surplus (SOC above the
+    ///   target plus its hysteresis) when the driver asks for power (the
+    ///   paper's throttle threshold) from `synergy_assist_min_speed_kph`,
+    ///   where its MG motors. Below that speed Synergy's sun turns forwards
+    ///   up to the governor, which takes the throttle back: the launches
+    ///   and the city go through the converter. (Measured on the cycles:
+    ///   README, "Drive cycles".)
+    ///
+    /// Every threshold has a hysteresis that favours the present mode.
+    fn auto_choice(&self, now_ms: u32) -> Mode {
         let c = &self.cal;
         let v = &self.values;
         let cur = self.mode;
-        let h = c.throttle_hysteresis_pct;
-        let hs = c.soc_hysteresis_pct;
-        let charge = if cur == Mode::Charging {
-            self.standstill() && v.throttle_pct <= c.charge_throttle_max_pct + h && v.soc_pct < c.soc_ceiling_pct
-        } else {
-            self.standstill() && v.throttle_pct <= c.charge_throttle_max_pct && v.soc_pct < c.soc_ceiling_pct - hs
-        };
-        let synergy = if cur == Mode::Synergy {
-            v.throttle_pct >= c.synergy_throttle_min_pct - h && v.soc_pct > c.soc_floor_pct
-        } else {
-            v.throttle_pct >= c.synergy_throttle_min_pct && v.soc_pct > c.soc_floor_pct + hs
-        } && !self.mg_overspeed;
-        if charge {
-            Mode::Charging
-        } else if synergy {
-            Mode::Synergy
-        } else {
-            Mode::IceOnly
+        let stay = |m: Mode, band: f32| if cur == m { band } else { 0.0 };
+        let (h, hs) = (c.throttle_hysteresis_pct, c.soc_hysteresis_pct);
+        let idle_range =
+            v.throttle_pct <= c.charge_throttle_max_pct + stay(Mode::Charging, h).max(stay(Mode::EngineStop, h));
+        if self.standstill() && idle_range {
+            let braked = v.brake_pedal_pct >= c.engine_stop_brake_pct;
+            if self.braked_at_stop && !braked {
+                return Mode::IceOnly; // the driver lifted the brake: the launch
+            }
+            let not_full = v.soc_pct < c.soc_ceiling_pct - hs + stay(Mode::Charging, hs);
+            let low = v.soc_pct < c.soc_target_pct - hs + stay(Mode::Charging, hs);
+            if braked && !low {
+                return Mode::EngineStop;
+            }
+            if not_full {
+                return Mode::Charging;
+            }
         }
+        // Moving: ICE only, unless the charge is above the target and the
+        // driver asks for power at speed, where Synergy's MG motors (it
+        // spends the surplus; kept while the MG does not turn forwards,
+        // within the governor's speed and above the floor).
+        let s = stay(Mode::Synergy, 1.0);
+        let mg_rpm = v.mg.mg_speed_rpm;
+        let retry_due = self.synergy_retry_at_ms.is_none_or(|t| now_ms.wrapping_sub(t) < u32::MAX / 2);
+        let admissible = !self.mg_overspeed
+            && v.soc_pct > c.soc_floor_pct + hs * (1.0 - s)
+            && (s == 1.0 || retry_due)
+            && (s == 0.0 || (mg_rpm < c.synergy_sun_margin_rpm && mg_rpm.abs() < c.mg_governor_rpm));
+        let surplus = v.soc_pct > c.soc_target_pct + hs - 2.0 * hs * s;
+        let at_speed = v.vehicle_kph >= c.synergy_assist_min_speed_kph * (1.0 - 0.1 * s); // kept down to 90 %
+        let wants_power = v.throttle_pct >= c.synergy_throttle_min_pct - h * s;
+        if admissible && surplus && at_speed && wants_power { Mode::Synergy } else { Mode::IceOnly }
     }
 
     fn decide_mode(&mut self, now_ms: u32) -> Mode {
         self.request_rejected = false;
+        let braked = self.values.brake_pedal_pct >= self.cal.engine_stop_brake_pct;
+        self.braked_at_stop = self.standstill() && (braked || self.braked_at_stop);
         if !self.all_inputs_valid() {
             let any_fault = self.sup.iter().any(|s| matches!(s.status, InputStatus::TimedOut | InputStatus::Failed));
             return if self.mode == Mode::Startup && !any_fault { Mode::Startup } else { Mode::Safe };
@@ -713,17 +757,26 @@ impl Ecu {
             Some(m) if self.mode_allowed(m) => m,
             Some(_) => {
                 self.request_rejected = true;
-                self.auto_choice()
+                self.auto_choice(now_ms)
             }
-            None => self.auto_choice(),
+            None => self.auto_choice(now_ms),
         };
         let in_table1 = matches!(self.mode, Mode::Charging | Mode::IceOnly | Mode::Synergy);
         let dwell_over = now_ms.wrapping_sub(self.mode_since_ms) >= self.cal.min_dwell_ms;
-        if in_table1 && candidate != self.mode && !dwell_over && self.mode_allowed(self.mode) && wanted.is_none() {
-            self.mode
-        } else {
-            candidate
+        let next =
+            if in_table1 && candidate != self.mode && !dwell_over && self.mode_allowed(self.mode) && wanted.is_none() {
+                self.mode
+            } else {
+                candidate
+            };
+        let mg_rpm = self.values.mg.mg_speed_rpm;
+        if self.mode == Mode::Synergy
+            && next != Mode::Synergy
+            && (mg_rpm >= self.cal.synergy_sun_margin_rpm || mg_rpm.abs() >= self.cal.mg_governor_rpm)
+        {
+            self.synergy_retry_at_ms = Some(now_ms.wrapping_add(self.cal.synergy_retry_ms));
         }
+        next
     }
 
     fn target(&self, mode: Mode) -> Command {
@@ -971,4 +1024,4 @@ fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
 }
 
 /// Layout version of the calibration record.
-pub const CALIBRATION_VERSION: u16 = 2;
+pub const CALIBRATION_VERSION: u16 = 3;

@@ -44,8 +44,8 @@ pub fn command(mode: Mode, cal: &Calibration, throttle_pct: f32, manual: &Manual
     };
     match mode {
         Mode::Startup | Mode::Safe => Command::SAFE,
-        // Key off: the ignition too.
-        Mode::Standby => Command { engine_run: false, ..Command::SAFE },
+        // Key off, or AUTO's engine stop: the ignition too.
+        Mode::Standby | Mode::EngineStop => Command { engine_run: false, ..Command::SAFE },
         Mode::Charging => Command {
             ring_band_force_n: cal.ring_band_apply_n,
             lockup_force_n: cal.lockup_apply_n,

@@ -51,6 +51,7 @@ fn mode_names_are_the_dbc_value_table_names() {
         (Mode::Synergy, "SYNERGY"),
         (Mode::Manual, "MANUAL"),
         (Mode::Safe, "SAFE"),
+        (Mode::EngineStop, "ENGINE_STOP"),
     ] {
         assert_eq!(m.name(), n);
     }
@@ -76,26 +77,132 @@ fn auto_stays_in_charging_within_the_throttle_hysteresis_and_below_the_ceiling()
     assert_eq!(then(&mut b, 5.0, 90.0), Mode::IceOnly, "at the ceiling it stops");
 }
 
-#[test]
-fn auto_enters_synergy_above_the_floor_plus_its_hysteresis() {
-    // synergy_throttle_min 20 %, floor 25 %, SOC hysteresis 2 %: enter above 27 %
-    assert_eq!(auto(20.0, 50.0).ecu.mode(), Mode::Synergy, "throttle exactly at the minimum");
-    assert_eq!(auto(19.9, 50.0).ecu.mode(), Mode::IceOnly);
-    assert_eq!(auto(30.0, 27.0).ecu.mode(), Mode::IceOnly, "27 % is not above 25 + 2");
-    assert_eq!(auto(30.0, 27.01).ecu.mode(), Mode::Synergy);
+/// A bench settled in AUTO at `throttle` and `soc`, moving at `kph`.
+fn moving(throttle: f32, soc: f32, kph: f32) -> Bench {
+    let mut b = Bench::new();
+    b.driver.throttle_pct = throttle;
+    b.car.soc_pct = soc;
+    b.car.vehicle_kph = kph;
+    b.run_ms(1500);
+    b
+}
+
+/// The driver asking for Synergy at 30 %, SOC 50 %, 40 km/h (the paper's
+/// user selecting the mode).
+fn requested_synergy() -> Bench {
+    let mut b = Bench::new();
+    b.driver.request = DriverCommandModeRequest::Synergy;
+    b.driver.throttle_pct = 30.0;
+    b.car.soc_pct = 50.0;
+    b.car.vehicle_kph = 40.0;
+    b.run_ms(1500);
+    b
+}
+
+/// As [`then`], with the speed too.
+fn then_at(b: &mut Bench, throttle: f32, soc: f32, kph: f32) -> Mode {
+    b.car.vehicle_kph = kph;
+    then(b, throttle, soc)
 }
 
 #[test]
-fn auto_stays_in_synergy_within_the_throttle_hysteresis_and_above_the_floor() {
-    let mut b = auto(30.0, 50.0);
-    assert_eq!(b.ecu.mode(), Mode::Synergy);
-    assert_eq!(then(&mut b, 18.0, 50.0), Mode::Synergy, "20 − 2 % still motors");
-    assert_eq!(then(&mut b, 17.9, 50.0), Mode::IceOnly, "below 20 − 2 % it leaves");
-    let mut b = auto(30.0, 50.0);
-    assert_eq!(then(&mut b, 30.0, 25.01), Mode::Synergy, "in synergy, down to the floor itself");
-    assert_eq!(then(&mut b, 30.0, 25.0), Mode::IceOnly, "at the floor it stops");
-    let mut b = auto(30.0, 50.0);
-    assert_eq!(then(&mut b, 10.0, 50.0), Mode::IceOnly, "throttle low with charge left: not synergy");
+fn auto_enters_synergy_to_spend_a_surplus_at_speed() {
+    // synergy_throttle_min 20 %, target 55 %, SOC hysteresis 2 %,
+    // synergy_assist_min_speed 60 km/h: enter at 20 % and above, SOC above
+    // 57 %, from 60 km/h
+    assert_eq!(moving(20.0, 60.0, 70.0).ecu.mode(), Mode::Synergy, "throttle exactly at the minimum");
+    assert_eq!(moving(19.9, 60.0, 70.0).ecu.mode(), Mode::IceOnly);
+    assert_eq!(moving(30.0, 57.0, 70.0).ecu.mode(), Mode::IceOnly, "57 % is not above 55 + 2");
+    assert_eq!(moving(30.0, 57.01, 70.0).ecu.mode(), Mode::Synergy);
+    assert_eq!(moving(30.0, 60.0, 59.9).ecu.mode(), Mode::IceOnly, "below 60 km/h its sun turns forwards");
+    assert_eq!(moving(30.0, 60.0, 60.0).ecu.mode(), Mode::Synergy, "from the minimum speed itself");
+    assert_eq!(moving(90.0, 50.0, 70.0).ecu.mode(), Mode::IceOnly, "no surplus: ICE only, whatever the throttle");
+    assert_eq!(auto(30.0, 60.0).ecu.mode(), Mode::IceOnly, "at a standstill: ICE only (the launch)");
+}
+
+#[test]
+fn auto_stays_in_synergy_within_each_hysteresis() {
+    let synergy = || {
+        let b = moving(30.0, 60.0, 70.0);
+        assert_eq!(b.ecu.mode(), Mode::Synergy);
+        b
+    };
+    let mut b = synergy();
+    assert_eq!(then(&mut b, 18.0, 60.0), Mode::Synergy, "20 − 2 % still motors");
+    assert_eq!(then(&mut b, 17.9, 60.0), Mode::IceOnly, "below 20 − 2 % it leaves");
+    let mut b = synergy();
+    assert_eq!(then(&mut b, 30.0, 53.01), Mode::Synergy, "spending on down to 55 − 2 %");
+    assert_eq!(then(&mut b, 30.0, 53.0), Mode::IceOnly, "spent: ICE only");
+    let mut b = synergy();
+    assert_eq!(then_at(&mut b, 30.0, 60.0, 54.0), Mode::Synergy, "down to 90 % of 60 km/h");
+    assert_eq!(then_at(&mut b, 30.0, 60.0, 53.9), Mode::IceOnly, "below it, it leaves");
+    let mut b = synergy();
+    b.car.mg_rpm = 299.0;
+    assert_eq!(then(&mut b, 30.0, 60.0), Mode::Synergy, "the MG forwards under the 300 rpm margin");
+    b.car.mg_rpm = 300.0;
+    assert_eq!(then(&mut b, 30.0, 60.0), Mode::IceOnly, "at the margin it would charge: it leaves");
+    // and stays out for synergy_retry_ms (5 s), then tries again
+    b.car.mg_rpm = 0.0;
+    b.run_ms(3800);
+    assert_eq!(b.ecu.mode(), Mode::IceOnly, "within the 5 s hold-off");
+    b.run_ms(600);
+    assert_eq!(b.ecu.mode(), Mode::Synergy, "after it");
+    let mut b = synergy();
+    b.car.mg_rpm = -2999.0;
+    assert_eq!(then(&mut b, 30.0, 60.0), Mode::Synergy, "motoring under the governor's speed");
+    b.car.mg_rpm = -3000.0;
+    assert_eq!(then(&mut b, 30.0, 60.0), Mode::IceOnly, "at the governor's speed it leaves");
+    b.run_ms(3000);
+    assert_eq!(b.ecu.mode(), Mode::IceOnly, "and holds off");
+}
+
+#[test]
+fn auto_stops_the_engine_at_a_braked_stop_with_charge_enough() {
+    let stop = |brake: f32, soc: f32| {
+        let mut b = Bench::new();
+        b.driver.brake_pct = brake;
+        b.car.soc_pct = soc;
+        b.run_ms(1500);
+        b
+    };
+    // engine_stop_brake 5 %, target 55 %, SOC hysteresis 2 %
+    let b = stop(5.0, 53.0);
+    assert_eq!(b.ecu.mode(), Mode::EngineStop, "brake at the threshold, SOC at the target − 2 %");
+    assert_eq!(b.sent_command().engine_run_cmd(), EcuActuatorCommandEngineRunCmd::Off, "the ignition is off");
+    assert_eq!(b.sent_command().mg_switch_cmd(), EcuActuatorCommandMgSwitchCmd::Grounded);
+    assert_eq!(stop(4.5, 53.0).ecu.mode(), Mode::Charging, "brake one DBC step (0.5 %) below it: the paper's Charging");
+    assert_eq!(stop(5.0, 52.99).ecu.mode(), Mode::Charging, "charge below the target: charging at the stop");
+    // charging at a braked stop goes on up to the target itself
+    let mut b = stop(30.0, 50.0);
+    assert_eq!(then(&mut b, 0.0, 54.99), Mode::Charging);
+    assert_eq!(then(&mut b, 0.0, 55.0), Mode::EngineStop);
+    // the throttle in the idle range keeps the engine stopped up to 8 + 2 %
+    assert_eq!(then(&mut b, 10.0, 55.0), Mode::EngineStop);
+    b.driver.throttle_pct = 10.1;
+    b.run_ms(50);
+    assert_eq!(b.ecu.mode(), Mode::IceOnly, "throttle: the engine starts at once (no dwell out of a stop)");
+    assert_eq!(b.sent_command().engine_run_cmd(), EcuActuatorCommandEngineRunCmd::Run);
+}
+
+#[test]
+fn lifting_the_brake_held_at_a_stop_is_a_launch_in_ice_only() {
+    for soc in [40.0, 60.0] {
+        let mut b = Bench::new();
+        b.driver.brake_pct = 30.0;
+        b.car.soc_pct = soc;
+        b.run_ms(1500);
+        assert_eq!(b.ecu.mode(), if soc < 53.0 { Mode::Charging } else { Mode::EngineStop });
+        b.driver.brake_pct = 0.0;
+        b.run_ms(600);
+        assert_eq!(b.ecu.mode(), Mode::IceOnly, "SOC {soc}: the brake lifted, the engine runs");
+        assert_eq!(b.sent_command().engine_run_cmd(), EcuActuatorCommandEngineRunCmd::Run);
+        // moving and stopping again without the brake: the paper's Charging
+        b.car.vehicle_kph = 30.0;
+        b.run_ms(600);
+        b.car.vehicle_kph = 0.0;
+        b.run_ms(600);
+        assert_eq!(b.ecu.mode(), Mode::Charging, "SOC {soc}: no brake held at this stop");
+    }
 }
 
 #[test]
@@ -103,14 +210,14 @@ fn auto_holds_a_mode_for_the_dwell_time() {
     let mut b = auto(5.0, 50.0);
     assert_eq!(b.ecu.mode(), Mode::Charging);
     b.driver.throttle_pct = 30.0;
-    while b.ecu.mode() != Mode::Synergy {
+    while b.ecu.mode() != Mode::IceOnly {
         b.tick();
         assert!(b.now_ms < 5000, "never left charging");
     }
-    // just entered Synergy: back to a low throttle at standstill asks for Charging
+    // just entered ICE only: back to a low throttle at standstill asks for Charging
     b.driver.throttle_pct = 5.0;
     b.run_ms(300);
-    assert_eq!(b.ecu.mode(), Mode::Synergy, "within min_dwell_ms (500) AUTO keeps the mode");
+    assert_eq!(b.ecu.mode(), Mode::IceOnly, "within min_dwell_ms (500) AUTO keeps the mode");
     b.run_ms(500);
     assert_eq!(b.ecu.mode(), Mode::Charging);
 }
@@ -595,9 +702,7 @@ fn the_drive_limiting_the_command_sets_a_dtc_after_its_debounce_not_before() {
 
 #[test]
 fn mg_overspeed_leaves_synergy_cuts_the_throttle_and_sets_a_dtc() {
-    let mut b = auto(30.0, 50.0);
-    b.car.vehicle_kph = 40.0;
-    b.run_ms(800);
+    let mut b = requested_synergy();
     assert_eq!(b.ecu.mode(), Mode::Synergy);
     b.car.mg_rpm = -4300.0;
     b.run_ms(50);
@@ -652,8 +757,7 @@ fn charging_regulates_the_battery_current_and_grounding_commands_nothing() {
 
 #[test]
 fn synergy_governs_the_mg_speed_with_the_reaction_current_then_the_throttle() {
-    let mut b = auto(30.0, 50.0);
-    b.car.vehicle_kph = 10.0;
+    let mut b = requested_synergy();
     // limits wide enough that the battery does not cut the reaction here
     b.car.discharge_limit_a = 400.0;
     b.car.charge_limit_a = 400.0;

@@ -45,9 +45,12 @@ fn ice_only_when_the_soc_is_too_low_to_motor() {
 }
 
 #[test]
-fn synergy_at_high_throttle_with_charge_left() {
+fn synergy_at_high_throttle_with_charge_to_spare_at_speed() {
+    // AUTO spends a surplus (SOC above the 55 % target) in Synergy from 60 km/h
     let mut b = Bench::new();
     b.driver.throttle_pct = 30.0;
+    b.car.soc_pct = 65.0;
+    b.car.vehicle_kph = 80.0;
     let b = settled(b);
     assert_eq!(b.ecu.mode(), Mode::Synergy);
     let c = b.sent_command();
@@ -206,6 +209,8 @@ fn driver_timeout_leads_to_the_safe_state() {
 fn bad_crc_leads_to_the_safe_state_and_good_frames_recover() {
     let mut b = Bench::new();
     b.driver.throttle_pct = 30.0;
+    b.car.soc_pct = 65.0;
+    b.car.vehicle_kph = 80.0;
     let mut b = settled(b);
     let mut f = b.plant_frames()[0].1;
     f[3] ^= 0x10;

@@ -8,6 +8,7 @@ use proptest::prelude::*;
 #[derive(Clone, Debug)]
 enum Event {
     Throttle(f32),
+    Brake(f32),
     Request(u8),
     Key(bool),
     Manual(f32, f32, u8),
@@ -24,6 +25,7 @@ enum Event {
 fn event() -> impl Strategy<Value = Event> {
     prop_oneof![
         (0.0f32..100.0).prop_map(Event::Throttle),
+        (0.0f32..100.0).prop_map(Event::Brake),
         (0u8..5).prop_map(Event::Request),
         any::<bool>().prop_map(Event::Key),
         (0.0f32..8000.0, 0.0f32..8000.0, 0u8..3).prop_map(|(a, b, c)| Event::Manual(a, b, c)),
@@ -48,6 +50,7 @@ proptest! {
         for e in events {
             match e {
                 Event::Throttle(t) => b.driver.throttle_pct = t,
+                Event::Brake(p) => b.driver.brake_pct = p,
                 Event::Request(r) => b.driver.request = DriverCommandModeRequest::from_raw(r as u64),
                 Event::Key(k) => b.driver.key_on = k,
                 Event::Manual(s, r, m) => {
@@ -81,6 +84,14 @@ proptest! {
                         // every command inside its DBC range (the bytes decode in range)
                         prop_assert!(EcuActuatorCommand::SPEC.check_ranges(c.as_bytes()).is_ok());
                         let m = b.ecu.mode();
+                        // the engine is stopped only with the key off or at a
+                        // braked standstill (AUTO's engine stop), never moving
+                        if c.engine_run_cmd() == EcuActuatorCommandEngineRunCmd::Off {
+                            prop_assert!(matches!(m, hev_ecu::Mode::Standby | hev_ecu::Mode::EngineStop), "engine off in {m:?}");
+                        }
+                        if m == hev_ecu::Mode::EngineStop && b.plant_on {
+                            prop_assert!(b.car.vehicle_kph.abs() < cal.standstill_speed_kph, "engine stopped at {} km/h", b.car.vehicle_kph);
+                        }
                         if m == hev_ecu::Mode::Safe {
                             prop_assert_eq!(c.mg_switch_cmd(), EcuActuatorCommandMgSwitchCmd::Grounded);
                             prop_assert_eq!(c.engine_throttle_cmd_pct(), 0.0);

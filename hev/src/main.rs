@@ -207,6 +207,24 @@ enum Cmd {
         #[command(flatten)]
         vehicle: VehicleArgs,
     },
+    /// Fuel economy on the EPA's cycles: UDDS (city) and HWFET (highway),
+    /// the hybrid (ECU in AUTO) and the same car as a conventional one (ICE
+    /// only), closed loop; raw, SAE J1711-corrected and EPA combined
+    /// figures, tracking against the EPA's ±2 mph / ±1 s tolerance. Prints
+    /// the table and writes OUT/cycles.csv and each run's CSV.
+    Cycles {
+        /// The cycles: udds, hwfet or time_s,speed_mps CSV files.
+        #[arg(default_values_t = ["udds".to_string(), "hwfet".to_string()])]
+        cycles: Vec<String>,
+        /// SOC at the start of each run.
+        #[arg(long, default_value_t = hev_sim::scenario::CYCLE_INITIAL_SOC_PCT)]
+        initial_soc_pct: f64,
+        /// Folder for the CSVs.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+        #[command(flatten)]
+        vehicle: VehicleArgs,
+    },
 }
 
 /// Why a command failed; [`CliError::exit_code`] tells usage from failure.
@@ -260,6 +278,7 @@ fn main() -> ExitCode {
         Cmd::Console { .. } => "console",
         Cmd::Busload => "busload",
         Cmd::Audit { .. } => "audit",
+        Cmd::Cycles { .. } => "cycles",
     };
     match dispatch(cli.cmd) {
         Ok(()) => ExitCode::SUCCESS,
@@ -303,6 +322,9 @@ fn dispatch(cmd: Cmd) -> Result<(), CliError> {
             ecu(&can, duration_s, &storage, lockstep)
         }
         Cmd::Audit { vehicle } => audit(&vehicle.load()?),
+        Cmd::Cycles { cycles, initial_soc_pct, out, vehicle } => {
+            run_cycles(&cycles, initial_soc_pct, &out, &vehicle.load()?)
+        }
         Cmd::Busload => {
             println!("{:<22} {:>5} {:>6} {:>5} {:>9}", "message", "id", "cycle", "bits", "bit/s");
             for r in busload::rows() {
@@ -430,6 +452,19 @@ fn run(
         let s = summarise(&r.result);
         let modes: Vec<&str> = r.modes.iter().map(|m| m.name()).collect();
         println!("{}", summary_line(&sc.name, &r.result, &modes, eta_chg));
+        if let Some(c) = &sc.speed_trace {
+            let p = if sc.mode_request == "AUTO" {
+                hev_sim::cycle_results::Powertrain::Hybrid
+            } else {
+                hev_sim::cycle_results::Powertrain::Conventional
+            };
+            let j = hev_sim::cycle_results::judge(c, p, &r, params, eta_chg);
+            let t = j.tracking;
+            println!(
+                "  {}: EPA tolerance (±2 mph within ±1 s): {} violations, {:.1} s outside; speed error max {:.2} m/s, rms {:.2} m/s; {} mode switches",
+                sc.name, t.violations, t.violation_s, t.max_abs_error_mps, t.rms_error_mps, j.mode_switches
+            );
+        }
         eprintln!(
             "  {}: {} frames, {:.0}x real time, energy residual {:.1e}, csv {}",
             sc.name,
@@ -444,6 +479,41 @@ fn run(
         }
     }
     println!("{SUMMARY_FOOTER} (eta_chg = {eta_chg:.3})");
+    Ok(())
+}
+
+fn run_cycles(cycles: &[String], initial_soc_pct: f64, out: &Path, params: &VehicleParams) -> Result<(), CliError> {
+    use hev_sim::cycle_results::{self, Powertrain};
+    if !(0.0..=100.0).contains(&initial_soc_pct) {
+        return Err(CliError::Usage(format!("--initial-soc-pct must be in [0, 100], not {initial_soc_pct}")));
+    }
+    let traces = cycles
+        .iter()
+        .map(|c| hev_sim::cycle::Cycle::load(c).map_err(|e| CliError::Scenario(e.into())))
+        .collect::<Result<Vec<_>, _>>()?;
+    std::fs::create_dir_all(out).map_err(|source| CliError::Output { path: out.to_path_buf(), source })?;
+    let eta_chg = hev_sim::open_loop::charge_path_efficiency(params)?;
+    let mut results = Vec::new();
+    for c in &traces {
+        for p in [Powertrain::Hybrid, Powertrain::Conventional] {
+            let t0 = std::time::Instant::now();
+            let sc = cycle_results::scenario(c, p, initial_soc_pct);
+            let (res, r) = cycle_results::run(&sc, p, params, eta_chg)?;
+            let csv = out.join(format!("{}-{}.csv", c.name, p.name()));
+            write_samples(&csv, &r.result.samples)?;
+            eprintln!(
+                "  {} {}: {:.0}x real time, csv {}",
+                c.name,
+                p.name(),
+                sc.duration_s / t0.elapsed().as_secs_f64(),
+                csv.display()
+            );
+            results.push(res);
+        }
+    }
+    print!("{}", cycle_results::to_table(&results));
+    let path = out.join("cycles.csv");
+    std::fs::write(&path, cycle_results::to_csv(&results)).map_err(|source| CliError::Output { path, source })?;
     Ok(())
 }
 

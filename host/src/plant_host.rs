@@ -10,7 +10,8 @@ use hev_protocol::Message;
 use hev_protocol::e2e::{E2eReceiver, E2eSender};
 use hev_protocol::messages::*;
 use hev_sim::candump;
-use hev_sim::driver_node::{DriverInputs, DriverNode};
+use hev_sim::driver_model::ScenarioDriver;
+use hev_sim::driver_node::DriverNode;
 use hev_sim::plant_node::{PlantDriver, PlantNode};
 use hev_sim::scenario::Scenario;
 use hev_sim::{SimError, percentiles};
@@ -105,6 +106,7 @@ struct Host<'a> {
     o: PlantHostOptions<'a>,
     plant: PlantDriver<SocketBus>,
     driver: DriverNode,
+    scenario_driver: ScenarioDriver,
     sync_tx: E2eSender,
     seen: Seen,
     epoch_us: u64,
@@ -160,9 +162,9 @@ impl Host<'_> {
     fn send_tick(&mut self, t_ms: u64, tick: u32) -> Result<(), HostError> {
         let mut out: Vec<Message> = Vec::new();
         if self.o.drive {
-            out.extend(
-                self.driver.frames_due(t_ms, &DriverInputs::from_scenario(self.o.scenario, t_ms as f64 / 1000.0)),
-            );
+            let speed_mps = self.plant.node.plant.vehicle_speed_mps();
+            let inputs = self.scenario_driver.inputs(t_ms as f64 / 1000.0, speed_mps);
+            out.extend(self.driver.frames_due(t_ms, &inputs));
         }
         out.extend(self.plant.node.frames_due(t_ms));
         if self.o.timing == Timing::Lockstep {
@@ -211,6 +213,7 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
     let mut h = Host {
         plant,
         driver: DriverNode::new(),
+        scenario_driver: ScenarioDriver::new(o.scenario, o.params),
         sync_tx: E2eSender::new(),
         seen: Seen { last_mode: String::from("-"), ack_rx: E2eReceiver::new(14) },
         epoch_us: hev_sim::closed_loop::epoch_now_us(),

@@ -16,6 +16,7 @@ use hev_plant::{Sample, VehicleParams};
 use crate::SimError;
 use crate::bus::{BusFrame, Loopback, Port};
 use crate::candump;
+use crate::driver_model::ScenarioDriver;
 use crate::driver_node::{DriverInputs, DriverNode};
 use crate::pacing::Pacer;
 use crate::plant_node::{PlantDriver, PlantNode};
@@ -194,12 +195,13 @@ pub fn run(
     let mut modes = vec![rig.ecu.ecu.mode()];
     let mut frames = 0u64;
     let mut pacer = Pacer::new(std::time::Duration::from_millis(10));
+    let mut driver = ScenarioDriver::new(sc, params);
     while rig.time_ms() < total_ms {
         let t = rig.time_ms();
         if realtime {
             pacer.wait_until(std::time::Duration::from_millis(t));
         }
-        let inputs = DriverInputs::from_scenario(sc, t as f64 / 1000.0);
+        let inputs = driver.inputs(t as f64 / 1000.0, rig.plant.node.plant.vehicle_speed_mps());
         let bus = rig.tick(Some(&inputs))?;
         if let Some(tr) = log.as_mut() {
             for (k, f) in bus.iter().enumerate() {

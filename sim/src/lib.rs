@@ -12,6 +12,9 @@
 pub mod bus;
 pub mod candump;
 pub mod closed_loop;
+pub mod cycle;
+pub mod cycle_results;
+pub mod driver_model;
 pub mod driver_node;
 pub mod open_loop;
 pub mod pacing;
@@ -43,6 +46,12 @@ pub enum SimError {
     /// A scenario did not load.
     #[error(transparent)]
     Scenario(#[from] ScenarioError),
+    /// A cycle's figures were asked of a scenario without a cycle.
+    #[error("{scenario}: not a drive cycle (no `cycle` to follow)")]
+    NoCycle {
+        /// The scenario.
+        scenario: String,
+    },
 }
 
 /// An in-process bus node that simulates (a console's view of the rig)

@@ -4,6 +4,8 @@ use std::path::Path;
 use hev_protocol::messages::DriverCommandModeRequest;
 use serde::Deserialize;
 
+use crate::cycle::{Cycle, CycleError};
+
 /// A run: what the driver does, and for how long.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -16,7 +18,9 @@ pub struct Scenario {
     pub initial_soc_pct: f64,
     /// AUTO, CHARGING, ICE_ONLY, SYNERGY or MANUAL.
     pub mode_request: String,
-    /// Throttle profile: `[time_s, throttle_pct]` points, held between them.
+    /// Throttle profile: `[time_s, throttle_pct]` points, held between them
+    /// (none when a driver follows a `cycle`).
+    #[serde(default)]
     pub throttle: Vec<[f64; 2]>,
     /// Brake pedal profile, `[time_s, brake_pct]` points held between them
     /// (optional: no braking).
@@ -26,13 +30,22 @@ pub struct Scenario {
     pub grade_pct: f64,
     /// Tail wind.
     pub wind_speed_mps: f64,
+    /// A drive cycle to follow instead of the pedal profiles: `udds`,
+    /// `hwfet`, or a `time_s,speed_mps` CSV (relative to the scenario file).
+    #[serde(default)]
+    pub cycle: Option<String>,
+    /// The cycle itself, loaded with the scenario.
+    #[serde(skip)]
+    pub speed_trace: Option<Cycle>,
 }
 
 /// Why a scenario did not load; each names the file (or built-in) it came from.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
     /// Neither a built-in name nor a readable file.
-    #[error("{origin}: not a built-in scenario (engine-drive, recharge, synergy) and not a readable file: {source}")]
+    #[error(
+        "{origin}: not a built-in scenario (engine-drive, recharge, synergy, udds, hwfet) and not a readable file: {source}"
+    )]
     Read {
         /// What was asked for.
         origin: String,
@@ -47,6 +60,9 @@ pub enum ScenarioError {
         /// The parser's words (line, column, key).
         message: String,
     },
+    /// The drive cycle did not load (its error names the file and line).
+    #[error(transparent)]
+    Cycle(#[from] CycleError),
     /// A value out of its range.
     #[error("{origin}: {what}")]
     Invalid {
@@ -56,6 +72,10 @@ pub enum ScenarioError {
         what: String,
     },
 }
+
+/// SOC a cycle starts from unless its scenario says otherwise: the ECU's
+/// charge-sustaining target (`Calibration::soc_target_pct`).
+pub const CYCLE_INITIAL_SOC_PCT: f64 = 55.0;
 
 /// The paper's three runs, built in.
 pub const BUILT_IN: [(&str, &str); 3] = [
@@ -79,8 +99,11 @@ impl Scenario {
         if s.mode_code().is_none() {
             return bad("mode_request must be AUTO, CHARGING, ICE_ONLY, SYNERGY or MANUAL");
         }
-        if s.throttle.is_empty() {
-            return bad("throttle needs at least one [time_s, pct] point");
+        if s.throttle.is_empty() && s.cycle.is_none() {
+            return bad("throttle needs at least one [time_s, pct] point (or a cycle to follow)");
+        }
+        if s.cycle.is_some() && !(s.throttle.is_empty() && s.brake.is_empty()) {
+            return bad("a scenario with a cycle has its pedals from the driver model: no throttle or brake profile");
         }
         for (i, [t, p]) in s.throttle.iter().enumerate() {
             if !t.is_finite() || !(0.0..=100.0).contains(p) {
@@ -104,15 +127,44 @@ impl Scenario {
         Ok(s)
     }
 
-    /// A built-in scenario by name, or a file.
+    /// A built-in scenario by name (the paper's three runs, the cycles
+    /// `udds` and `hwfet`), a cycle file (`*.csv`) or a scenario file.
     pub fn load(name_or_path: &str) -> Result<Self, ScenarioError> {
         if let Some((_, text)) = BUILT_IN.iter().find(|(n, _)| *n == name_or_path) {
             return Self::parse(text, name_or_path);
         }
+        if name_or_path.ends_with(".csv") || Cycle::built_in(name_or_path).is_some() {
+            return Ok(Self::following(Cycle::load(name_or_path)?, CYCLE_INITIAL_SOC_PCT));
+        }
         let p = Path::new(name_or_path);
         let text = std::fs::read_to_string(p)
             .map_err(|source| ScenarioError::Read { origin: name_or_path.to_string(), source })?;
-        Self::parse(&text, name_or_path)
+        let mut sc = Self::parse(&text, name_or_path)?;
+        if let Some(c) = &sc.cycle {
+            let base = p.parent().unwrap_or(Path::new("."));
+            let at = if Cycle::built_in(c).is_some() { c.clone() } else { base.join(c).to_string_lossy().into_owned() };
+            let trace = Cycle::load(&at)?;
+            sc.duration_s = sc.duration_s.min(trace.duration_s());
+            sc.speed_trace = Some(trace);
+        }
+        Ok(sc)
+    }
+
+    /// A cycle driven in AUTO from `initial_soc_pct`, flat and calm, for the
+    /// cycle's length.
+    pub fn following(cycle: Cycle, initial_soc_pct: f64) -> Self {
+        Scenario {
+            name: cycle.name.clone(),
+            duration_s: cycle.duration_s(),
+            initial_soc_pct,
+            mode_request: "AUTO".into(),
+            throttle: Vec::new(),
+            brake: Vec::new(),
+            grade_pct: 0.0,
+            wind_speed_mps: 0.0,
+            cycle: Some(cycle.name.clone()),
+            speed_trace: Some(cycle),
+        }
     }
 
     /// The mode request as DRIVER_Command carries it.

@@ -21,6 +21,8 @@ fn scenario(name: &str, soc: f64, mode: &str, throttle: f64, brake: f64, grade: 
         brake: vec![[0.0, brake]],
         grade_pct: grade,
         wind_speed_mps: 0.0,
+        cycle: None,
+        speed_trace: None,
     }
 }
 
@@ -146,18 +148,27 @@ fn from_charging_to_synergy_the_governor_keeps_the_mg_below_its_overspeed() {
     // the converter would drive the carrier, and the sun at three times it,
     // past 4300 rpm (it did, before the governor: 4321 rpm, and an
     // over-speed DTC). The ECU's governor raises the reaction current, then
-    // takes the throttle back.
-    let mut sc = scenario("two-modes", 50.0, "AUTO", 5.0, 0.0, 0.0, 8.0);
-    sc.throttle = vec![[0.0, 5.0], [4.0, 30.0]];
-    let r = run(&sc);
-    let mut seq = r.modes.clone();
+    // takes the throttle back. (AUTO launches in ICE only now: the driver
+    // selects Synergy at 4 s, as the paper's user does.)
+    let mut rig = Rig::new(&VehicleParams::paper(), 50.0).unwrap();
+    let (mut samples, mut seq) = (Vec::new(), vec![rig.ecu.ecu.mode()]);
+    while rig.time_ms() < 8_000 {
+        let mut i = DriverInputs { throttle_pct: 5.0, ..DriverInputs::default() };
+        if rig.time_ms() >= 4_000 {
+            i.throttle_pct = 30.0;
+            i.request = hev_protocol::messages::DriverCommandModeRequest::Synergy;
+        }
+        rig.tick(Some(&i)).unwrap();
+        samples.push(rig.plant.node.plant.sample());
+        seq.push(rig.ecu.ecu.mode());
+    }
     seq.dedup();
     assert_eq!(seq, [Mode::Startup, Mode::Charging, Mode::Synergy]);
     let cal = hev_ecu::Calibration::default();
-    let max = r.result.samples.iter().map(|x| x.mg_speed_rpm.abs()).fold(0.0, f64::max);
+    let max = samples.iter().map(|x| x.mg_speed_rpm.abs()).fold(0.0, f64::max);
     assert!(max < cal.mg_overspeed_rpm as f64 - 300.0, "max |MG| {max} rpm");
-    assert!(!r.ecu.faults().records.iter().any(|d| d.dtc == Dtc::MgOverspeed));
-    assert_mg_within_limits(&r, "charging to synergy");
+    assert!(!rig.ecu.ecu.faults().records.iter().any(|d| d.dtc == Dtc::MgOverspeed));
+    assert_samples_within_limits(&samples, "charging to synergy");
 }
 
 #[test]

@@ -19,7 +19,8 @@ def test_table_1_commands_for_each_input(restbus):
     r.values.update(ThrottlePedal=30.0, BatterySoc=20.0)
     d = r.wait_for(lambda d: mode(d) == "ICE_ONLY" and d["SunBandForceCmd"] == 2000)
     assert d["RingBandForceCmd"] == 0 and str(d["MgSwitchCmd"]) == "GROUNDED"
-    r.values.update(BatterySoc=50.0, VehicleSpeed=40.0)
+    # AUTO spends a surplus of charge in Synergy at speed (SOC above 55 + 2 %, from 60 km/h)
+    r.values.update(BatterySoc=65.0, VehicleSpeed=80.0)
     d = r.wait_for(lambda d: mode(d) == "SYNERGY" and d["SunBandForceCmd"] == 0)
     assert d["RingBandForceCmd"] == 0 and str(d["MgSwitchCmd"]) == "REVERSE"
     # never both bands, in any frame seen
@@ -30,7 +31,7 @@ def test_table_1_commands_for_each_input(restbus):
 
 def test_bad_crc_is_rejected_and_leads_to_the_safe_state(restbus):
     r = restbus
-    r.values.update(ThrottlePedal=30.0, BatterySoc=50.0)
+    r.values.update(ThrottlePedal=30.0, BatterySoc=65.0, VehicleSpeed=80.0)
     r.wait_for(lambda d: mode(d) == "SYNERGY")
     r.corrupt.add("PLANT_Engine")
     d = r.wait_for(lambda d: mode(d) == "SAFE", timeout=1.0)
@@ -43,7 +44,7 @@ def test_bad_crc_is_rejected_and_leads_to_the_safe_state(restbus):
 
 def test_wrong_counters_are_rejected(restbus, bus):
     r = restbus
-    r.values.update(ThrottlePedal=30.0, BatterySoc=50.0)
+    r.values.update(ThrottlePedal=30.0, BatterySoc=65.0, VehicleSpeed=80.0)
     r.wait_for(lambda d: mode(d) == "SYNERGY")
     # a replayed driver frame: valid CRC, stale counter
     import p11  # noqa: PLC0415

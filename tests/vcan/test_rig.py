@@ -159,7 +159,8 @@ def test_replayed_driver_inputs_reproduce_the_run(tmp_path):
     assert table1(["STARTUP", "CHARGING", "SYNERGY", "SAFE", "SYNERGY"]) == ["CHARGING", "SYNERGY"]
 
     seq_rec, seq_rep = modes_in(rec), modes_in(tmp_path / "rep.log")
-    assert table1(seq_rec) == table1(seq_rep) == ["CHARGING", "SYNERGY"], (seq_rec, seq_rep)
+    # AUTO: Charging at the standstill, the launch at 30 % in ICE only
+    assert table1(seq_rec) == table1(seq_rep) == ["CHARGING", "ICE_ONLY"], (seq_rec, seq_rep)
     # A safe-state episode after start-up is accepted only where the ECU
     # itself reports missed real-time deadlines (an overloaded, emulated
     # machine): then it is the right reaction, not a replay difference.
@@ -168,12 +169,12 @@ def test_replayed_driver_inputs_reproduce_the_run(tmp_path):
             why = why_safe_after_charging(trace)
             assert why and why.get("FaultDeadlineMiss"), (name, seq, why)
     # The replay starts a moment after the plant: compare the runs at the same
-    # time after the ECU's switch to SYNERGY, not at the same plant time.
+    # time after the ECU's switch to ICE_ONLY, not at the same plant time.
     # The two runs are aligned only to within ALIGN_S: the switch is seen at
     # 10 ms ticks, and the replayed frames jitter on a loaded (emulated)
     # machine. A signal still moving is compared with a tolerance that
     # includes how far it moves in ALIGN_S (measured on the recording).
-    t_rec, t_rep = switch_time(rec, "SYNERGY"), switch_time(tmp_path / "rep.log", "SYNERGY")
+    t_rec, t_rep = switch_time(rec, "ICE_ONLY"), switch_time(tmp_path / "rep.log", "ICE_ONLY")
     for col in ["engine_speed_rpm", "mg_speed_rpm", "vehicle_speed_kph"]:
         a, b = value_at(tmp_path / "rep.csv", col, t_rep + 2.5), value_at(rec_csv, col, t_rec + 2.5)
         drift = max(abs(value_at(rec_csv, col, t_rec + 2.5 + d) - b) for d in (-ALIGN_S, ALIGN_S))

@@ -14,6 +14,7 @@ pub struct Driver {
     pub sun_n: f32,
     pub ring_n: f32,
     pub mg: DriverCommandManualMgSwitch,
+    pub brake_pct: f32,
 }
 
 impl Default for Driver {
@@ -25,6 +26,7 @@ impl Default for Driver {
             sun_n: 0.0,
             ring_n: 0.0,
             mg: DriverCommandManualMgSwitch::Grounded,
+            brake_pct: 0.0,
         }
     }
 }
@@ -108,6 +110,7 @@ impl Bench {
         m.set_manual_sun_band_force_n(d.sun_n).unwrap();
         m.set_manual_ring_band_force_n(d.ring_n).unwrap();
         m.set_manual_mg_switch(d.mg);
+        m.set_brake_pedal_pct(d.brake_pct).unwrap();
         encode(m, &mut self.tx[0])
     }
 

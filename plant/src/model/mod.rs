@@ -252,6 +252,11 @@ impl Plant {
         &self.outputs
     }
 
+    /// The body's speed V_x (what the speedometer shows).
+    pub fn vehicle_speed_mps(&self) -> f64 {
+        self.state.v[BODY]
+    }
+
     /// ω_s from eq. (7).
     pub fn sun_speed_rad_s(&self) -> f64 {
         self.d.sun_a * self.state.v[CARRIER] + self.d.sun_b * self.state.v[RING]

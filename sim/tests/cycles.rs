@@ -1,0 +1,123 @@
+//! The EPA's cycles, closed loop (ECU at 10 ms, plant at 1 ms, every frame
+//! encoded and checked): the driver keeps the EPA's tolerance, AUTO
+//! sustains the charge, and the fuel moves the way physics says it must.
+use hev_plant::VehicleParams;
+use hev_plant::runs::CorrectionMethod;
+use hev_sim::cycle::Cycle;
+use hev_sim::cycle_results::{self, CycleResult, Powertrain};
+
+fn cycle(name: &str) -> Cycle {
+    Cycle::built_in(name).unwrap()
+}
+
+fn drive(params: &VehicleParams, sc: &hev_sim::Scenario, p: Powertrain) -> CycleResult {
+    let eta = hev_sim::open_loop::charge_path_efficiency(params).unwrap();
+    cycle_results::run(sc, p, params, eta).unwrap().0
+}
+
+fn hybrid(name: &str, soc: f64) -> CycleResult {
+    let c = cycle(name);
+    drive(&VehicleParams::paper(), &cycle_results::scenario(&c, Powertrain::Hybrid, soc), Powertrain::Hybrid)
+}
+
+/// The bound on tracking, for every run here: within the EPA's tolerance
+/// throughout (measured: 0 violations, largest error 1.14 m/s on UDDS, 0.82
+/// on HWFET, against the ±0.894 m/s band around the ±1 s envelope).
+fn assert_tracks(r: &CycleResult) {
+    let t = r.tracking;
+    assert_eq!(t.violations, 0, "{} {}: {t:?}", r.cycle, r.powertrain.name());
+    assert!(t.max_abs_error_mps < 2.0, "{} {}: {t:?}", r.cycle, r.powertrain.name());
+}
+
+#[test]
+fn udds_sustains_the_charge_from_three_starting_socs() {
+    // AUTO aims at 55 %: it charges at braked stops below it, stops the
+    // engine at or above it, spends a surplus in Synergy at speed (from
+    // 60 km/h and 20 % throttle, which the city seldom gives: from 70 % it
+    // ends at 58.4 %, measured).
+    for soc in [40.0, 55.0, 70.0] {
+        let r = hybrid("udds", soc);
+        let end = r.summary.soc_end_pct;
+        assert!((53.0..=60.0).contains(&end), "from {soc} %: ended at {end} %");
+        assert_tracks(&r);
+        // the distance is the trace's, within 1 %
+        let d = cycle("udds").distance_m();
+        assert!((r.summary.distance_m - d).abs() < 0.01 * d, "{} m of {d}", r.summary.distance_m);
+    }
+}
+
+#[test]
+fn hwfet_sustains_the_charge_from_three_starting_socs() {
+    for soc in [40.0, 55.0, 70.0] {
+        let r = hybrid("hwfet", soc);
+        let end = r.summary.soc_end_pct;
+        // HWFET has one stop, at its end: from 40 % nothing charges on the
+        // way (no mode charges while moving, README), so the SOC holds.
+        let window = if soc < 53.0 { (soc - 1.0)..=(soc + 2.0) } else { 53.0..=58.0 };
+        assert!(window.contains(&end), "from {soc} %: ended at {end} %, not in {window:?}");
+        assert_tracks(&r);
+    }
+}
+
+#[test]
+fn the_conventional_car_burns_more_per_distance_on_udds_than_the_hybrid() {
+    let c = cycle("udds");
+    let p = VehicleParams::paper();
+    let h = drive(&p, &cycle_results::scenario(&c, Powertrain::Hybrid, 55.0), Powertrain::Hybrid);
+    let v = drive(&p, &cycle_results::scenario(&c, Powertrain::Conventional, 55.0), Powertrain::Conventional);
+    assert_tracks(&v);
+    assert_eq!(v.mode_share[0], 0.0, "the conventional car never stops its engine");
+    assert!(h.mode_share[0] > 0.1, "the hybrid's engine is off at stops: {:?}", h.mode_share);
+    assert_eq!(h.corrected.method, CorrectionMethod::WithinTolerance, "charge balanced: {:?}", h.corrected);
+    let (hl, vl) = (h.corrected_l_per_100km().unwrap(), v.corrected_l_per_100km().unwrap());
+    assert!(hl < vl * 0.97, "hybrid {hl} L/100 km, conventional {vl}");
+}
+
+#[test]
+fn more_mass_and_a_headwind_take_more_fuel() {
+    let c = cycle("udds");
+    let base = hybrid("udds", 55.0);
+    let mut heavy = VehicleParams::paper();
+    heavy.vehicle.mass_kg += 300.0;
+    let r = drive(&heavy, &cycle_results::scenario(&c, Powertrain::Hybrid, 55.0), Powertrain::Hybrid);
+    // 300 kg more (a quarter) falls behind on UDDS's hardest accelerations
+    // (measured: 6 violations, 31 s; the engine held at 1980 rpm by the
+    // converter at full throttle, about 36 kW, in the car's one gear); it
+    // still drives within 2 % of the distance (1.2 % short, measured).
+    assert!(r.tracking.violation_s < 60.0, "{:?}", r.tracking);
+    assert!((r.summary.distance_m - base.summary.distance_m).abs() < 0.02 * base.summary.distance_m);
+    assert!(
+        r.corrected.corrected_fuel_g > base.corrected.corrected_fuel_g * 1.03,
+        "+300 kg: {} g vs {} g",
+        r.corrected.corrected_fuel_g,
+        base.corrected.corrected_fuel_g
+    );
+    let h = cycle("hwfet");
+    let calm = hybrid("hwfet", 55.0);
+    let mut sc = cycle_results::scenario(&h, Powertrain::Hybrid, 55.0);
+    sc.wind_speed_mps = -5.0; // a tail wind of -5 m/s: a head wind
+    let r = drive(&VehicleParams::paper(), &sc, Powertrain::Hybrid);
+    assert_tracks(&r);
+    assert!(
+        r.corrected.corrected_fuel_g > calm.corrected.corrected_fuel_g * 1.05,
+        "5 m/s head wind: {} g vs {} g",
+        r.corrected.corrected_fuel_g,
+        calm.corrected.corrected_fuel_g
+    );
+}
+
+#[test]
+fn a_cycle_the_car_cannot_follow_leaves_the_envelope() {
+    // The tracking check can fail: a stop from 25 m/s in 2 s (12.5 m/s²,
+    // beyond the tyres' 1.0 g) is seen.
+    let c = Cycle::parse("time_s,speed_mps\n0,0\n20,25\n40,25\n42,0\n60,0\n", "harsh.csv").unwrap();
+    let sc = cycle_results::scenario(&c, Powertrain::Hybrid, 55.0);
+    let r = drive(&VehicleParams::paper(), &sc, Powertrain::Hybrid);
+    assert!(r.tracking.violations >= 1 && r.tracking.violation_s > 1.0, "{:?}", r.tracking);
+}
+
+#[test]
+fn the_combined_figure_weights_fuel_per_distance() {
+    // 55 % city / 45 % highway on L/100 km: 10 and 5 L/100 km give 7.75
+    assert!((cycle_results::epa_combined_l_per_100km(10.0, 5.0) - 7.75).abs() < 1e-12);
+}
