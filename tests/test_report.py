@@ -55,8 +55,9 @@ def test_report_renders_in_chromium_with_every_image_and_table_2_from_the_csvs(h
     ).stdout
     page = Page()
     page.feed(dom)
-    assert sorted(page.images) == ["engine-drive.png", "recharge.png", "synergy.png"]
-    assert page.body.get("data-images-loaded") == "3/3", page.body
+    assert sorted(page.images) == ["engine-drive.png", "hwfet-bsfc.png", "hwfet.png", "recharge.png", "synergy.png",
+                                   "udds-bsfc.png", "udds.png"]
+    assert page.body.get("data-images-loaded") == "7/7", page.body
     rows = list(csv.DictReader(open(out / "table2.csv")))
     assert [r["run"] for r in rows] == ["engine-drive", "synergy"]
     for row in rows:
@@ -86,3 +87,9 @@ def test_report_renders_in_chromium_with_every_image_and_table_2_from_the_csvs(h
         km_per_l = (dist_m / 1000) / (fuel_g / 745.0)
         assert abs(km_per_l - float(page.text_by_id[f"t2-{n}-km_per_l"])) < 0.006, n
     assert "3850 rpm" in dom and "lock-up clutch" in dom
+    # the drive cycles: the page shows cycles.csv's figures
+    cyc = {(r["cycle"], r["powertrain"]): r for r in csv.DictReader(open(out / "cycles.csv"))}
+    for c in ("udds", "hwfet"):
+        for p in ("hybrid", "conventional"):
+            assert f"| {c} | {p} | {float(cyc[(c, p)]['fuel_g']):.1f} g |" in open(out / "report.md").read(), (c, p)
+    assert "EPA combined" in dom

@@ -13,6 +13,8 @@ use plotters::prelude::*;
 use hev_sim::closed_loop::{self, ClosedLoop};
 use hev_sim::scenario::Scenario;
 
+pub mod cycles;
+
 /// The paper's Table 2.
 pub const PAPER_TABLE2: [(&str, f64, f64); 2] = [("engine-drive", 370.339, 11.676), ("synergy", 313.504, 16.653)];
 
@@ -58,6 +60,8 @@ pub struct Report {
     pub checks: Vec<CheckRow>,
     /// Fig. 8: MG speed with ξ = 2 and ξ = 2.5.
     pub fig8_mg_rpm: (f64, f64),
+    /// The drive cycles.
+    pub cycles: cycles::CycleSection,
 }
 
 /// What stopped the report.
@@ -120,6 +124,7 @@ fn mode_colour(m: &str) -> RGBColor {
         "SYNERGY" => RGBColor(255, 127, 14),
         "MANUAL" => RGBColor(148, 103, 189),
         "SAFE" => RGBColor(214, 39, 40),
+        "ENGINE_STOP" => RGBColor(23, 190, 207),
         _ => RGBColor(160, 160, 160),
     }
 }
@@ -231,15 +236,25 @@ pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop) -> Result<(), ReportEr
             ("ring band BB1", RGBColor(188, 189, 34), col(|x| x.ring_band_force_n)),
         ],
     )?;
-    // The ECU's mode along the time axis.
+    mode_strip(&strip, &r.modes)?;
+    root.present().map_err(|x| ReportError::Plot(format!("{}: {x}", path.display())))
+}
+
+/// The ECU's mode as a band along the time axis (under panels whose plot
+/// area starts 78 px in), each stretch in its mode's colour and named where
+/// it is wide enough.
+fn mode_strip(
+    strip: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    modes: &[hev_ecu::Mode],
+) -> Result<(), ReportError> {
     let (w, _) = strip.dim_in_pixel();
     let x0 = 78.0;
     let span = w as f64 - x0 - 10.0;
-    let n = r.modes.len().max(1);
+    let n = modes.len().max(1);
     let mut start = 0;
     for i in 1..=n {
-        if i == n || r.modes[i].name() != r.modes[start].name() {
-            let name = r.modes[start].name();
+        if i == n || modes[i].name() != modes[start].name() {
+            let name = modes[start].name();
             let (a, b) = (x0 + span * start as f64 / n as f64, x0 + span * i as f64 / n as f64);
             strip
                 .draw(&Rectangle::new([(a as i32, 10), (b.ceil() as i32, 40)], mode_colour(name).filled()))
@@ -257,7 +272,7 @@ pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop) -> Result<(), ReportEr
         }
     }
     strip.draw(&Text::new("ECU mode", (4, 18), ("sans-serif", 14).into_font())).map_err(ReportError::plot)?;
-    root.present().map_err(|x| ReportError::Plot(format!("{}: {x}", path.display())))
+    Ok(())
 }
 
 /// A figure that holds by construction: shown, marked "identity".
@@ -353,7 +368,8 @@ pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str))
         write_file(dir.join(format!("{name}-modes.csv")), modes)?;
         let fig = PAPER_FIGURES.iter().find(|(n, _)| n == name).map(|(_, f)| *f).unwrap_or("");
         let fig = fig.split(':').next().unwrap_or(fig);
-        plot_run(&dir.join(format!("{name}.png")), &format!("{name}, closed loop with the ECU in AUTO ({fig})"), r)?;
+        let how = if name == "synergy" { "Synergy requested" } else { "the ECU in AUTO" };
+        plot_run(&dir.join(format!("{name}.png")), &format!("{name}, closed loop with {how} ({fig})"), r)?;
         summaries.push((name.clone(), summarise(&r.result)));
     }
     let r25_summary = summarise(&r25.result);
@@ -396,6 +412,7 @@ pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str))
         );
     }
     write_file(dir.join("checks.csv"), ck)?;
+    let cycles = cycles::write(dir, params, eta_chg, &mut progress)?;
     let report = Report {
         dir: dir.to_path_buf(),
         runs: summaries,
@@ -404,6 +421,7 @@ pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str))
         eta_chg,
         checks: checks_rows,
         fig8_mg_rpm: fig8,
+        cycles,
     };
     write_file(dir.join("report.md"), markdown(&report))?;
     write_file(dir.join("report.html"), html(&report))?;
@@ -430,7 +448,7 @@ fn settled_text(x: &Summary) -> String {
 
 fn markdown(r: &Report) -> String {
     let mut s = String::from(
-        "# The paper's results, reproduced by the rig\n\nECU firmware and plant model closed loop on the in-process bus, the ECU choosing each mode itself (AUTO).\n\n",
+        "# The paper's results, reproduced by the rig\n\nECU firmware and plant model closed loop on the in-process bus: the ECU chooses the mode itself (AUTO) in the engine-drive and recharge runs; in the synergy run the driver selects Synergy, as the paper's user does (AUTO launches in ICE only).\n\n",
     );
     for (name, fig) in PAPER_FIGURES {
         let sum = r.runs.iter().find(|(n, _)| n == name).map(|(_, s)| *s);
@@ -464,6 +482,7 @@ fn markdown(r: &Report) -> String {
         );
     }
     let _ = writeln!(s, "\nData: [checks.csv](checks.csv).\n");
+    s.push_str(&cycles::markdown(&r.cycles));
     s.push_str(&CONTRADICTIONS.replacen("# ", "## ", 1));
     s
 }
@@ -499,7 +518,7 @@ fn html(r: &Report) -> String {
     let mut s = String::from(
         "<!doctype html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>HEV rig: the paper's results</title><style>body{font-family:sans-serif;max-width:1150px;margin:auto;padding:1em}table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #999;padding:4px 8px;text-align:left}img{max-width:100%;border:1px solid #ccc}</style></head><body>",
     );
-    s.push_str("<h1>The paper's results, reproduced by the rig</h1><p>ECU firmware and plant model closed loop on the in-process bus, the ECU choosing each mode itself (AUTO).</p>");
+    s.push_str("<h1>The paper's results, reproduced by the rig</h1><p>ECU firmware and plant model closed loop on the in-process bus: the ECU chooses the mode itself (AUTO) in the engine-drive and recharge runs; in the synergy run the driver selects Synergy, as the paper's user does (AUTO launches in ICE only).</p>");
     for (name, fig) in PAPER_FIGURES {
         let _ = write!(s, "<h2>{name}</h2><p>{}.</p><img src=\"{name}.png\" alt=\"{name} run\">", esc(fig));
         if let Some((_, x)) = r.runs.iter().find(|(n, _)| n == name) {
@@ -545,6 +564,7 @@ fn html(r: &Report) -> String {
         );
     }
     s.push_str("</table><p>Data: <a href=\"checks.csv\">checks.csv</a>.</p>");
+    s.push_str(&md_to_html(&cycles::markdown(&r.cycles).replacen("## ", "# ", 1)));
     s.push_str(&md_to_html(CONTRADICTIONS));
     // A self-check a browser runs on load: how many images decoded.
     s.push_str("<script>window.addEventListener('load',function(){var i=document.images,ok=0;for(var k=0;k<i.length;k++){if(i[k].complete&&i[k].naturalWidth>0)ok++;}document.body.setAttribute('data-images-loaded',ok+'/'+i.length);});</script></body></html>\n");

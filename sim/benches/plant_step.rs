@@ -1,4 +1,6 @@
-//! One plant step, and a 100 s engine-drive run at the default 1 ms step.
+//! One plant step, a 100 s engine-drive run at the default 1 ms step, and
+//! one UDDS closed loop (ECU at 10 ms, plant at 1 ms, every frame encoded,
+//! E2E-protected and checked; #13's goal: at most 0.5 s).
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
 use hev_plant::{Environment, Plant, VehicleParams};
 use hev_sim::open_loop::PaperRun;
@@ -25,6 +27,10 @@ fn bench(c: &mut Criterion) {
             }
             p.state().v[0]
         })
+    });
+    let udds = hev_sim::Scenario::load("udds").unwrap();
+    g.bench_function("UDDS closed loop (1369 s)", |b| {
+        b.iter(|| hev_sim::closed_loop::run(black_box(&udds), &params, None, false).unwrap().frames)
     });
     g.finish();
 }
