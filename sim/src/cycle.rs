@@ -18,6 +18,9 @@ pub struct Cycle {
 pub const BUILT_IN: [(&str, &str); 2] =
     [("udds", include_str!("../cycles/udds.csv")), ("hwfet", include_str!("../cycles/hwfet.csv"))];
 
+/// The longest trace taken (a scenario's longest run).
+pub const MAX_DURATION_S: f64 = 36_000.0;
+
 /// The EPA's speed tolerance: ±2 mph (40 CFR 86.115-78).
 pub const EPA_SPEED_TOLERANCE_MPS: f64 = 2.0 * 0.44704;
 /// The EPA's time tolerance: ±1 s.
@@ -65,6 +68,9 @@ impl Cycle {
             let (t, v) = (field(ct, "time_s")?, field(cv, "speed_mps")?);
             if v < 0.0 {
                 return Err(err(n, format!("negative speed {v} m/s")));
+            }
+            if t > MAX_DURATION_S {
+                return Err(err(n, format!("time {t} s is beyond {MAX_DURATION_S} s (10 h, a scenario's longest)")));
             }
             if v > 100.0 {
                 return Err(err(n, format!("speed {v} m/s is beyond 100 m/s: is it in km/h or mph?")));
@@ -223,6 +229,8 @@ mod tests {
             ("time_s,speed_mps\n0,0\n1\n", "c.csv:3: no `speed_mps` value"),
             ("time_s,speed_mps\n0,0\n", "c.csv:0: needs at least two rows"),
             ("time_s,speed_mps\n5,0\n6,1\n", "c.csv:2: the first time must be 0 s"),
+            ("time_s,speed_mps\n0,0\n1e9,1\n", "c.csv:3: time 1000000000 s is beyond 36000 s"),
+            ("time_s,speed_mps\n0,0\n1,250\n", "c.csv:3: speed 250 m/s is beyond 100 m/s"),
         ];
         for (text, want) in cases {
             let e = Cycle::parse(text, "c.csv").unwrap_err().to_string();

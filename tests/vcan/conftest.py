@@ -91,6 +91,13 @@ class Restbus:
         return can.Message(arbitration_id=m.frame_id, is_extended_id=False, data=data)
 
     def _send(self):
+        # This thread plays the plant's 10 ms frames for a 30 ms timeout:
+        # real-time scheduling, as a restbus simulator runs, so that the
+        # other processes of the (emulated, loaded) machine do not stall it.
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+        except (PermissionError, AttributeError):
+            pass
         t0 = time.monotonic()
         k = 0
         while not self.stop.is_set():
@@ -142,7 +149,11 @@ class Restbus:
 def ecu(tmp_path):
     if not HEV.exists():
         pytest.fail(f"{HEV} is not built: cargo build --release -p hev")
-    p = subprocess.Popen([str(HEV), "ecu", "--can", CHANNEL, "--storage", str(tmp_path / "nvm")], stderr=subprocess.PIPE, text=True)
+    # The firmware runs on its own chip: here a real-time process, so that
+    # the rest of the (emulated, loaded) machine does not stall its 10 ms task.
+    rt = ["--rt-priority", "20"] if os.geteuid() == 0 else []
+    p = subprocess.Popen([str(HEV), "ecu", "--can", CHANNEL, "--storage", str(tmp_path / "nvm"), *rt],
+                         stderr=subprocess.PIPE, text=True)
     time.sleep(0.2)
     assert p.poll() is None, p.stderr.read()
     yield p
