@@ -980,16 +980,18 @@ impl Ecu {
         let mut msg = Message::from(g);
         msg.protect(&mut self.tx_mg);
         let _ = out.push(msg);
+        let status_every = (EcuStatus::SPEC.cycle_time_ms as u32 / self.cal.task_period_ms.max(1) as u32).max(1);
+        if self.step_count % status_every == 1 || status_every == 1 {
+            let _ = out.push(self.status_message());
+        }
+        // The lockstep answer goes last: the plant integrates once it has
+        // it, so every frame of this step must be on the bus before it.
         if let Some(tick) = self.sync_tick.take() {
             let mut a = EcuSyncAck::new();
             a.set_sync_tick_echo_saturating(tick);
             let mut msg = Message::from(a);
             msg.protect(&mut self.tx_sync);
             let _ = out.push(msg);
-        }
-        let status_every = (EcuStatus::SPEC.cycle_time_ms as u32 / self.cal.task_period_ms.max(1) as u32).max(1);
-        if self.step_count % status_every == 1 || status_every == 1 {
-            let _ = out.push(self.status_message());
         }
         out
     }

@@ -452,6 +452,10 @@ fn plant_sync_is_pending_until_answered_with_its_tick() {
     let ack = out.iter().find_map(|m| if let Message::EcuSyncAck(a) = m { Some(*a) } else { None });
     assert_eq!(ack.map(|a| a.sync_tick_echo()), Some(7));
     assert_eq!(ecu.sync_pending(), None);
+    // the answer is the step's last frame: the plant integrates on it, so the
+    // status of the same step must be on the bus before it
+    assert!(out.iter().any(|m| matches!(m, Message::EcuStatus(_))), "the first step carries a status");
+    assert!(matches!(out.last(), Some(Message::EcuSyncAck(_))), "{out:?}");
 }
 
 #[test]

@@ -121,6 +121,11 @@ pub fn run(
                 c.sent += p.sent as u64;
                 c.send_failed += p.send_failed as u64;
                 store(&mut driver, &mut storage);
+                // The frames that arrive from now on belong to the next
+                // tick: they are received at its time, as on the
+                // in-process bus (where the clock is set before the tick's
+                // frames), so that lockstep and in-process runs are the same.
+                sim.set_us((now_ms as u64 + 10) * 1000);
             }
         }
         let (ecu, bus, _) = driver.into_parts();

@@ -1,5 +1,6 @@
-"""A drive cycle on the bus: UDDS's first 505 s (the FTP's bag 1, 17 stops
-and launches, engine stops included) in lockstep between `hev plant` and
+"""A drive cycle on the bus: UDDS's first 170 s (two launches, a stop of
+38 s with the engine stopped, 1.5 m/s² accelerations; the whole cycle
+takes some 15 min under emulation) in lockstep between `hev plant` and
 `hev ecu` on vcan0, two processes, against the same run on the in-process
 bus: the same frames, payloads and order in every 10 ms tick (the
 lockstep's own PLANT_Sync / ECU_SyncAck handshake excepted), and the same
@@ -28,8 +29,8 @@ def frames(trace):
 
 
 def test_a_cycle_in_lockstep_on_vcan0_equals_the_in_process_run(tmp_path):
-    scen = tmp_path / "udds-bag1.toml"
-    scen.write_text('name = "udds-bag1"\nduration_s = 505.0\ninitial_soc_pct = 55.0\nmode_request = "AUTO"\n'
+    scen = tmp_path / "udds-170.toml"
+    scen.write_text('name = "udds-170"\nduration_s = 170.0\ninitial_soc_pct = 55.0\nmode_request = "AUTO"\n'
                     'grade_pct = 0.0\nwind_speed_mps = 0.0\ncycle = "udds"\n')
     ecu = ecu_proc(tmp_path, "--lockstep")
     bus_log, bus_csv = tmp_path / "bus.log", tmp_path / "bus.csv"
@@ -41,12 +42,12 @@ def test_a_cycle_in_lockstep_on_vcan0_equals_the_in_process_run(tmp_path):
     ref = tmp_path / "inproc"
     subprocess.run([str(HEV), "run", str(scen), "--out", str(ref), "--log", "--t0", str(T0)], check=True,
                    capture_output=True, timeout=600)
-    a, b = frames(bus_log), frames(ref / "udds-bag1.log")
-    assert len(a) == len(b) > 50_000, (len(a), len(b))
+    a, b = frames(bus_log), frames(ref / "udds-170.log")
+    assert len(a) == len(b) > 150_000, (len(a), len(b))
     first = next((k for k, (x, y) in enumerate(zip(a, b)) if x != y), None)
     assert first is None, f"first difference at frame {first}: bus {a[first]}, in process {b[first]}"
     digest = lambda p: hashlib.sha256(p.read_bytes()).hexdigest()  # noqa: E731
-    assert digest(bus_csv) == digest(ref / "udds-bag1.csv")
+    assert digest(bus_csv) == digest(ref / "udds-170.csv")
     # the ECU stopped the engine at the stops and launched in ICE only
     cmd = DB.get_message_by_frame_id(0x200)
     modes = {str(cmd.decode(d, decode_choices=True)["CmdActiveMode"]) for _, i, d in a if i == 0x200}
