@@ -55,7 +55,7 @@ fn plot_cycle(path: &Path, cycle: &Cycle, hybrid: &ClosedLoop, conv: &ClosedLoop
     let t_end = cycle.duration_s();
     let kph = |r: &ClosedLoop| r.result.samples.iter().map(|x| (x.time_s, x.vehicle_speed_kph)).collect::<Vec<_>>();
     let target: Vec<(f64, f64)> = cycle.time_s.iter().zip(&cycle.speed_mps).map(|(t, v)| (*t, v * 3.6)).collect();
-    let root = BitMapBackend::new(path, (1400, 900)).into_drawing_area();
+    let root = BitMapBackend::new(path, (1400, 930)).into_drawing_area();
     root.fill(&WHITE).map_err(ReportError::plot)?;
     let (head, body) = root.split_vertically(40);
     let title =
@@ -73,15 +73,17 @@ fn plot_cycle(path: &Path, cycle: &Cycle, hybrid: &ClosedLoop, conv: &ClosedLoop
             ("conventional", RGBColor(214, 39, 40), kph(conv)),
             ("hybrid", RGBColor(44, 160, 44), kph(hybrid)),
         ],
+        &[],
     )?;
     panel(
         &rows[1],
-        "State of charge, hybrid (target 55 %)",
+        "State of charge, hybrid",
         "SOC (%)",
         t_end,
         &[("SOC", RGBColor(148, 103, 189), s.iter().map(|x| (x.time_s, x.soc_pct)).collect())],
+        &[(f64::from(hev_ecu::Calibration::default().soc_target_pct), "AUTO's target")],
     )?;
-    mode_strip(&strip, &hybrid.modes)?;
+    mode_strip(&strip, &hybrid.modes, t_end)?;
     root.present().map_err(|x| ReportError::Plot(format!("{}: {x}", path.display())))
 }
 

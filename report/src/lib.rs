@@ -131,12 +131,55 @@ fn mode_colour(m: &str) -> RGBColor {
 
 type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
 
+/// A horizontal reference line: the value and what it is (a paper figure).
+type Reference<'a> = (f64, &'a str);
+
+/// A tick label with as many decimals as the tick step needs, and never "-0".
+fn tick_text(v: f64, step: f64) -> String {
+    let decimals = if step >= 0.999 {
+        0
+    } else if step >= 0.0999 {
+        1
+    } else {
+        2
+    };
+    let s = format!("{v:.decimals$}");
+    if s.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
+        s.trim_start_matches('-').to_string()
+    } else {
+        s
+    }
+}
+
+/// The corner of the plot where the legend covers the fewest points.
+fn legend_corner(series: &[Series<'_>], x: (f64, f64), y: (f64, f64)) -> SeriesLabelPosition {
+    let corners = [
+        (SeriesLabelPosition::UpperRight, true, true),
+        (SeriesLabelPosition::UpperLeft, false, true),
+        (SeriesLabelPosition::LowerRight, true, false),
+        (SeriesLabelPosition::LowerLeft, false, false),
+    ];
+    let covered = |right: bool, upper: bool| {
+        series
+            .iter()
+            .flat_map(|(_, _, p)| p.iter())
+            .filter(|(px, py)| {
+                let fx = (px - x.0) / (x.1 - x.0);
+                let fy = (py - y.0) / (y.1 - y.0);
+                (if right { fx > 0.75 } else { fx < 0.25 }) && (if upper { fy > 0.6 } else { fy < 0.4 })
+            })
+            .count()
+    };
+    corners.into_iter().min_by_key(|(_, r, u)| covered(*r, *u)).map_or(SeriesLabelPosition::UpperRight, |c| c.0)
+}
+
 fn panel(
     area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
     title: &str,
     y_label: &str,
     t_end: f64,
     series: &[Series<'_>],
+    refs: &[Reference<'_>],
 ) -> Result<(), ReportError> {
     let (mut lo, mut hi) = (f64::MAX, f64::MIN);
     for (_, _, pts) in series {
@@ -145,41 +188,63 @@ fn panel(
             hi = hi.max(y);
         }
     }
+    for (v, _) in refs {
+        lo = lo.min(*v);
+        hi = hi.max(*v);
+    }
     if !(lo.is_finite() && hi.is_finite()) || lo > hi {
         lo = 0.0;
         hi = 1.0;
     }
+    let mut caption = title.to_string();
     if hi - lo < 1e-9 * hi.abs().max(1.0) {
-        // a flat series (a band never applied): show it on a readable span
+        // a flat series (a band never applied): say so, on a readable span
+        caption = format!("{title}: {} throughout", tick_text(hi, 1.0));
         let half = (0.1 * hi.abs()).max(1.0);
         lo -= half;
         hi += half;
     }
     let pad = (hi - lo) * 0.08;
+    let (y0, y1) = (lo - pad, hi + pad);
     let mut chart = ChartBuilder::on(area)
-        .caption(title, ("sans-serif", 18))
-        .margin(8)
-        .x_label_area_size(32)
-        .y_label_area_size(70)
-        .build_cartesian_2d(0.0..t_end, (lo - pad)..(hi + pad))
+        .caption(caption, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(66)
+        .build_cartesian_2d(0.0..t_end, y0..y1)
         .map_err(ReportError::plot)?;
+    let (x_step, y_step) = (t_end / 10.0, (y1 - y0) / 10.0);
     chart
         .configure_mesh()
         .x_desc("time (s)")
         .y_desc(y_label)
+        .x_label_formatter(&|x| tick_text(*x, x_step))
+        .y_label_formatter(&|y| tick_text(*y, y_step))
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(ReportError::plot)?;
-    for (name, colour, pts) in series {
-        let c = *colour;
+    // Earlier series are drawn wider, so a later one on top of the same
+    // values (two bands both released) leaves the earlier one's edges seen.
+    let n = series.len();
+    for (k, (name, colour, pts)) in series.iter().enumerate() {
+        let (c, w) = (*colour, 2 + (n - 1 - k) as u32);
         chart
-            .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
+            .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(w)))
             .map_err(ReportError::plot)?
             .label(*name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(w)));
+    }
+    for (v, what) in refs {
+        let v = *v;
+        chart
+            .draw_series(DashedLineSeries::new(vec![(0.0, v), (t_end, v)], 8, 6, BLACK.stroke_width(1)))
+            .map_err(ReportError::plot)?
+            .label(format!("{what}: {}", tick_text(v, 1.0)))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(1)));
     }
     chart
         .configure_series_labels()
+        .position(legend_corner(series, (0.0, t_end), (y0, y1)))
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .label_font(("sans-serif", 13))
@@ -190,11 +255,11 @@ fn panel(
 
 /// Plots one run: speeds (Figs. 7-9), vehicle speed, SOC, battery current,
 /// band forces, and the ECU's mode as a band along the time axis.
-pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop) -> Result<(), ReportError> {
+pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop, paper: &[Reference<'_>]) -> Result<(), ReportError> {
     let s = &r.result.samples;
     let t_end = s.last().map(|x| x.time_s).unwrap_or(1.0).max(0.01);
     let col = |f: fn(&hev_plant::Sample) -> f64| s.iter().map(|x| (x.time_s, f(x))).collect::<Vec<_>>();
-    let root = BitMapBackend::new(path, (1100, 1500)).into_drawing_area();
+    let root = BitMapBackend::new(path, (1100, 1530)).into_drawing_area();
     root.fill(&WHITE).map_err(ReportError::plot)?;
     let (head, body) = root.split_vertically(40);
     head.draw(&Text::new(title.to_string(), (10, 10), ("sans-serif", 22).into_font())).map_err(ReportError::plot)?;
@@ -210,6 +275,7 @@ pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop) -> Result<(), ReportEr
             ("MG (sun)", RGBColor(214, 39, 40), col(|x| x.mg_speed_rpm)),
             ("carrier", RGBColor(127, 127, 127), col(|x| x.carrier_speed_rpm)),
         ],
+        paper,
     )?;
     panel(
         &rows[1],
@@ -217,14 +283,16 @@ pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop) -> Result<(), ReportEr
         "speed (km/h)",
         t_end,
         &[("vehicle", RGBColor(44, 160, 44), col(|x| x.vehicle_speed_kph))],
+        &[],
     )?;
-    panel(&rows[2], "State of charge", "SOC (%)", t_end, &[("SOC", RGBColor(148, 103, 189), col(|x| x.soc_pct))])?;
+    panel(&rows[2], "State of charge", "SOC (%)", t_end, &[("SOC", RGBColor(148, 103, 189), col(|x| x.soc_pct))], &[])?;
     panel(
         &rows[3],
         "Battery current (positive: discharging)",
         "current (A)",
         t_end,
         &[("battery", RGBColor(140, 86, 75), col(|x| x.battery_current_a))],
+        &[],
     )?;
     panel(
         &rows[4],
@@ -235,43 +303,65 @@ pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop) -> Result<(), ReportEr
             ("sun band BB2", RGBColor(23, 190, 207), col(|x| x.sun_band_force_n)),
             ("ring band BB1", RGBColor(188, 189, 34), col(|x| x.ring_band_force_n)),
         ],
+        &[],
     )?;
-    mode_strip(&strip, &r.modes)?;
+    mode_strip(&strip, &r.modes, t_end)?;
     root.present().map_err(|x| ReportError::Plot(format!("{}: {x}", path.display())))
 }
 
 /// The ECU's mode as a band along the time axis (under panels whose plot
-/// area starts 78 px in), each stretch in its mode's colour and named where
-/// it is wide enough.
+/// area starts 78 px in and ends 12 px before the edge), each stretch in its
+/// mode's colour and named where it is wide enough; the time axis under
+/// it, and a key of every mode it shows (the narrow ones included).
 fn mode_strip(
     strip: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
     modes: &[hev_ecu::Mode],
+    t_end: f64,
 ) -> Result<(), ReportError> {
     let (w, _) = strip.dim_in_pixel();
     let x0 = 78.0;
-    let span = w as f64 - x0 - 10.0;
+    let span = w as f64 - x0 - 12.0;
     let n = modes.len().max(1);
     let mut start = 0;
+    let mut seen: Vec<&str> = Vec::new();
+    let font = |size| ("sans-serif", size).into_font();
     for i in 1..=n {
         if i == n || modes[i].name() != modes[start].name() {
             let name = modes[start].name();
+            if !seen.contains(&name) {
+                seen.push(name);
+            }
             let (a, b) = (x0 + span * start as f64 / n as f64, x0 + span * i as f64 / n as f64);
             strip
-                .draw(&Rectangle::new([(a as i32, 10), (b.ceil() as i32, 40)], mode_colour(name).filled()))
+                .draw(&Rectangle::new([(a as i32, 6), (b.ceil() as i32, 30)], mode_colour(name).filled()))
                 .map_err(ReportError::plot)?;
-            if b - a > 70.0 {
+            if b - a > 90.0 {
                 strip
-                    .draw(&Text::new(
-                        name.to_string(),
-                        (a as i32 + 4, 18),
-                        ("sans-serif", 14).into_font().color(&WHITE),
-                    ))
+                    .draw(&Text::new(name.to_string(), (a as i32 + 4, 12), font(14).color(&WHITE)))
                     .map_err(ReportError::plot)?;
             }
             start = i;
         }
     }
-    strip.draw(&Text::new("ECU mode", (4, 18), ("sans-serif", 14).into_font())).map_err(ReportError::plot)?;
+    strip.draw(&Text::new("ECU mode", (4, 12), font(14))).map_err(ReportError::plot)?;
+    // the time axis: steps of 1, 2 or 5 × 10^k, at most ten
+    let raw = t_end / 10.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
+    let mut t = 0.0;
+    while t <= t_end + 1e-9 {
+        let x = (x0 + span * t / t_end) as i32;
+        strip.draw(&PathElement::new(vec![(x, 30), (x, 35)], BLACK)).map_err(ReportError::plot)?;
+        strip.draw(&Text::new(tick_text(t, step), (x - 8, 37), font(12))).map_err(ReportError::plot)?;
+        t += step;
+    }
+    strip.draw(&Text::new("time (s)", ((x0 + span / 2.0) as i32 - 20, 52), font(12))).map_err(ReportError::plot)?;
+    let mut x = x0 as i32;
+    for name in seen {
+        strip.draw(&Rectangle::new([(x, 70), (x + 14, 82)], mode_colour(name).filled())).map_err(ReportError::plot)?;
+        strip.draw(&Text::new(name.to_string(), (x + 18, 70), font(13))).map_err(ReportError::plot)?;
+        x += 30 + 9 * name.len() as i32;
+    }
     Ok(())
 }
 
@@ -369,7 +459,13 @@ pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str))
         let fig = PAPER_FIGURES.iter().find(|(n, _)| n == name).map(|(_, f)| *f).unwrap_or("");
         let fig = fig.split(':').next().unwrap_or(fig);
         let how = if name == "synergy" { "Synergy requested" } else { "the ECU in AUTO" };
-        plot_run(&dir.join(format!("{name}.png")), &format!("{name}, closed loop with {how} ({fig})"), r)?;
+        let paper: &[Reference<'_>] = match name.as_str() {
+            "engine-drive" => &[(1500.0, "Fig. 7, engine (≈)")],
+            "recharge" => &[(1100.0, "Fig. 8, engine"), (3850.0, "Fig. 8, MG")],
+            "synergy" => &[(1500.0, "Fig. 9, engine (≈)")],
+            _ => &[],
+        };
+        plot_run(&dir.join(format!("{name}.png")), &format!("{name}, closed loop with {how} ({fig})"), r, paper)?;
         summaries.push((name.clone(), summarise(&r.result)));
     }
     let r25_summary = summarise(&r25.result);
@@ -573,7 +669,33 @@ fn html(r: &Report) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::md_to_html;
+    use super::{legend_corner, md_to_html, tick_text};
+    use plotters::prelude::{RGBColor, SeriesLabelPosition};
+
+    #[test]
+    fn tick_labels_have_the_decimals_their_step_needs_and_no_minus_zero() {
+        assert_eq!(tick_text(1500.0, 500.0), "1500");
+        assert_eq!(tick_text(-0.0, 500.0), "0");
+        assert_eq!(tick_text(-0.04, 0.5), "0.0");
+        assert_eq!(tick_text(50.25, 0.2), "50.2");
+        assert_eq!(tick_text(0.05, 0.05), "0.05");
+        assert_eq!(tick_text(-2.5, 0.5), "-2.5");
+    }
+
+    #[test]
+    fn the_legend_goes_where_the_curves_are_not() {
+        // a curve rising to the upper right: the legend goes upper left
+        let rising: Vec<(f64, f64)> = (0..=100).map(|k| (k as f64, k as f64)).collect();
+        let s = [("x", RGBColor(0, 0, 0), rising)];
+        assert!(matches!(legend_corner(&s, (0.0, 100.0), (0.0, 100.0)), SeriesLabelPosition::UpperLeft));
+        // flat at the top: a lower corner
+        let top: Vec<(f64, f64)> = (0..=100).map(|k| (k as f64, 95.0)).collect();
+        let s = [("x", RGBColor(0, 0, 0), top)];
+        assert!(matches!(
+            legend_corner(&s, (0.0, 100.0), (0.0, 100.0)),
+            SeriesLabelPosition::LowerRight | SeriesLabelPosition::LowerLeft
+        ));
+    }
 
     #[test]
     fn a_paragraph_over_several_lines_stays_one_paragraph() {
