@@ -181,6 +181,12 @@ enum Cmd {
         /// Folder.
         #[arg(long, default_value = "out/report")]
         out: PathBuf,
+        /// A recorded candump trace (hev run --log, hev plant --log, candump
+        /// -L on vcan0 or can0) to decode and plot instead of the paper's
+        /// runs: trace.png, trace.md and traffic.csv (per message: count,
+        /// rate, period, jitter, longest gap, E2E failures).
+        #[arg(long)]
+        from: Option<PathBuf>,
         #[command(flatten)]
         vehicle: VehicleArgs,
     },
@@ -308,7 +314,8 @@ fn dispatch(cmd: Cmd) -> Result<(), CliError> {
         Cmd::Decode { file, json } => lines::decode(file.as_deref(), json),
         Cmd::Encode { e2e } => lines::encode(e2e),
         Cmd::Console { can, record_inputs, initial_soc_pct } => console(can, record_inputs, initial_soc_pct),
-        Cmd::Report { out, vehicle } => report(&out, &vehicle.load()?),
+        Cmd::Report { out, from: Some(trace), .. } => report_trace(&trace, &out),
+        Cmd::Report { out, from: None, vehicle } => report(&out, &vehicle.load()?),
         Cmd::Plant { scenario, can, lockstep, no_driver, log, csv, rt_priority, clock, vehicle } => {
             let params = vehicle.load()?;
             let t0_us = clock.t0_us()?;
@@ -615,6 +622,32 @@ fn plant(
             r.lateness_us.2,
             r.deadline_misses
         );
+    }
+    Ok(())
+}
+
+fn report_trace(trace: &Path, out: &Path) -> Result<(), CliError> {
+    if let Err(source) = std::fs::metadata(trace) {
+        return Err(CliError::Input { path: trace.to_path_buf(), source });
+    }
+    let r = hev_report::trace::write(trace, out)?;
+    println!("report: {} ({:.3} s of trace)", r.dir.join("trace.md").display(), r.duration_s);
+    println!(
+        "{:<6} {:<22} {:>7} {:>9} {:>10} {:>9} {:>9} {:>5}",
+        "id", "message", "frames", "rate", "period", "jitter", "max gap", "E2E"
+    );
+    for (id, t) in &r.traffic {
+        let rate = if r.duration_s > 0.0 { t.count as f64 / r.duration_s } else { 0.0 };
+        println!(
+            "0x{id:03X}  {:<22} {:>7} {:>6.1} Hz {:>7.2} ms {:>6.3} ms {:>6.1} ms {:>5}",
+            t.name, t.count, rate, t.mean_period_ms, t.jitter_ms, t.max_gap_ms, t.e2e_failures
+        );
+    }
+    if r.not_decoded_count > 0 {
+        eprintln!("{} line(s) not decoded; the first:", r.not_decoded_count);
+        for (n, why) in &r.not_decoded {
+            eprintln!("  line {n}: {why}");
+        }
     }
     Ok(())
 }

@@ -83,7 +83,8 @@ fn plot_cycle(path: &Path, cycle: &Cycle, hybrid: &ClosedLoop, conv: &ClosedLoop
         &[("SOC", RGBColor(148, 103, 189), s.iter().map(|x| (x.time_s, x.soc_pct)).collect())],
         &[(f64::from(hev_ecu::Calibration::default().soc_target_pct), "AUTO's target")],
     )?;
-    mode_strip(&strip, &hybrid.modes, t_end)?;
+    let names: Vec<&str> = hybrid.modes.iter().map(|m| m.name()).collect();
+    mode_strip(&strip, &names, t_end)?;
     root.present().map_err(|x| ReportError::Plot(format!("{}: {x}", path.display())))
 }
 

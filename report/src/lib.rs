@@ -14,6 +14,7 @@ use hev_sim::closed_loop::{self, ClosedLoop};
 use hev_sim::scenario::Scenario;
 
 pub mod cycles;
+pub mod trace;
 
 /// The paper's Table 2.
 pub const PAPER_TABLE2: [(&str, f64, f64); 2] = [("engine-drive", 370.339, 11.676), ("synergy", 313.504, 16.653)];
@@ -305,7 +306,8 @@ pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop, paper: &[Reference<'_>
         ],
         &[],
     )?;
-    mode_strip(&strip, &r.modes, t_end)?;
+    let names: Vec<&str> = r.modes.iter().map(|m| m.name()).collect();
+    mode_strip(&strip, &names, t_end)?;
     root.present().map_err(|x| ReportError::Plot(format!("{}: {x}", path.display())))
 }
 
@@ -315,7 +317,7 @@ pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop, paper: &[Reference<'_>
 /// it, and a key of every mode it shows (the narrow ones included).
 fn mode_strip(
     strip: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
-    modes: &[hev_ecu::Mode],
+    modes: &[&str],
     t_end: f64,
 ) -> Result<(), ReportError> {
     let (w, _) = strip.dim_in_pixel();
@@ -326,8 +328,8 @@ fn mode_strip(
     let mut seen: Vec<&str> = Vec::new();
     let font = |size| ("sans-serif", size).into_font();
     for i in 1..=n {
-        if i == n || modes[i].name() != modes[start].name() {
-            let name = modes[start].name();
+        if i == n || modes[i] != modes[start] {
+            let name = modes[start];
             if !seen.contains(&name) {
                 seen.push(name);
             }
