@@ -92,10 +92,10 @@ pub fn write(trace: &Path, dir: &Path) -> Result<TraceReport, ReportError> {
         let tr = report.traffic.entry(f.id).or_default();
         tr.name = spec.name.to_string();
         tr.cycle_time_ms = spec.cycle_time_ms as u32;
-        if let Some(c) = spec.e2e {
-            if rx.entry(f.id).or_insert_with(|| e2e::E2eReceiver::new(3)).check(c.data_id, bytes).is_err() {
-                tr.e2e_failures += 1;
-            }
+        if let Some(c) = spec.e2e
+            && rx.entry(f.id).or_insert_with(|| e2e::E2eReceiver::new(3)).check(c.data_id, bytes).is_err()
+        {
+            tr.e2e_failures += 1;
         }
         for s in spec.signals {
             if spec.name == "ECU_ActuatorCommand" && s.name == "CmdActiveMode" {
