@@ -98,3 +98,45 @@ def test_drive_the_rig_from_the_console(hev, tmp_path):
     assert {0x100, 0x200, 0x300} <= {m.arbitration_id for m in msgs}
     sent = list(can.LogReader(str(inputs)))
     assert sent and {m.arbitration_id for m in sent} == {0x100, 0x101}
+
+
+def monitor_row(s, id_hex):
+    """(count, Hz, period ms, jitter ms) of a bus-monitor row, or None."""
+    for line in s.splitlines():
+        cells = line.strip("│").split()
+        if cells and cells[0] == id_hex and len(cells) >= 7:
+            return int(cells[2]), float(cells[3]), float(cells[4]), float(cells[5])
+    return None
+
+
+def test_the_bus_monitor_counts_filters_and_pauses(hev, tmp_path):
+    s = start(hev, tmp_path)
+    try:
+        wait_screen(s, lambda x: "LIVE" in x and "Engine" in x)
+        tmux("send-keys", "-t", s, "b")
+        x = wait_screen(s, lambda x: "Bus monitor" in x and monitor_row(x, "300") is not None)
+        # PLANT_Engine at its DBC cycle of 10 ms: about 100 Hz over the window
+        # (the in-process rig catches up with the wall clock in bursts)
+        x = wait_screen(s, lambda x: (r := monitor_row(x, "300")) is not None and 60 <= r[1] <= 140, timeout=10)
+        n0 = monitor_row(x, "300")[0]
+        wait_screen(s, lambda x: (monitor_row(x, "300") or (0,))[0] > n0)
+        # only the ECU's frames: node ECU, no plant rows
+        tmux("send-keys", "-t", s, "n")
+        tmux("send-keys", "-t", s, "n")
+        x = wait_screen(s, lambda x: "node ECU" in x and monitor_row(x, "200") is not None)
+        assert monitor_row(x, "300") is None, x
+        # paused: the rows stand still while the bus goes on
+        tmux("send-keys", "-t", s, "p")
+        a = wait_screen(s, lambda x: "PAUSED" in x)
+        frozen = monitor_row(a, "200")
+        time.sleep(0.5)  # the display must not change over a real half second
+        assert monitor_row(screen(s), "200") == frozen
+        tmux("send-keys", "-t", s, "p")
+        wait_screen(s, lambda x: "PAUSED" not in x and (monitor_row(x, "200") or (0,))[0] > frozen[0])
+        # back to the charts: a legend and a labelled time axis at 80x24
+        tmux("send-keys", "-t", s, "b")
+        x = wait_screen(s, lambda x: "speeds, rpm" in x and "engine" in x and " s" in x.split("speeds, rpm")[1])
+        tmux("send-keys", "-t", s, "q")
+        wait_screen(s, lambda x: "CONSOLE-EXITED rc=0" in x)
+    finally:
+        subprocess.run(["tmux", "kill-session", "-t", s], capture_output=True)

@@ -2,8 +2,10 @@
 //! DRIVER node (throttle, mode request, the paper's sliders in MANUAL,
 //! grade and wind) and shows the bus decoded with the DBC: the plant's
 //! signals, the ECU's mode, faults and DTCs, E2E and timeout errors, and
-//! rolling charts. On SocketCAN, or on the in-process rig it starts.
-use std::collections::{HashMap, VecDeque};
+//! rolling charts; or (key `b`) a bus monitor: every ID with its count,
+//! rate, period, jitter and last payload, filtered by sending node (`n`),
+//! frozen with `p`. On SocketCAN, or on the in-process rig it starts.
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::io::Write;
 use std::time::{Duration, Instant};
 
@@ -16,7 +18,7 @@ use ratatui::layout::{Constraint, Direction, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
 use ratatui::symbols;
 use ratatui::text::{Line, Span};
-use ratatui::widgets::{Axis, Block, Borders, Chart, Dataset, GraphType, Paragraph};
+use ratatui::widgets::{Axis, Block, Borders, Cell, Chart, Dataset, GraphType, Paragraph, Row, Table};
 
 use embedded_can::{Frame, nb::Can};
 use hev_sim::SimError;
@@ -89,6 +91,41 @@ const MODES: [(&str, DriverCommandModeRequest); 5] = [
     ("MANUAL", DriverCommandModeRequest::Manual),
 ];
 
+/// The bus monitor's window for rates, periods and jitter.
+const MONITOR_WINDOW: Duration = Duration::from_secs(2);
+
+/// Nodes the bus monitor filters by (`n` steps through them).
+const NODE_FILTERS: [&str; 4] = ["all", "DRIVER", "ECU", "PLANT"];
+
+/// One CAN ID's traffic as the bus monitor shows it.
+#[derive(Clone, Debug, Default)]
+struct Traffic {
+    count: u64,
+    recent: VecDeque<Instant>,
+    last_data: Vec<u8>,
+}
+
+/// A row of the bus monitor, as drawn (kept while paused).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MonitorRow {
+    /// CAN ID.
+    pub id: u16,
+    /// The DBC's name, or "?" for an ID it does not define.
+    pub name: &'static str,
+    /// Sending node (the DBC's transmitter).
+    pub sender: &'static str,
+    /// Frames since the console started.
+    pub count: u64,
+    /// Frames per second over the last 2 s.
+    pub rate_hz: f64,
+    /// Mean period over the last 2 s, ms.
+    pub period_ms: f64,
+    /// Standard deviation of the period over the last 2 s, ms.
+    pub jitter_ms: f64,
+    /// The last payload, hex.
+    pub data: String,
+}
+
 struct Seen {
     last: Instant,
     msg: Message,
@@ -119,6 +156,12 @@ pub struct Console<B: Can> {
     trace_channel: String,
     /// The last trace stamp: each line's is later by at least 1 µs.
     last_stamp_us: u64,
+    traffic: BTreeMap<u16, Traffic>,
+    /// The bus monitor in place of the charts.
+    pub monitor: bool,
+    /// The bus monitor frozen: the rows when `p` was pressed.
+    paused: Option<Vec<MonitorRow>>,
+    node_filter: usize,
 }
 
 use hev_sim::closed_loop::epoch_now_us as epoch_us;
@@ -148,6 +191,10 @@ where
             status: String::new(),
             trace_channel: name.replace(' ', "-"),
             last_stamp_us: 0,
+            traffic: BTreeMap::new(),
+            monitor: false,
+            paused: None,
+            node_filter: 0,
         }
     }
 
@@ -227,6 +274,13 @@ where
         for (id, data) in self.poll()? {
             self.last_rx = Some(now);
             self.log_frame(id, &data, false);
+            let t = self.traffic.entry(id).or_default();
+            t.count += 1;
+            t.recent.push_back(now);
+            while t.recent.front().is_some_and(|x| now.duration_since(*x) > MONITOR_WINDOW) {
+                t.recent.pop_front();
+            }
+            t.last_data.clone_from(&data);
             let Ok(msg) = Message::decode_standard(id, &data) else {
                 self.unknown += 1;
                 continue;
@@ -324,9 +378,90 @@ where
             KeyCode::Char('w') => i.wind_speed_mps = (i.wind_speed_mps - 1.0).max(-50.0),
             KeyCode::Char('W') => i.wind_speed_mps = (i.wind_speed_mps + 1.0).min(50.0),
             KeyCode::Char('r') => self.toggle_recording(),
+            KeyCode::Char('b') => self.monitor = !self.monitor,
+            KeyCode::Char('p') => {
+                self.paused = if self.paused.is_some() { None } else { Some(self.monitor_rows()) };
+            }
+            KeyCode::Char('n') => self.node_filter = (self.node_filter + 1) % NODE_FILTERS.len(),
             _ => {}
         }
         true
+    }
+
+    /// The bus monitor's rows now: every ID seen (of the filtered node),
+    /// with its count, and its rate, period and jitter over the last 2 s.
+    pub fn monitor_rows(&self) -> Vec<MonitorRow> {
+        let now = Instant::now();
+        let filter = NODE_FILTERS[self.node_filter];
+        self.traffic
+            .iter()
+            .filter_map(|(id, t)| {
+                let spec = Message::decode_standard(*id, &t.last_data).ok().map(|m| m.spec());
+                let (name, sender) = spec.map_or(("?", "?"), |s| (s.name, s.transmitter));
+                if filter != "all" && sender != filter {
+                    return None;
+                }
+                let recent: Vec<&Instant> =
+                    t.recent.iter().filter(|x| now.duration_since(**x) <= MONITOR_WINDOW).collect();
+                let gaps: Vec<f64> =
+                    recent.windows(2).map(|w| w[1].duration_since(*w[0]).as_secs_f64() * 1000.0).collect();
+                let period_ms = if gaps.is_empty() { 0.0 } else { gaps.iter().sum::<f64>() / gaps.len() as f64 };
+                let jitter_ms = if gaps.is_empty() {
+                    0.0
+                } else {
+                    (gaps.iter().map(|g| (g - period_ms).powi(2)).sum::<f64>() / gaps.len() as f64).sqrt()
+                };
+                let data = t.last_data.iter().map(|b| format!("{b:02X}")).collect::<String>();
+                Some(MonitorRow {
+                    id: *id,
+                    name,
+                    sender,
+                    count: t.count,
+                    rate_hz: recent.len() as f64 / MONITOR_WINDOW.as_secs_f64(),
+                    period_ms,
+                    jitter_ms,
+                    data,
+                })
+            })
+            .collect()
+    }
+
+    fn draw_monitor(&self, f: &mut ratatui::Frame, area: Rect) {
+        let rows = self.paused.clone().unwrap_or_else(|| self.monitor_rows());
+        let title = format!(
+            "Bus monitor: {} IDs, node {}{}  (b charts  n node  p pause)",
+            rows.len(),
+            NODE_FILTERS[self.node_filter],
+            if self.paused.is_some() { "  PAUSED" } else { "" }
+        );
+        let table = Table::new(
+            rows.iter().map(|r| {
+                Row::new(vec![
+                    Cell::from(format!("{:03X}", r.id)),
+                    Cell::from(r.name.split_once('_').map_or(r.name, |x| x.1)),
+                    Cell::from(format!("{:>7}", r.count)),
+                    Cell::from(format!("{:>5.0}", r.rate_hz)),
+                    Cell::from(format!("{:>6.1}", r.period_ms)),
+                    Cell::from(format!("{:>5.2}", r.jitter_ms)),
+                    Cell::from(r.data.clone()),
+                ])
+            }),
+            [
+                Constraint::Length(3),
+                Constraint::Length(15),
+                Constraint::Length(7),
+                Constraint::Length(5),
+                Constraint::Length(6),
+                Constraint::Length(5),
+                Constraint::Min(16),
+            ],
+        )
+        .header(
+            Row::new(vec!["ID", "message", "count", "Hz", "ms", "σ ms", "data"])
+                .style(Style::default().add_modifier(Modifier::BOLD)),
+        )
+        .block(Block::default().borders(Borders::ALL).title(title));
+        f.render_widget(table, area);
     }
 
     fn fmt(&self, id: u16, sig: &str, digits: usize, unit: &str) -> String {
@@ -355,12 +490,16 @@ where
             Paragraph::new(self.car_lines()).block(Block::default().borders(Borders::ALL).title("Car")),
             cols[1],
         );
-        // rolling charts
-        self.draw_charts(f, rows[2]);
+        // rolling charts, or the bus monitor
+        if self.monitor {
+            self.draw_monitor(f, rows[2]);
+        } else {
+            self.draw_charts(f, rows[2]);
+        }
         f.render_widget(
             Paragraph::new(vec![
-                Line::from("Up/Down throttle  a/c/i/s/m AUTO/CHARGING/ICE/SYNERGY/MANUAL  k key"),
-                Line::from("[ ] sun band  { } ring band  g MG  Left/Right grade  w/W wind  r record  q quit"),
+                Line::from("Up/Down throttle  a/c/i/s/m AUTO/CHARGING/ICE/SYNERGY/MANUAL  k key  b bus"),
+                Line::from("[ ] sun  { } ring band  g MG  Left/Right grade  w/W wind  r rec  q quit"),
             ]),
             rows[3],
         );
@@ -525,11 +664,19 @@ where
         ];
         let (lo, hi) =
             eng.iter().chain(&mg).chain(&veh).fold((0.0f64, 1000.0f64), |(a, b), p| (a.min(p.1), b.max(p.1)));
+        let time_axis = || {
+            Axis::default()
+                .bounds([t0, t1.max(t0 + 1.0)])
+                .labels([format!("{t0:.0} s"), format!("{:.0} s", t1.max(t0 + 1.0))])
+        };
+        // the legend always shown, whatever the terminal's size
+        let always = (Constraint::Ratio(1, 1), Constraint::Ratio(1, 1));
         f.render_widget(
             Chart::new(speeds.to_vec())
                 .block(Block::default().borders(Borders::ALL).title("speeds, rpm (last 60 s)"))
-                .x_axis(Axis::default().bounds([t0, t1.max(t0 + 1.0)]))
-                .y_axis(Axis::default().bounds([lo, hi]).labels([format!("{lo:.0}"), format!("{hi:.0}")])),
+                .x_axis(time_axis())
+                .y_axis(Axis::default().bounds([lo, hi]).labels([format!("{lo:.0}"), format!("{hi:.0}")]))
+                .hidden_legend_constraints(always),
             cols[0],
         );
         let (slo, shi) = soc.iter().fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
@@ -544,8 +691,9 @@ where
                     .data(&soc),
             ])
             .block(Block::default().borders(Borders::ALL).title("SOC, %"))
-            .x_axis(Axis::default().bounds([t0, t1.max(t0 + 1.0)]))
-            .y_axis(Axis::default().bounds([slo, shi]).labels([format!("{slo:.1}"), format!("{shi:.1}")])),
+            .x_axis(time_axis())
+            .y_axis(Axis::default().bounds([slo, shi]).labels([format!("{slo:.1}"), format!("{shi:.1}")]))
+            .hidden_legend_constraints(always),
             cols[1],
         );
     }
