@@ -12,7 +12,10 @@ use hev_sim::candump::{format_line, parse_line};
 use socketcan::CanAnyFrame;
 use socketcan::dump::Reader;
 
-fn peer_read(line: &str) -> Result<(u64, String, u32, bool, Vec<u8>, bool), String> {
+/// What the peer read: time (µs), interface, ID, extended, data, a data frame.
+type Read = (u64, String, u32, bool, Vec<u8>, bool);
+
+fn peer_read(line: &str) -> Result<Read, String> {
     let text = format!("{line}\n");
     let mut r = Reader::from_reader(text.as_bytes());
     let rec = r.next_record().map_err(|e| format!("{e:?}"))?.ok_or("no record")?;
