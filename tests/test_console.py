@@ -120,6 +120,14 @@ def test_the_bus_monitor_counts_filters_and_pauses(hev, tmp_path):
         x = wait_screen(s, lambda x: (r := monitor_row(x, "300")) is not None and 60 <= r[1] <= 140, timeout=10)
         n0 = monitor_row(x, "300")[0]
         wait_screen(s, lambda x: (monitor_row(x, "300") or (0,))[0] > n0)
+        # the bytes that change are highlighted: PLANT_Engine's counter and CRC
+        # change every frame, so its row carries a colour escape in its data;
+        # DRIVER_Environment's bytes (counter and CRC aside) never change
+        styled = tmux("capture-pane", "-t", s, "-p", "-e").splitlines()
+        row = next(l for l in styled if l.lstrip("│").startswith("300 Engine"))
+        assert "\x1b[" in row, row  # the changed bytes styled (on yellow); nothing else in the row is
+        plain = next(l for l in styled if "│Engine" in l)
+        assert "\x1b[" not in plain, plain  # the car panel's line, as a control: no styling
         # only the ECU's frames: node ECU, no plant rows
         tmux("send-keys", "-t", s, "n")
         tmux("send-keys", "-t", s, "n")

@@ -3,8 +3,8 @@
 //! grade and wind) and shows the bus decoded with the DBC: the plant's
 //! signals, the ECU's mode, faults and DTCs, E2E and timeout errors, and
 //! rolling charts; or (key `b`) a bus monitor: every ID with its count,
-//! rate, period, jitter and last payload, filtered by sending node (`n`),
-//! frozen with `p`. On SocketCAN, or on the in-process rig it starts.
+//! rate, period, jitter and last payload (the bytes that changed in the
+//! last second highlighted), filtered by sending node (`n`), frozen with `p`. On SocketCAN, or on the in-process rig it starts.
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::io::Write;
 use std::time::{Duration, Instant};
@@ -103,7 +103,12 @@ struct Traffic {
     count: u64,
     recent: VecDeque<Instant>,
     last_data: Vec<u8>,
+    /// When each byte last changed.
+    changed_at: [Option<Instant>; 8],
 }
+
+/// A byte that changed this recently is highlighted in the bus monitor.
+const CHANGED_FOR: Duration = Duration::from_secs(1);
 
 /// A row of the bus monitor, as drawn (kept while paused).
 #[derive(Clone, Debug, PartialEq)]
@@ -124,6 +129,8 @@ pub struct MonitorRow {
     pub jitter_ms: f64,
     /// The last payload, hex.
     pub data: String,
+    /// Which of its bytes changed in the last second.
+    pub changed: Vec<bool>,
 }
 
 struct Seen {
@@ -280,6 +287,11 @@ where
             while t.recent.front().is_some_and(|x| now.duration_since(*x) > MONITOR_WINDOW) {
                 t.recent.pop_front();
             }
+            for (k, b) in data.iter().enumerate().take(8) {
+                if t.last_data.get(k) != Some(b) && t.count > 1 {
+                    t.changed_at[k] = Some(now);
+                }
+            }
             t.last_data.clone_from(&data);
             let Ok(msg) = Message::decode_standard(id, &data) else {
                 self.unknown += 1;
@@ -412,6 +424,9 @@ where
                     (gaps.iter().map(|g| (g - period_ms).powi(2)).sum::<f64>() / gaps.len() as f64).sqrt()
                 };
                 let data = t.last_data.iter().map(|b| format!("{b:02X}")).collect::<String>();
+                let changed = (0..t.last_data.len().min(8))
+                    .map(|k| t.changed_at[k].is_some_and(|c| now.duration_since(c) <= CHANGED_FOR))
+                    .collect();
                 Some(MonitorRow {
                     id: *id,
                     name,
@@ -421,6 +436,7 @@ where
                     period_ms,
                     jitter_ms,
                     data,
+                    changed,
                 })
             })
             .collect()
@@ -443,7 +459,18 @@ where
                     Cell::from(format!("{:>5.0}", r.rate_hz)),
                     Cell::from(format!("{:>6.1}", r.period_ms)),
                     Cell::from(format!("{:>5.2}", r.jitter_ms)),
-                    Cell::from(r.data.clone()),
+                    Cell::from(Line::from(
+                        (0..r.data.len() / 2)
+                            .map(|k| {
+                                let byte = r.data[2 * k..2 * k + 2].to_string();
+                                if r.changed.get(k) == Some(&true) {
+                                    Span::styled(byte, Style::default().fg(Color::Black).bg(Color::Yellow))
+                                } else {
+                                    Span::raw(byte)
+                                }
+                            })
+                            .collect::<Vec<_>>(),
+                    )),
                 ])
             }),
             [
