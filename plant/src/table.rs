@@ -42,11 +42,15 @@ pub fn interp1(xs: &[f64], ys: &[f64], x: f64) -> f64 {
 /// z(x, y): `rows[j][i]` is the value at `ys[j]`, `xs[i]`.
 pub fn interp2(xs: &[f64], ys: &[f64], rows: &[Axis], x: f64, y: f64) -> f64 {
     let (j, wy) = locate(ys, y);
-    let a = interp1(xs, &rows[j], x);
+    // x located once for both rows (interp1's arithmetic, the same bits)
+    let single = xs.len() == 1;
+    let (i, w) = if single { (0, 0.0) } else { locate(xs, x) };
+    let along = |r: &[f64]| if single { r[0] } else { r[i] + w * (r[i + 1] - r[i]) };
+    let a = along(&rows[j]);
     if ys.len() == 1 {
         return a;
     }
-    let b = interp1(xs, &rows[j + 1], x);
+    let b = along(&rows[j + 1]);
     a + wy * (b - a)
 }
 

@@ -51,9 +51,27 @@ impl System {
 
     /// Adds an element's force and (weighted) stiffness: weight 1 is
     /// linearly implicit Euler, ½ the midpoint rule.
+    ///
+    /// An element acts along one to three degrees of freedom: only those
+    /// entries of `g gᵀ` are added (the same products in the same order as
+    /// the dense `q += g f0; J += g gᵀ (df w)`, so the same bits: the
+    /// skipped terms are zeros, and adding a zero leaves an entry as it is).
     pub fn add(&mut self, l: &Lin, weight: f64) {
-        self.q += l.g * l.f0;
-        self.jac += l.g * l.g.transpose() * (l.df * weight);
+        let s = l.df * weight;
+        let mut nz = [0usize; DOF];
+        let mut n = 0;
+        for (i, gi) in l.g.iter().enumerate() {
+            if *gi != 0.0 {
+                nz[n] = i;
+                n += 1;
+            }
+        }
+        for &i in &nz[..n] {
+            self.q[i] += l.g[i] * l.f0;
+            for &j in &nz[..n] {
+                self.jac[(i, j)] += l.g[i] * l.g[j] * s;
+            }
+        }
     }
 
     /// Solves `(M − dt J) Δv = dt Q` for Δv.
