@@ -11,16 +11,17 @@ def test_cycles_table_and_csv(hev, tmp_path):
     assert "EPA combined (55 % city, 45 % highway), hybrid" in r.stdout, r.stdout
     rows = list(csv.DictReader(open(tmp_path / "cycles.csv")))
     by = {(x["cycle"], x["powertrain"]): x for x in rows}
-    assert set(by) == {(c, p) for c in ("udds", "hwfet", "epa-combined") for p in ("hybrid", "conventional")}
+    cars = ("hybrid", "hybrid-ecms", "conventional")
+    assert set(by) == {(c, p) for c in ("udds", "hwfet", "epa-combined") for p in cars}
     for c, km in (("udds", 11.99), ("hwfet", 16.51)):
-        for p in ("hybrid", "conventional"):
+        for p in cars:
             x = by[(c, p)]
             assert abs(float(x["distance_km"]) - km) < 0.1, x
             assert int(x["tracking_violations"]) == 0, x
             # L/100 km and km/L are one figure two ways
             assert abs(float(x["km_per_l"]) * float(x["l_per_100km"]) - 100.0) < 0.1, x
     # the combined figure, recomputed here from the per-cycle rows
-    for p in ("hybrid", "conventional"):
+    for p in cars:
         want = 0.55 * float(by[("udds", p)]["l_per_100km"]) + 0.45 * float(by[("hwfet", p)]["l_per_100km"])
         assert abs(float(by[("epa-combined", p)]["l_per_100km"]) - want) < 2e-3, (p, want)
     # the hybrid stops its engine at UDDS's stops; the conventional car never does

@@ -2,6 +2,17 @@
 //! firmware stores (postcard, with a version and a CRC).
 use serde::{Deserialize, Serialize};
 
+/// How AUTO manages the energy.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Strategy {
+    /// Rules on SOC thresholds around `soc_target_pct` (the default).
+    ChargeSustaining,
+    /// An equivalent-consumption choice (ECMS): among the admissible modes
+    /// the one with the least fuel power plus `s(SOC)` times battery power,
+    /// `s(SOC) = ecms_equivalence_factor + ecms_soc_gain_per_pct · (target − SOC)`.
+    Ecms,
+}
+
 /// Every threshold of the controller. Defaults are the values the rig's
 /// scenarios were calibrated with.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -58,6 +69,20 @@ pub struct Calibration {
     /// AUTO: Synergy is left once the MG turns forwards faster than this
     /// (it would charge, not assist).
     pub synergy_sun_margin_rpm: f32,
+    /// AUTO's energy management.
+    pub strategy: Strategy,
+    /// ECMS: the equivalence factor at the target SOC, J of fuel per J of
+    /// battery energy.
+    pub ecms_equivalence_factor: f32,
+    /// ECMS: how much a battery J gains in price per % below the target
+    /// (and loses above it).
+    pub ecms_soc_gain_per_pct: f32,
+    /// ECMS: the fuel power of Charging at a stop (measured: the recharge
+    /// run's 0.385 g/s at 43 MJ/kg).
+    pub ecms_charge_fuel_kw: f32,
+    /// ECMS: the fuel a battery J saves when Synergy assists at speed, J per
+    /// J (measured on HWFET from 70 %: 19 g saved for 563 kJ).
+    pub ecms_assist_fuel_per_battery_j: f32,
     /// AUTO: after leaving Synergy for its MG's speed (forwards past the
     /// margin, or at the governor's speed), not again before this long.
     pub synergy_retry_ms: u32,
@@ -118,6 +143,11 @@ impl Default for Calibration {
             synergy_assist_min_speed_kph: 60.0,
             synergy_sun_margin_rpm: 300.0,
             synergy_retry_ms: 5000,
+            strategy: Strategy::ChargeSustaining,
+            ecms_equivalence_factor: 2.5,
+            ecms_soc_gain_per_pct: 0.5,
+            ecms_charge_fuel_kw: 16.6,
+            ecms_assist_fuel_per_battery_j: 1.45,
             engine_stop_brake_pct: 5.0,
             charge_current_a: 20.0,
             synergy_current_a: 150.0,
@@ -156,6 +186,10 @@ impl Calibration {
             self.soc_target_pct,
             self.synergy_assist_min_speed_kph,
             self.synergy_sun_margin_rpm,
+            self.ecms_equivalence_factor,
+            self.ecms_soc_gain_per_pct,
+            self.ecms_charge_fuel_kw,
+            self.ecms_assist_fuel_per_battery_j,
             self.engine_stop_brake_pct,
             self.charge_current_a,
             self.synergy_current_a,

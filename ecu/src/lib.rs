@@ -33,7 +33,7 @@ use hev_protocol::messages::{
 use hev_protocol::{Message, MessageSpec};
 use serde::{Deserialize, Serialize};
 
-pub use calibration::Calibration;
+pub use calibration::{Calibration, Strategy};
 use faults::{Dtc, FaultMemory, FreezeFrame};
 use mg_control::{MgGoal, MgInputs, MgRegulator};
 
@@ -710,7 +710,16 @@ impl Ecu {
                 return Mode::IceOnly; // the driver lifted the brake: the launch
             }
             let not_full = v.soc_pct < c.soc_ceiling_pct - hs + stay(Mode::Charging, hs);
-            let low = v.soc_pct < c.soc_target_pct - hs + stay(Mode::Charging, hs);
+            let low = match c.strategy {
+                Strategy::ChargeSustaining => v.soc_pct < c.soc_target_pct - hs + stay(Mode::Charging, hs),
+                // ECMS: Charging costs its fuel power less s times the power
+                // it puts in the battery; the engine stopped costs nothing.
+                Strategy::Ecms => {
+                    let p_batt_kw = v.mg.battery_v * c.charge_current_a / 1000.0;
+                    let margin = 0.05 * c.ecms_charge_fuel_kw * (1.0 - 2.0 * stay(Mode::Charging, 1.0));
+                    self.ecms_factor() * p_batt_kw > c.ecms_charge_fuel_kw + margin
+                }
+            };
             if braked && !low {
                 return Mode::EngineStop;
             }
@@ -729,10 +738,21 @@ impl Ecu {
             && v.soc_pct > c.soc_floor_pct + hs * (1.0 - s)
             && (s == 1.0 || retry_due)
             && (s == 0.0 || (mg_rpm < c.synergy_sun_margin_rpm && mg_rpm.abs() < c.mg_governor_rpm));
-        let surplus = v.soc_pct > c.soc_target_pct + hs - 2.0 * hs * s;
+        let surplus = match c.strategy {
+            Strategy::ChargeSustaining => v.soc_pct > c.soc_target_pct + hs - 2.0 * hs * s,
+            // ECMS: a battery J spent in Synergy saves that much fuel: worth
+            // it while s prices it lower (5 % hysteresis)
+            Strategy::Ecms => self.ecms_factor() < c.ecms_assist_fuel_per_battery_j * (0.95 + 0.1 * s),
+        };
         let at_speed = v.vehicle_kph >= c.synergy_assist_min_speed_kph * (1.0 - 0.1 * s); // kept down to 90 %
         let wants_power = v.throttle_pct >= c.synergy_throttle_min_pct - h * s;
         if admissible && surplus && at_speed && wants_power { Mode::Synergy } else { Mode::IceOnly }
+    }
+
+    /// ECMS: the price of a battery J in fuel J at this SOC (never negative).
+    fn ecms_factor(&self) -> f32 {
+        let c = &self.cal;
+        (c.ecms_equivalence_factor + c.ecms_soc_gain_per_pct * (c.soc_target_pct - self.values.soc_pct)).max(0.0)
     }
 
     fn decide_mode(&mut self, now_ms: u32) -> Mode {
@@ -1026,4 +1046,4 @@ fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
 }
 
 /// Layout version of the calibration record.
-pub const CALIBRATION_VERSION: u16 = 3;
+pub const CALIBRATION_VERSION: u16 = 4;

@@ -205,6 +205,56 @@ fn lifting_the_brake_held_at_a_stop_is_a_launch_in_ice_only() {
     }
 }
 
+/// A bench whose ECU runs the ECMS strategy.
+fn ecms_bench() -> Bench {
+    let mut cal = Calibration::default();
+    cal.strategy = hev_ecu::Strategy::Ecms;
+    Bench::with_calibration(cal)
+}
+
+#[test]
+fn ecms_charges_at_a_stop_while_a_battery_joule_is_worth_the_fuel() {
+    // s(SOC) = 2.5 + 0.5 (55 − SOC); Charging puts 20 A at the bench's
+    // 180 V (3.6 kW) in the battery for 16.6 kW of fuel: worth it while
+    // s · 3.6 > 16.6 · 1.05 (entering), i.e. s > 4.842, SOC < 50.32 %
+    let stop = |soc: f32| {
+        let mut b = ecms_bench();
+        b.driver.brake_pct = 30.0;
+        b.car.soc_pct = soc;
+        b.run_ms(1500);
+        b.ecu.mode()
+    };
+    assert_eq!(stop(50.2), Mode::Charging);
+    assert_eq!(stop(50.45), Mode::EngineStop);
+    // in Charging it goes on while s · 3.6 > 16.6 · 0.95: s > 4.381, SOC < 51.24 %
+    let mut b = ecms_bench();
+    b.driver.brake_pct = 30.0;
+    b.car.soc_pct = 45.0;
+    b.run_ms(1500);
+    assert_eq!(b.ecu.mode(), Mode::Charging);
+    assert_eq!(then(&mut b, 0.0, 51.1), Mode::Charging);
+    assert_eq!(then(&mut b, 0.0, 51.4), Mode::EngineStop);
+}
+
+#[test]
+fn ecms_spends_the_battery_in_synergy_while_a_joule_is_priced_below_what_it_saves() {
+    // Synergy saves 1.45 J of fuel per battery J: entered while s < 0.95 ×
+    // 1.45 = 1.3775 (SOC > 57.245 %), kept while s < 1.5225 (SOC > 56.955 %)
+    let at = |soc: f32| {
+        let mut b = ecms_bench();
+        b.driver.throttle_pct = 30.0;
+        b.car.soc_pct = soc;
+        b.car.vehicle_kph = 70.0;
+        b.run_ms(1500);
+        b
+    };
+    assert_eq!(at(57.3).ecu.mode(), Mode::Synergy);
+    assert_eq!(at(57.2).ecu.mode(), Mode::IceOnly);
+    let mut b = at(60.0);
+    assert_eq!(then(&mut b, 30.0, 57.0), Mode::Synergy, "kept above 56.955 %");
+    assert_eq!(then(&mut b, 30.0, 56.9), Mode::IceOnly);
+}
+
 #[test]
 fn auto_holds_a_mode_for_the_dwell_time() {
     let mut b = auto(5.0, 50.0);

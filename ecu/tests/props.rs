@@ -43,8 +43,13 @@ fn event() -> impl Strategy<Value = Event> {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(256))]
     #[test]
-    fn interlocks_hold_whatever_arrives(events in prop::collection::vec(event(), 1..60)) {
-        let mut b = Bench::new();
+    fn interlocks_hold_whatever_arrives(ecms in any::<bool>(), events in prop::collection::vec(event(), 1..60)) {
+        // either strategy of AUTO: the interlocks hold for both
+        let mut b = if ecms {
+            Bench::with_calibration(hev_ecu::Calibration { strategy: hev_ecu::Strategy::Ecms, ..Default::default() })
+        } else {
+            Bench::new()
+        };
         let cal = *b.ecu.calibration();
         let mut prev_ring = 0.0f32;
         for e in events {

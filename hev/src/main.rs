@@ -214,8 +214,8 @@ enum Cmd {
         vehicle: VehicleArgs,
     },
     /// Fuel economy on the EPA's cycles: UDDS (city) and HWFET (highway),
-    /// the hybrid (ECU in AUTO) and the same car as a conventional one (ICE
-    /// only), closed loop; raw, SAE J1711-corrected and EPA combined
+    /// the hybrid (ECU in AUTO, its rules), the hybrid with the ECMS
+    /// strategy, and the same car as a conventional one (ICE only), closed loop; raw, SAE J1711-corrected and EPA combined
     /// figures, tracking against the EPA's ±2 mph / ±1 s tolerance. Prints
     /// the table and writes OUT/cycles.csv and each run's CSV.
     Cycles {
@@ -225,6 +225,10 @@ enum Cmd {
         /// SOC at the start of each run.
         #[arg(long, default_value_t = hev_sim::scenario::CYCLE_INITIAL_SOC_PCT)]
         initial_soc_pct: f64,
+        /// The ECMS car's equivalence factor at the target SOC (J of fuel
+        /// per J of battery; default the calibration's).
+        #[arg(long)]
+        ecms_equivalence_factor: Option<f64>,
         /// Folder for the CSVs.
         #[arg(long, default_value = "out")]
         out: PathBuf,
@@ -329,8 +333,8 @@ fn dispatch(cmd: Cmd) -> Result<(), CliError> {
             ecu(&can, duration_s, &storage, lockstep)
         }
         Cmd::Audit { vehicle } => audit(&vehicle.load()?),
-        Cmd::Cycles { cycles, initial_soc_pct, out, vehicle } => {
-            run_cycles(&cycles, initial_soc_pct, &out, &vehicle.load()?)
+        Cmd::Cycles { cycles, initial_soc_pct, ecms_equivalence_factor, out, vehicle } => {
+            run_cycles(&cycles, initial_soc_pct, ecms_equivalence_factor, &out, &vehicle.load()?)
         }
         Cmd::Busload => {
             println!("{:<22} {:>5} {:>6} {:>5} {:>9}", "message", "id", "cycle", "bits", "bit/s");
@@ -489,10 +493,19 @@ fn run(
     Ok(())
 }
 
-fn run_cycles(cycles: &[String], initial_soc_pct: f64, out: &Path, params: &VehicleParams) -> Result<(), CliError> {
+fn run_cycles(
+    cycles: &[String],
+    initial_soc_pct: f64,
+    ecms_factor: Option<f64>,
+    out: &Path,
+    params: &VehicleParams,
+) -> Result<(), CliError> {
     use hev_sim::cycle_results::{self, Powertrain};
     if !(0.0..=100.0).contains(&initial_soc_pct) {
         return Err(CliError::Usage(format!("--initial-soc-pct must be in [0, 100], not {initial_soc_pct}")));
+    }
+    if let Some(f) = ecms_factor.filter(|f| !(f.is_finite() && (0.0..=100.0).contains(f))) {
+        return Err(CliError::Usage(format!("--ecms-equivalence-factor must be in [0, 100], not {f}")));
     }
     let traces = cycles
         .iter()
@@ -502,10 +515,14 @@ fn run_cycles(cycles: &[String], initial_soc_pct: f64, out: &Path, params: &Vehi
     let eta_chg = hev_sim::open_loop::charge_path_efficiency(params)?;
     let mut results = Vec::new();
     for c in &traces {
-        for p in [Powertrain::Hybrid, Powertrain::Conventional] {
+        for p in Powertrain::ALL {
             let t0 = std::time::Instant::now();
             let sc = cycle_results::scenario(c, p, initial_soc_pct);
-            let (res, r) = cycle_results::run(&sc, p, params, eta_chg)?;
+            let mut cal = p.calibration();
+            if let (Powertrain::HybridEcms, Some(f)) = (p, ecms_factor) {
+                cal.ecms_equivalence_factor = f as f32;
+            }
+            let (res, r) = cycle_results::run_calibrated(&sc, p, cal, params, eta_chg)?;
             let csv = out.join(format!("{}-{}.csv", c.name, p.name()));
             write_samples(&csv, &r.result.samples)?;
             eprintln!(

@@ -35,15 +35,16 @@ pub fn write(
     for name in CYCLES {
         let cycle = Cycle::built_in(name).ok_or_else(|| ReportError::Plot(format!("no built-in cycle {name}")))?;
         let mut runs = Vec::new();
-        for p in [Powertrain::Hybrid, Powertrain::Conventional] {
+        for p in Powertrain::ALL {
             progress(&format!("{name}, {}", p.name()));
             let sc = cycle_results::scenario(&cycle, p, CYCLE_INITIAL_SOC_PCT);
             let (res, r) = cycle_results::run(&sc, p, params, eta_chg)?;
             results.push(res);
             runs.push(r);
         }
-        plot_cycle(&dir.join(format!("{name}.png")), &cycle, &runs[0], &runs[1])?;
-        plot_bsfc(&dir.join(format!("{name}-bsfc.png")), name, params, &runs[0], &runs[1])?;
+        // the hybrid (the default rules) against the conventional car
+        plot_cycle(&dir.join(format!("{name}.png")), &cycle, &runs[0], &runs[2])?;
+        plot_bsfc(&dir.join(format!("{name}-bsfc.png")), name, params, &runs[0], &runs[2])?;
     }
     write_file(dir.join("cycles.csv"), cycle_results::to_csv(&results))?;
     Ok(CycleSection { results })
@@ -190,7 +191,7 @@ fn plot_bsfc(
 /// The section in Markdown.
 pub fn markdown(c: &CycleSection) -> String {
     let mut s = String::from(
-        "## Drive cycles: EPA UDDS (city) and HWFET (highway)\n\nThe DRIVER node follows each trace (feed-forward on the trace plus PI on the speed error); the hybrid has the ECU in AUTO, charge-sustaining around 55 % SOC; the conventional car is the same car with ICE only requested throughout (its engine idles at every stop). Closed loop, every frame on the bus. Tracking is judged against the EPA's tolerance (±2 mph within ±1 s).\n\n| cycle | car | fuel | km | km/L | L/100 km | SOC | battery | km/L* | L/100 km* | time share stop/chg/ICE/syn | switches | EPA violations |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "## Drive cycles: EPA UDDS (city) and HWFET (highway)\n\nThe DRIVER node follows each trace (feed-forward on the trace plus PI on the speed error); the hybrid has the ECU in AUTO, charge-sustaining around 55 % SOC by its rules; hybrid-ecms the same ECU with the ECMS strategy (the mode with the least fuel power plus s(SOC) times battery power); the conventional car is the same car with ICE only requested throughout (its engine idles at every stop). Closed loop, every frame on the bus. Tracking is judged against the EPA's tolerance (±2 mph within ±1 s).\n\n| cycle | car | fuel | km | km/L | L/100 km | SOC | battery | km/L* | L/100 km* | time share stop/chg/ICE/syn | switches | EPA violations |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
     for r in &c.results {

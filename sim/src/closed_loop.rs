@@ -114,6 +114,17 @@ impl<E: Can<Frame = BusFrame>> Rig<E> {
         initial_soc_pct: f64,
         wrap: impl FnOnce(Port) -> E,
     ) -> Result<Self, SimError> {
+        Rig::with_calibration(params, initial_soc_pct, Calibration::default(), wrap)
+    }
+
+    /// As [`Rig::with_ecu_bus`], with the ECU flashed with `cal` (refused
+    /// for the defaults if implausible, as the firmware does).
+    pub fn with_calibration(
+        params: &VehicleParams,
+        initial_soc_pct: f64,
+        cal: Calibration,
+        wrap: impl FnOnce(Port) -> E,
+    ) -> Result<Self, SimError> {
         let step_ms = (params.solver.step_s * 1000.0).round() as u64;
         if step_ms == 0 || 10 % step_ms != 0 {
             return Err(SimError::Step { step_s: params.solver.step_s });
@@ -121,7 +132,7 @@ impl<E: Can<Frame = BusFrame>> Rig<E> {
         let bus = Loopback::new(PORT_QUEUE);
         bus.tap(true);
         let clock = SimClock::default();
-        let ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+        let ecu = Ecu::new(cal, FaultMemory::default());
         let ecu = EcuDriver::new(ecu, wrap(bus.port()), clock.clone(), Lamp::default());
         let plant = PlantDriver::new(PlantNode::new(params.clone(), initial_soc_pct), bus.port());
         let driver_port = bus.port();
@@ -186,10 +197,21 @@ pub fn epoch_now_us() -> u64 {
 pub fn run(
     sc: &Scenario,
     params: &VehicleParams,
+    log: Option<Trace<'_>>,
+    realtime: bool,
+) -> Result<ClosedLoop, SimError> {
+    run_with(sc, params, Calibration::default(), log, realtime)
+}
+
+/// As [`run`], with the ECU flashed with `cal`.
+pub fn run_with(
+    sc: &Scenario,
+    params: &VehicleParams,
+    cal: Calibration,
     mut log: Option<Trace<'_>>,
     realtime: bool,
 ) -> Result<ClosedLoop, SimError> {
-    let mut rig = Rig::new(params, sc.initial_soc_pct)?;
+    let mut rig = Rig::with_calibration(params, sc.initial_soc_pct, cal, |p| p)?;
     let total_ms = (sc.duration_s * 1000.0).round() as u64;
     let mut samples: Vec<Sample> = vec![rig.plant.node.plant.sample()];
     let mut modes = vec![rig.ecu.ecu.mode()];

@@ -19,6 +19,8 @@ use crate::scenario::Scenario;
 pub enum Powertrain {
     /// The ECU in AUTO (charge-sustaining, engine stop at a standstill).
     Hybrid,
+    /// The ECU in AUTO with the ECMS strategy (`Calibration::strategy`).
+    HybridEcms,
     /// The driver requests ICE only throughout: an automatic car with a
     /// torque converter and one gear (the sun band held), the engine idling
     /// at every stop.
@@ -30,8 +32,23 @@ impl Powertrain {
     pub fn name(self) -> &'static str {
         match self {
             Powertrain::Hybrid => "hybrid",
+            Powertrain::HybridEcms => "hybrid-ecms",
             Powertrain::Conventional => "conventional",
         }
+    }
+}
+
+impl Powertrain {
+    /// The three, in table order.
+    pub const ALL: [Powertrain; 3] = [Powertrain::Hybrid, Powertrain::HybridEcms, Powertrain::Conventional];
+
+    /// The ECU's calibration for it.
+    pub fn calibration(self) -> hev_ecu::Calibration {
+        let mut c = hev_ecu::Calibration::default();
+        if self == Powertrain::HybridEcms {
+            c.strategy = hev_ecu::Strategy::Ecms;
+        }
+        c
     }
 }
 
@@ -99,8 +116,20 @@ pub fn run(
     params: &VehicleParams,
     charge_efficiency: f64,
 ) -> Result<(CycleResult, ClosedLoop), SimError> {
+    run_calibrated(sc, powertrain, powertrain.calibration(), params, charge_efficiency)
+}
+
+/// As [`run`], with the ECU flashed with `cal` (a tuned ECMS, a new
+/// target SOC).
+pub fn run_calibrated(
+    sc: &Scenario,
+    powertrain: Powertrain,
+    cal: hev_ecu::Calibration,
+    params: &VehicleParams,
+    charge_efficiency: f64,
+) -> Result<(CycleResult, ClosedLoop), SimError> {
     let cycle = sc.speed_trace.as_ref().ok_or_else(|| SimError::NoCycle { scenario: sc.name.clone() })?;
-    let r = closed_loop::run(sc, params, None, false)?;
+    let r = closed_loop::run_with(sc, params, cal, None, false)?;
     let res = judge(cycle, powertrain, &r, params, charge_efficiency);
     Ok((res, r))
 }
@@ -211,7 +240,7 @@ fn j1711(c: &FuelCorrection) -> &'static str {
 /// `udds` and a `hwfet` result.
 pub fn combined(results: &[CycleResult]) -> Vec<(Powertrain, (f64, f64))> {
     let mut out = Vec::new();
-    for p in [Powertrain::Hybrid, Powertrain::Conventional] {
+    for p in Powertrain::ALL {
         let find = |c: &str| results.iter().find(|r| r.powertrain == p && r.cycle == c);
         let Some((city, hwy)) = find("udds").zip(find("hwfet")) else { continue };
         if let (Some(a), Some(b), Some(ca), Some(cb)) =
@@ -279,14 +308,15 @@ pub fn to_table(results: &[CycleResult]) -> String {
             100.0 / cor
         );
     }
-    if let (Some(h), Some(c)) =
-        (comb.iter().find(|(p, _)| *p == Powertrain::Hybrid), comb.iter().find(|(p, _)| *p == Powertrain::Conventional))
-    {
-        let _ = writeln!(
-            s,
-            "the hybrid uses {:.1} % less fuel than the conventional car, combined and corrected",
-            100.0 * (1.0 - h.1.1 / c.1.1)
-        );
+    if let Some(c) = comb.iter().find(|(p, _)| *p == Powertrain::Conventional) {
+        for h in comb.iter().filter(|(p, _)| *p != Powertrain::Conventional) {
+            let _ = writeln!(
+                s,
+                "the {} car uses {:.1} % less fuel than the conventional car, combined and corrected",
+                h.0.name(),
+                100.0 * (1.0 - h.1.1 / c.1.1)
+            );
+        }
     }
     let _ = writeln!(
         s,

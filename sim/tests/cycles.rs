@@ -121,3 +121,26 @@ fn the_combined_figure_weights_fuel_per_distance() {
     // 55 % city / 45 % highway on L/100 km: 10 and 5 L/100 km give 7.75
     assert!((cycle_results::epa_combined_l_per_100km(10.0, 5.0) - 7.75).abs() < 1e-12);
 }
+
+#[test]
+fn the_ecms_equivalence_factor_sets_how_much_charge_it_keeps() {
+    // From 40 % on UDDS a dearer battery joule (a higher factor) makes
+    // Charging at the stops pay for longer: the end SOC rises with it
+    // (measured: 47.6, 54.5, 59.2 % for 1, 4, 8), and the driver still
+    // keeps the EPA's tolerance.
+    let c = cycle("udds");
+    let sc = cycle_results::scenario(&c, Powertrain::HybridEcms, 40.0);
+    let p = VehicleParams::paper();
+    let eta = hev_sim::open_loop::charge_path_efficiency(&p).unwrap();
+    let ends: Vec<f64> = [1.0, 4.0, 8.0]
+        .iter()
+        .map(|f| {
+            let mut cal = Powertrain::HybridEcms.calibration();
+            cal.ecms_equivalence_factor = *f;
+            let r = cycle_results::run_calibrated(&sc, Powertrain::HybridEcms, cal, &p, eta).unwrap().0;
+            assert_tracks(&r);
+            r.summary.soc_end_pct
+        })
+        .collect();
+    assert!(ends[0] + 3.0 < ends[1] && ends[1] + 3.0 < ends[2], "{ends:?}");
+}

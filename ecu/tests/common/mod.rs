@@ -87,6 +87,10 @@ impl Bench {
         Self::with(Ecu::new(Calibration::default(), FaultMemory::default()))
     }
 
+    pub fn with_calibration(cal: Calibration) -> Self {
+        Self::with(Ecu::new(cal, FaultMemory::default()))
+    }
+
     pub fn with(ecu: Ecu) -> Self {
         Bench {
             ecu,
