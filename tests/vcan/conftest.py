@@ -65,6 +65,7 @@ class Restbus:
         self.driver_on = True
         self.corrupt = set()  # message names sent with a bad CRC
         self.counters = {}
+        self.encoded = {}
         self.rx = []  # (the kernel's receive stamp, time.time()'s epoch; name; decoded)
         self.lock = threading.Lock()
         self.stop = threading.Event()
@@ -82,7 +83,13 @@ class Restbus:
                 sig[s.name] = list(s.choices.values())[0]
             else:
                 sig[s.name] = 0
-        data = m.encode(sig, strict=True)
+        # cantools' encoding is the costly part of a tick under emulation:
+        # each payload is encoded once per set of values (the counter and
+        # CRC are filled per frame below)
+        key = (name, tuple(sorted((k, str(v)) for k, v in sig.items())))
+        data = self.encoded.get(key)
+        if data is None:
+            data = self.encoded[key] = m.encode(sig, strict=True)
         c = self.counters.get(name, 0)
         self.counters[name] = (c + 1) % 15
         data = p11.protect(m.dbc.attributes["E2EDataId"].value, c, data)
