@@ -417,12 +417,7 @@ where
                     t.recent.iter().filter(|x| now.duration_since(**x) <= MONITOR_WINDOW).collect();
                 let gaps: Vec<f64> =
                     recent.windows(2).map(|w| w[1].duration_since(*w[0]).as_secs_f64() * 1000.0).collect();
-                let period_ms = if gaps.is_empty() { 0.0 } else { gaps.iter().sum::<f64>() / gaps.len() as f64 };
-                let jitter_ms = if gaps.is_empty() {
-                    0.0
-                } else {
-                    (gaps.iter().map(|g| (g - period_ms).powi(2)).sum::<f64>() / gaps.len() as f64).sqrt()
-                };
+                let (period_ms, jitter_ms) = hev_sim::mean_and_sd(&gaps);
                 let data = t.last_data.iter().map(|b| format!("{b:02X}")).collect::<String>();
                 let changed = (0..t.last_data.len().min(8))
                     .map(|k| t.changed_at[k].is_some_and(|c| now.duration_since(c) <= CHANGED_FOR))

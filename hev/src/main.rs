@@ -654,10 +654,9 @@ fn report_trace(trace: &Path, out: &Path) -> Result<(), CliError> {
         "id", "message", "frames", "rate", "period", "jitter", "max gap", "E2E"
     );
     for (id, t) in &r.traffic {
-        let rate = if r.duration_s > 0.0 { t.count as f64 / r.duration_s } else { 0.0 };
         println!(
             "0x{id:03X}  {:<22} {:>7} {:>6.1} Hz {:>7.2} ms {:>6.3} ms {:>6.1} ms {:>5}",
-            t.name, t.count, rate, t.mean_period_ms, t.jitter_ms, t.max_gap_ms, t.e2e_failures
+            t.name, t.count, t.rate_hz, t.mean_period_ms, t.jitter_ms, t.max_gap_ms, t.e2e_failures
         );
     }
     if r.not_decoded_count > 0 {

@@ -19,6 +19,8 @@ pub struct Traffic {
     pub name: String,
     /// Frames seen.
     pub count: u64,
+    /// Frames per second over the trace.
+    pub rate_hz: f64,
     /// Mean period between frames, ms.
     pub mean_period_ms: f64,
     /// Standard deviation of the period, ms.
@@ -108,13 +110,10 @@ pub fn write(trace: &Path, dir: &Path) -> Result<TraceReport, ReportError> {
     for (id, ts) in &times {
         let tr = report.traffic.get_mut(id).expect("every timed ID has its traffic");
         tr.count = ts.len() as u64;
+        tr.rate_hz = if report.duration_s > 0.0 { tr.count as f64 / report.duration_s } else { 0.0 };
         let gaps: Vec<f64> = ts.windows(2).map(|w| 1000.0 * (w[1] - w[0])).collect();
-        if !gaps.is_empty() {
-            let mean = gaps.iter().sum::<f64>() / gaps.len() as f64;
-            tr.mean_period_ms = mean;
-            tr.jitter_ms = (gaps.iter().map(|g| (g - mean).powi(2)).sum::<f64>() / gaps.len() as f64).sqrt();
-            tr.max_gap_ms = gaps.iter().copied().fold(0.0, f64::max);
-        }
+        (tr.mean_period_ms, tr.jitter_ms) = hev_sim::mean_and_sd(&gaps);
+        tr.max_gap_ms = gaps.iter().copied().fold(0.0, f64::max);
     }
     if report.traffic.is_empty() {
         return Err(ReportError::Plot(format!(
@@ -207,11 +206,10 @@ fn plot(
 fn traffic_csv(r: &TraceReport) -> String {
     let mut s = String::from("id,name,count,rate_hz,mean_period_ms,jitter_ms,max_gap_ms,dbc_cycle_ms,e2e_failures\n");
     for (id, t) in &r.traffic {
-        let rate = if r.duration_s > 0.0 { t.count as f64 / r.duration_s } else { 0.0 };
         let _ = writeln!(
             s,
-            "0x{id:03X},{},{},{rate:.2},{:.3},{:.3},{:.3},{},{}",
-            t.name, t.count, t.mean_period_ms, t.jitter_ms, t.max_gap_ms, t.cycle_time_ms, t.e2e_failures
+            "0x{id:03X},{},{},{:.2},{:.3},{:.3},{:.3},{},{}",
+            t.name, t.count, t.rate_hz, t.mean_period_ms, t.jitter_ms, t.max_gap_ms, t.cycle_time_ms, t.e2e_failures
         );
     }
     s
@@ -226,12 +224,12 @@ fn markdown(trace: &Path, r: &TraceReport) -> String {
         r.not_decoded_count
     );
     for (id, t) in &r.traffic {
-        let rate = if r.duration_s > 0.0 { t.count as f64 / r.duration_s } else { 0.0 };
         let _ = writeln!(
             s,
-            "| 0x{id:03X} | {} | {} | {rate:.1} Hz | {:.2} ms | {:.3} ms | {:.1} ms | {} | {} |",
+            "| 0x{id:03X} | {} | {} | {:.1} Hz | {:.2} ms | {:.3} ms | {:.1} ms | {} | {} |",
             t.name,
             t.count,
+            t.rate_hz,
             t.mean_period_ms,
             t.jitter_ms,
             t.max_gap_ms,

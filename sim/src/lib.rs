@@ -62,9 +62,31 @@ impl embedded_can::Error for SimError {
     }
 }
 
+/// Mean and standard deviation (population) of a set of samples; zeros for
+/// none. The bus monitor's and the trace report's period and jitter.
+pub fn mean_and_sd(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (0.0, 0.0);
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    (mean, (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt())
+}
+
 /// p50, p99 and max of a set of samples (0 for none).
 pub fn percentiles(mut v: Vec<u64>) -> (u64, u64, u64) {
     v.sort_unstable();
     let pct = |q: f64| v.get(((v.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(0);
     (pct(0.5), pct(0.99), v.last().copied().unwrap_or(0))
+}
+
+#[cfg(test)]
+mod stats_tests {
+    #[test]
+    fn mean_and_sd_of_periods() {
+        assert_eq!(super::mean_and_sd(&[]), (0.0, 0.0));
+        assert_eq!(super::mean_and_sd(&[10.0, 10.0]), (10.0, 0.0));
+        let (m, sd) = super::mean_and_sd(&[8.0, 12.0]);
+        assert_eq!((m, sd), (10.0, 2.0));
+    }
 }
