@@ -256,6 +256,30 @@ fn ecms_spends_the_battery_in_synergy_while_a_joule_is_priced_below_what_it_save
 }
 
 #[test]
+fn ecms_with_a_cheap_battery_still_keeps_the_soc_floor() {
+    // factor 0: a battery J costs nothing, so ECMS would assist at any SOC;
+    // Synergy is still entered only above the floor plus its hysteresis
+    // (25 + 2 %) and left at the floor itself
+    let at = |soc: f32| {
+        let mut cal = Calibration::default();
+        cal.strategy = hev_ecu::Strategy::Ecms;
+        cal.ecms_equivalence_factor = 0.0;
+        cal.ecms_soc_gain_per_pct = 0.0;
+        let mut b = Bench::with_calibration(cal);
+        b.driver.throttle_pct = 30.0;
+        b.car.soc_pct = soc;
+        b.car.vehicle_kph = 70.0;
+        b.run_ms(1500);
+        b
+    };
+    assert_eq!(at(27.0).ecu.mode(), Mode::IceOnly, "27 % is not above 25 + 2");
+    let mut b = at(27.01);
+    assert_eq!(b.ecu.mode(), Mode::Synergy);
+    assert_eq!(then(&mut b, 30.0, 25.01), Mode::Synergy, "down to the floor itself");
+    assert_eq!(then(&mut b, 30.0, 25.0), Mode::IceOnly, "at the floor it stops");
+}
+
+#[test]
 fn auto_holds_a_mode_for_the_dwell_time() {
     let mut b = auto(5.0, 50.0);
     assert_eq!(b.ecu.mode(), Mode::Charging);
