@@ -62,6 +62,8 @@ class Restbus:
             "BatteryChargeLimit": 60.0,
         }
         self.plant_on = True
+        self.last_plant_tx = 0.0  # time.time() just after the last plant frame went out
+        self.ticks_done = 0  # the sender's completed 10 ms ticks
         self.driver_on = True
         self.corrupt = set()  # message names sent with a bad CRC
         self.counters = {}
@@ -117,6 +119,9 @@ class Restbus:
                 names.append("DRIVER_Command")
             for n in names:
                 self.bus.send(self.frame(n))
+                if n in self.PLANT:
+                    self.last_plant_tx = time.time()
+            self.ticks_done = k
             delay = t0 + ms / 1000 - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
@@ -145,6 +150,33 @@ class Restbus:
                 return d
             time.sleep(0.01)
         raise AssertionError(f"timed out; last {name}: {self.last(name)}")
+
+    def first_after(self, t0, pred, timeout=1.0, name="ECU_ActuatorCommand"):
+        """The first `name` frame stamped by the kernel after `t0` (time.time()'s
+        clock) that satisfies `pred`, as (stamp, decoded); waits for it."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            with self.lock:
+                hit = next(((t, d) for t, n, d in self.rx if n == name and t > t0 and pred(d)), None)
+            if hit is not None:
+                return hit
+            time.sleep(0.01)
+        raise AssertionError(f"no {name} after the event within {timeout} s; last: {self.last(name)}")
+
+    def wait_ticks(self, n):
+        """Until the sender has completed `n` more ticks: one whole tick has
+        then begun after any flag set before the call."""
+        target = self.ticks_done + n
+        end = time.monotonic() + 2.0
+        while self.ticks_done < target:
+            if time.monotonic() > end:
+                raise AssertionError("the restbus sender stopped ticking")
+            time.sleep(0.005)
+
+    def last_before(self, t0, name="ECU_ActuatorCommand"):
+        """The last `name` frame stamped before `t0`, decoded (None if none)."""
+        with self.lock:
+            return next((d for t, n, d in reversed(self.rx) if n == name and t <= t0), None)
 
     def close(self):
         self.stop.set()

@@ -58,16 +58,45 @@ def test_wrong_counters_are_rejected(restbus, bus):
     assert d["EngineThrottleCmd"] == 0
 
 
+def reaction_ms(r, settle, act, held):
+    """From an event to the first SAFE command after it, in ms of the kernel's
+    stamps. `settle` brings the ECU to the mode `held`; `act` causes the event
+    and returns its time. The ECU must still be in `held` in its last command
+    before the event: when the (emulated, loaded) machine stalls as a whole,
+    every process stops, the ECU then sees a real timeout before the event, and
+    there is no reaction left to time. Such an attempt is reported and made
+    again, up to three times; the bound itself is never relaxed."""
+    spoiled = []
+    for _ in range(3):
+        settle()
+        r.wait_for(lambda d: mode(d) == held, timeout=3.0)
+        t_event = act()
+        t_safe, _ = r.first_after(t_event, lambda d: mode(d) == "SAFE", timeout=1.0)
+        before = r.last_before(t_event)
+        if before is not None and mode(before) == held:
+            return 1000 * (t_safe - t_event)
+        spoiled.append(mode(before) if before else "nothing")
+        print(f"attempt spoiled: the ECU was {spoiled[-1]} before the event (the machine stalled)")
+    raise AssertionError(f"three attempts spoiled by stalls before the event: {spoiled}")
+
+
 def test_plant_timeout_leads_to_the_safe_state_within_100_ms(restbus):
     r = restbus
-    r.values.update(ThrottlePedal=5.0)
-    r.wait_for(lambda d: mode(d) == "CHARGING")
-    r.plant_on = False
-    t_stop = time.time()  # the clock of the kernel's stamps in r.rx
-    r.wait_for(lambda d: mode(d) == "SAFE", timeout=1.0)
-    with r.lock:
-        t_safe = next(t for t, n, d in r.rx if n == "ECU_ActuatorCommand" and t > t_stop and mode(d) == "SAFE")
-    assert t_safe - t_stop < 0.1, f"safe after {1000 * (t_safe - t_stop):.0f} ms"
+
+    def settle():
+        r.plant_on = True
+        r.values.update(ThrottlePedal=5.0)
+
+    def stop_the_plant():
+        r.plant_on = False
+        # the sender reads the flag once a tick: after two more ticks the
+        # last plant frame on the bus is known
+        r.wait_ticks(2)
+        return r.last_plant_tx
+
+    ms = reaction_ms(r, settle, stop_the_plant, "CHARGING")
+    # 30 ms of timeout plus one 10 ms task: 100 ms is the requirement's bound
+    assert ms < 100, f"safe {ms:.0f} ms after the last plant frame"
     st = r.wait_for(lambda s: s["FaultPlantTimeout"] == 1, name="ECU_Status", timeout=1.0)
     assert st["ActiveMode"] == "SAFE"
     r.plant_on = True
@@ -80,12 +109,15 @@ def test_a_wrong_dlc_gives_the_safe_state_within_100_ms(restbus, bus):
     # by the flood generator past the ECU's 30 ms timeout, and the check
     # would judge the host, not the ECU.)
     r = restbus
-    r.values.update(ThrottlePedal=30.0, BatterySoc=20.0)
-    r.wait_for(lambda d: mode(d) == "ICE_ONLY")
-    t_bad = time.time()  # the clock of the kernel's stamps in r.rx
-    bus.send(can.Message(arbitration_id=0x302, is_extended_id=False, data=bytes(5)))
-    r.wait_for(lambda d: mode(d) == "SAFE", timeout=1.0)
-    with r.lock:
-        t_safe = next(t for t, n, d in r.rx if n == "ECU_ActuatorCommand" and t > t_bad and mode(d) == "SAFE")
-    assert t_safe - t_bad < 0.1, f"safe {1000 * (t_safe - t_bad):.0f} ms after a wrong DLC"
+
+    def settle():
+        r.values.update(ThrottlePedal=30.0, BatterySoc=20.0)
+
+    def send_a_wrong_dlc():
+        t_bad = time.time()  # the clock of the kernel's stamps in r.rx
+        bus.send(can.Message(arbitration_id=0x302, is_extended_id=False, data=bytes(5)))
+        return t_bad
+
+    ms = reaction_ms(r, settle, send_a_wrong_dlc, "ICE_ONLY")
+    assert ms < 100, f"safe {ms:.0f} ms after a wrong DLC"
     r.wait_for(lambda d: mode(d) == "ICE_ONLY", timeout=3.0)
