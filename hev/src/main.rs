@@ -235,6 +235,26 @@ enum Cmd {
         #[command(flatten)]
         vehicle: VehicleArgs,
     },
+    /// A sweep: scenarios times a grid or Latin hypercube over --set keys
+    /// (a TOML file, see docs/sweeps.md), one closed-loop run each, on all
+    /// cores. Writes a Parquet table of summaries, one row per run keyed by
+    /// a hash of its parameters; a rerun keeps the rows there and makes
+    /// only the missing runs. A run that fails is a row with its error.
+    Sweep {
+        /// The sweep file.
+        spec: PathBuf,
+        /// The table.
+        #[arg(long, default_value = "out/sweep.parquet")]
+        out: PathBuf,
+        /// Threads (default: every core).
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
+        /// Spreads the runs over a Dask cluster (its scheduler's address,
+        /// tcp://HOST:PORT) through the Python package hevrig: the Python of
+        /// $HEV_PYTHON (default .venv/bin/python, as ci/setup makes it).
+        #[arg(long)]
+        dask: Option<String>,
+    },
 }
 
 /// Why a command failed; [`CliError::exit_code`] tells usage from failure.
@@ -264,13 +284,21 @@ enum CliError {
     Report(#[from] hev_report::ReportError),
     #[error(transparent)]
     Console(#[from] hev_console::ConsoleError),
+    #[error(transparent)]
+    SweepSpec(#[from] hev_sweep::SpecError),
+    #[error(transparent)]
+    SweepTable(#[from] hev_sweep::TableError),
 }
 
 impl CliError {
     /// 2 for what the user gave (options, files, values), 1 for failures.
     fn exit_code(&self) -> u8 {
         match self {
-            CliError::Usage(_) | CliError::Vehicle(_) | CliError::Scenario(_) | CliError::Input { .. } => 2,
+            CliError::Usage(_)
+            | CliError::Vehicle(_)
+            | CliError::Scenario(_)
+            | CliError::Input { .. }
+            | CliError::SweepSpec(_) => 2,
             _ => 1,
         }
     }
@@ -289,6 +317,7 @@ fn main() -> ExitCode {
         Cmd::Busload => "busload",
         Cmd::Audit { .. } => "audit",
         Cmd::Cycles { .. } => "cycles",
+        Cmd::Sweep { .. } => "sweep",
     };
     match dispatch(cli.cmd) {
         Ok(()) => ExitCode::SUCCESS,
@@ -336,6 +365,8 @@ fn dispatch(cmd: Cmd) -> Result<(), CliError> {
         Cmd::Cycles { cycles, initial_soc_pct, ecms_equivalence_factor, out, vehicle } => {
             run_cycles(&cycles, initial_soc_pct, ecms_equivalence_factor, &out, &vehicle.load()?)
         }
+        Cmd::Sweep { spec, out, jobs, dask: None } => sweep(&spec, &out, jobs),
+        Cmd::Sweep { spec, out, jobs, dask: Some(address) } => sweep_on_dask(&spec, &out, jobs, &address),
         Cmd::Busload => {
             println!("{:<22} {:>5} {:>6} {:>5} {:>9}", "message", "id", "cycle", "bits", "bit/s");
             for r in busload::rows() {
@@ -347,6 +378,49 @@ fn dispatch(cmd: Cmd) -> Result<(), CliError> {
             Ok(())
         }
     }
+}
+
+fn sweep(spec: &Path, out: &Path, jobs: usize) -> Result<(), CliError> {
+    let spec = hev_sweep::SweepSpec::load(spec)?;
+    let total = spec.scenarios.len() * spec.points.len();
+    let t0 = std::time::Instant::now();
+    let bar = indicatif::ProgressBar::new(total as u64);
+    let done =
+        hev_sweep::run_local(&spec, out, jobs, std::time::Duration::from_secs(5), |n, _| bar.set_position(n as u64))?;
+    bar.finish_and_clear();
+    let wall = t0.elapsed().as_secs_f64();
+    println!(
+        "hev sweep: {} runs: {} kept from {}, {} made ({} failed, their rows say why) in {wall:.1} s ({:.1} runs/s); table {}",
+        total,
+        done.kept,
+        out.display(),
+        done.ran,
+        done.failed,
+        done.ran as f64 / wall.max(1e-9),
+        out.display()
+    );
+    Ok(())
+}
+
+/// `hev sweep --dask`: the Python package runs the sweep on the cluster.
+fn sweep_on_dask(spec: &Path, out: &Path, jobs: usize, address: &str) -> Result<(), CliError> {
+    // Refuse a bad sweep file here, with the same words as a local sweep.
+    hev_sweep::SweepSpec::load(spec)?;
+    let python = std::env::var_os("HEV_PYTHON").map(PathBuf::from).unwrap_or_else(|| PathBuf::from(".venv/bin/python"));
+    let status = std::process::Command::new(&python)
+        .args(["-m", "hevrig", "sweep"])
+        .arg(spec)
+        .arg("--out")
+        .arg(out)
+        .args(["--dask", address, "--jobs", &jobs.to_string()])
+        .status()
+        .map_err(|e| {
+            CliError::Usage(format!(
+                "--dask runs the Python package hevrig with {} ({e}): run ci/setup, or set HEV_PYTHON to a Python that has hevrig",
+                python.display()
+            ))
+        })?;
+    if status.success() { Ok(()) } else { Err(CliError::Usage(format!("the Dask sweep failed ({status})"))) }
 }
 
 fn create(path: &Path) -> Result<BufWriter<File>, CliError> {

@@ -55,39 +55,52 @@ pub fn exact_time(time_s: f64) -> String {
     }
 }
 
+/// The number of CSV columns.
+pub const CSV_COLUMNS: usize = 24;
+
+/// A sample's values in [`CSV_HEADER`]'s order (time as the exact step
+/// time, see [`exact_time`]): the one place that maps a sample to columns,
+/// for the CSV and for dataframes.
+pub fn csv_values(s: &Sample) -> [f64; CSV_COLUMNS] {
+    [
+        (s.time_s * 1e6).round() / 1e6,
+        s.engine_speed_rpm,
+        s.engine_torque_nm,
+        s.turbine_speed_rpm,
+        s.mg_speed_rpm,
+        s.mg_torque_nm,
+        s.mg_current_a,
+        s.carrier_speed_rpm,
+        s.ring_speed_rpm,
+        s.sun_speed_rpm,
+        s.rear_wheel_speed_rpm,
+        s.front_wheel_speed_rpm,
+        s.vehicle_speed_kph,
+        s.soc_pct,
+        s.fuel_rate_g_per_s,
+        s.fuel_used_g,
+        s.distance_m,
+        s.battery_voltage_v,
+        s.battery_current_a,
+        s.sun_band_force_n,
+        s.ring_band_force_n,
+        s.sun_band_torque_nm,
+        s.ring_band_torque_nm,
+        s.slip_rear,
+    ]
+}
+
 /// Writes samples as CSV with a header row (full precision; time as
 /// [`exact_time`]).
 pub fn write_csv<W: Write>(mut w: W, samples: &[Sample]) -> io::Result<()> {
     writeln!(w, "{CSV_HEADER}")?;
     for s in samples {
-        writeln!(
-            w,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            exact_time(s.time_s),
-            s.engine_speed_rpm,
-            s.engine_torque_nm,
-            s.turbine_speed_rpm,
-            s.mg_speed_rpm,
-            s.mg_torque_nm,
-            s.mg_current_a,
-            s.carrier_speed_rpm,
-            s.ring_speed_rpm,
-            s.sun_speed_rpm,
-            s.rear_wheel_speed_rpm,
-            s.front_wheel_speed_rpm,
-            s.vehicle_speed_kph,
-            s.soc_pct,
-            s.fuel_rate_g_per_s,
-            s.fuel_used_g,
-            s.distance_m,
-            s.battery_voltage_v,
-            s.battery_current_a,
-            s.sun_band_force_n,
-            s.ring_band_force_n,
-            s.sun_band_torque_nm,
-            s.ring_band_torque_nm,
-            s.slip_rear
-        )?;
+        let v = csv_values(s);
+        write!(w, "{}", exact_time(s.time_s))?;
+        for x in &v[1..] {
+            write!(w, ",{x}")?;
+        }
+        writeln!(w)?;
     }
     Ok(())
 }
@@ -95,6 +108,11 @@ pub fn write_csv<W: Write>(mut w: W, samples: &[Sample]) -> io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::exact_time;
+
+    #[test]
+    fn the_header_names_every_value() {
+        assert_eq!(super::CSV_HEADER.split(',').count(), super::CSV_COLUMNS);
+    }
 
     #[test]
     fn times_print_as_the_steps_they_stand_for() {

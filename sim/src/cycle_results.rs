@@ -149,16 +149,7 @@ pub fn judge(
     let summary = summarise(&r.result);
     let e = &params.engine;
     let corrected = summary.corrected(charge_efficiency, e.fuel_density_g_per_l, e.fuel_lower_heating_value_mj_per_kg);
-    let mut mode_share = [0.0; MODES.len()];
-    let mut switches = 0u32;
-    for (k, m) in r.modes.iter().enumerate() {
-        if let Some(i) = MODES.iter().position(|x| x == m) {
-            mode_share[i] += 1.0 / r.modes.len() as f64;
-        }
-        if k > 0 && r.modes[k - 1] != *m && r.modes[k - 1] != Mode::Startup {
-            switches += 1;
-        }
-    }
+    let (mode_share, switches) = mode_share_and_switches(&r.modes);
     CycleResult {
         cycle: cycle.name.clone(),
         powertrain,
@@ -169,6 +160,22 @@ pub fn judge(
         mode_switches: switches,
         fuel_density_g_per_l: e.fuel_density_g_per_l,
     }
+}
+
+/// The share of the samples in each of [`MODES`], and the number of mode
+/// changes after the start-up.
+pub fn mode_share_and_switches(modes: &[Mode]) -> ([f64; MODES.len()], u32) {
+    let mut mode_share = [0.0; MODES.len()];
+    let mut switches = 0u32;
+    for (k, m) in modes.iter().enumerate() {
+        if let Some(i) = MODES.iter().position(|x| x == m) {
+            mode_share[i] += 1.0 / modes.len() as f64;
+        }
+        if k > 0 && modes[k - 1] != *m && modes[k - 1] != Mode::Startup {
+            switches += 1;
+        }
+    }
+    (mode_share, switches)
 }
 
 /// The CSV's header: one row per car and cycle, then the combined rows.

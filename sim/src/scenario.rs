@@ -89,6 +89,14 @@ impl Scenario {
     pub fn parse(text: &str, origin: &str) -> Result<Self, ScenarioError> {
         let s: Scenario = toml::from_str(text)
             .map_err(|e| ScenarioError::Parse { origin: origin.to_string(), message: e.to_string() })?;
+        s.check(origin)?;
+        Ok(s)
+    }
+
+    /// Checks the values (as a file's are checked on load), for a scenario
+    /// changed after loading (a sweep's `scenario.*` keys); `origin` names it.
+    pub fn check(&self, origin: &str) -> Result<(), ScenarioError> {
+        let s = self;
         let bad = |what: &str| Err(ScenarioError::Invalid { origin: origin.to_string(), what: what.to_string() });
         if !(s.duration_s.is_finite() && s.duration_s > 0.0 && s.duration_s <= 36_000.0) {
             return bad("duration_s must be in (0, 36000]");
@@ -124,7 +132,7 @@ impl Scenario {
         if !(-30.0..=30.0).contains(&s.grade_pct) || !(-50.0..=50.0).contains(&s.wind_speed_mps) {
             return bad("grade_pct must be in [-30, 30] and wind_speed_mps in [-50, 50]");
         }
-        Ok(s)
+        Ok(())
     }
 
     /// A built-in scenario by name (the paper's three runs, the cycles

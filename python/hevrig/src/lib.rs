@@ -1,0 +1,311 @@
+//! `hevrig._native`: the rig's Rust crates seen from Python (PyO3, abi3).
+//!
+//! A thin layer: plain values in and out (strings, lists, bytes, JSON for
+//! structured records), errors as the exceptions of `hevrig`. The Python
+//! package (`python/hevrig/hevrig`) builds the dataframes and the Dask
+//! sweep on top. Every run releases the interpreter (`Python::detach`), so
+//! threads and local sweeps run in parallel.
+use std::path::{Path, PathBuf};
+
+use hev_protocol::{MESSAGES, e2e};
+use hev_sweep::{Row, RunError, RunSpec, SweepSpec};
+use pyo3::create_exception;
+use pyo3::exceptions::PyException;
+use pyo3::prelude::*;
+
+create_exception!(_native, HevError, PyException, "Any error of the rig.");
+create_exception!(
+    _native,
+    ParameterError,
+    HevError,
+    "A vehicle, calibration or scenario key that does not exist, or a value it refuses; the message names the key."
+);
+create_exception!(_native, ScenarioError, HevError, "A scenario or drive cycle that did not load; names the file.");
+create_exception!(_native, SimulationError, HevError, "The simulation refused a step (a NaN, a diverging state).");
+create_exception!(_native, TraceError, HevError, "A CAN trace that cannot be read; names the file and line.");
+create_exception!(_native, SweepError, HevError, "A sweep file or table that cannot be used; names the file.");
+create_exception!(_native, E2eError, HevError, "A frame that fails the E2E check, or that cannot be protected.");
+
+fn run_error(e: RunError) -> PyErr {
+    match e {
+        RunError::Parameter(m) => ParameterError::new_err(m),
+        RunError::Scenario(m) => ScenarioError::new_err(m),
+        RunError::Simulation(m) => SimulationError::new_err(m),
+    }
+}
+
+fn run_spec(scenario: &str, sets: Vec<(String, String)>, vehicle: Option<PathBuf>) -> PyResult<RunSpec> {
+    for (k, _) in &sets {
+        if !hev_sweep::run::key_exists(k) {
+            return Err(ParameterError::new_err(format!(
+                "{k}: no such key (a vehicle file's section.key, calibration.<field> or scenario.<field>)"
+            )));
+        }
+    }
+    Ok(RunSpec::new(scenario, vehicle, sets))
+}
+
+/// The package's version (the rig's crates').
+#[pyfunction]
+fn version() -> &'static str {
+    env!("CARGO_PKG_VERSION")
+}
+
+/// A run for Python: (summary JSON, CSV column names, one list per column).
+type RunOutput = (String, Vec<&'static str>, Vec<Vec<f64>>);
+
+/// A sweep's plan for Python: (parameter columns, (key, run JSON) per run).
+type Plan = (Vec<String>, Vec<(String, String)>);
+
+/// Runs a scenario closed loop (ECU + plant on the in-process bus).
+/// Returns (summary JSON, CSV column names, one list per column).
+#[pyfunction]
+#[pyo3(signature = (scenario, sets, vehicle=None))]
+fn run(py: Python<'_>, scenario: &str, sets: Vec<(String, String)>, vehicle: Option<PathBuf>) -> PyResult<RunOutput> {
+    let spec = run_spec(scenario, sets, vehicle)?;
+    let outcome = py.detach(|| hev_sweep::run_one(&spec)).map_err(run_error)?;
+    let mut summary = serde_json::Map::new();
+    summary.insert("key".into(), spec.key().into());
+    summary.insert("scenario".into(), spec.scenario.clone().into());
+    for (name, v) in hev_sweep::METRICS.iter().zip(&outcome.metrics) {
+        summary.insert((*name).into(), v.map_or(serde_json::Value::Null, serde_json::Value::from));
+    }
+    summary.insert("mode_sequence".into(), outcome.mode_sequence.clone().into());
+    let names: Vec<&'static str> = hev_plant::runs::CSV_HEADER.split(',').collect();
+    let samples = &outcome.closed_loop.result.samples;
+    let mut columns = vec![Vec::with_capacity(samples.len()); names.len()];
+    for s in samples {
+        for (c, v) in columns.iter_mut().zip(hev_plant::runs::csv_values(s)) {
+            c.push(v);
+        }
+    }
+    Ok((serde_json::Value::Object(summary).to_string(), names, columns))
+}
+
+/// Loads and checks a vehicle (a file, or the paper's) with overrides;
+/// returns it as JSON.
+#[pyfunction]
+#[pyo3(signature = (path, sets))]
+fn vehicle_json(path: Option<PathBuf>, sets: Vec<(String, String)>) -> PyResult<String> {
+    let sets: Vec<String> = sets.into_iter().map(|(k, v)| format!("{k}={v}")).collect();
+    let p =
+        hev_plant::load::load_vehicle(path.as_deref(), &sets).map_err(|e| ParameterError::new_err(e.to_string()))?;
+    serde_json::to_string(&p).map_err(|e| HevError::new_err(e.to_string()))
+}
+
+/// A decoded trace, column by column: (numeric columns, text columns), each
+/// a list of (name, values with None where a frame has no such signal).
+type DecodedColumns = (Vec<(String, Vec<Option<f64>>)>, Vec<(String, Vec<Option<String>>)>);
+
+/// Decodes a candump trace with the DBC: one row per frame.
+#[pyfunction]
+fn decode(py: Python<'_>, path: PathBuf) -> PyResult<DecodedColumns> {
+    py.detach(|| decode_trace(&path)).map_err(TraceError::new_err)
+}
+
+fn decode_trace(path: &Path) -> Result<DecodedColumns, String> {
+    use std::collections::BTreeMap;
+    let text = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = String::from_utf8(text).map_err(|_| format!("{}: not UTF-8 text", path.display()))?;
+    let mut time = Vec::new();
+    let mut can_id = Vec::new();
+    let mut channel = Vec::new();
+    let mut message = Vec::new();
+    let mut e2e_error = Vec::new();
+    let mut numeric: BTreeMap<&'static str, Vec<Option<f64>>> = BTreeMap::new();
+    let mut choices: BTreeMap<&'static str, Vec<Option<String>>> = BTreeMap::new();
+    let mut receivers: std::collections::HashMap<u16, e2e::E2eReceiver> = std::collections::HashMap::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let f = hev_sim::candump::parse_line(line).map_err(|e| format!("{}:{}: {e}", path.display(), i + 1))?;
+        let row = time.len();
+        time.push(Some(f.time_us as f64 / 1e6));
+        can_id.push(Some(f64::from(f.id)));
+        channel.push(Some(f.channel.clone()));
+        let decoded = if f.extended { None } else { hev_protocol::Message::decode_standard(f.id as u16, &f.data).ok() };
+        match decoded {
+            Some(m) => {
+                let spec = m.spec();
+                let bytes = m.as_bytes();
+                message.push(Some(spec.name.to_string()));
+                let status = spec.e2e.and_then(|c| {
+                    let rx = receivers.entry(spec.id).or_insert_with(|| e2e::E2eReceiver::new(3));
+                    rx.check(c.data_id, bytes).err().map(|e| e.to_string())
+                });
+                e2e_error.push(status);
+                for s in spec.signals {
+                    let raw = s.get_raw(bytes);
+                    if s.choice(raw).is_some() || !s.choices.is_empty() {
+                        let col = choices.entry(s.name).or_default();
+                        col.resize(row, None);
+                        col.push(Some(s.choice(raw).map_or_else(|| raw.to_string(), str::to_string)));
+                    } else {
+                        let col = numeric.entry(s.name).or_default();
+                        col.resize(row, None);
+                        col.push(Some(s.get_physical(bytes)));
+                    }
+                }
+            }
+            None => {
+                // Not in the DBC (or not decodable): the frame is kept, unnamed.
+                message.push(None);
+                e2e_error.push(None);
+            }
+        }
+    }
+    let n = time.len();
+    let mut nums = vec![("time_s".to_string(), time), ("can_id".to_string(), can_id)];
+    for (name, mut col) in numeric {
+        col.resize(n, None);
+        nums.push((name.to_string(), col));
+    }
+    let mut texts =
+        vec![("channel".to_string(), channel), ("message".to_string(), message), ("e2e_error".to_string(), e2e_error)];
+    for (name, mut col) in choices {
+        col.resize(n, None);
+        texts.push((name.to_string(), col));
+    }
+    Ok((nums, texts))
+}
+
+fn e2e_config(can_id: u32) -> PyResult<(&'static hev_protocol::MessageSpec, e2e::E2eConfig)> {
+    let spec = MESSAGES
+        .iter()
+        .find(|m| u32::from(m.id) == can_id)
+        .ok_or_else(|| E2eError::new_err(format!("0x{can_id:03X} is not a message of the DBC")))?;
+    let c = spec.e2e.ok_or_else(|| E2eError::new_err(format!("{} (0x{can_id:03X}) carries no E2E", spec.name)))?;
+    Ok((spec, c))
+}
+
+fn payload(spec: &hev_protocol::MessageSpec, data: &[u8]) -> PyResult<[u8; 8]> {
+    <[u8; 8]>::try_from(data).map_err(|_| {
+        E2eError::new_err(format!("{}: Profile 11 protects 8-byte frames, not {} bytes", spec.name, data.len()))
+    })
+}
+
+/// The payload with `counter` (mod 15) and the CRC of the message's
+/// `E2EDataId` (AUTOSAR E2E Profile 11, as the ECU checks it).
+#[pyfunction]
+fn protect(can_id: u32, counter: u8, data: &[u8]) -> PyResult<Vec<u8>> {
+    let (spec, c) = e2e_config(can_id)?;
+    let mut p = payload(spec, data)?;
+    e2e::protect(c.data_id, counter % 15, &mut p);
+    Ok(p.to_vec())
+}
+
+/// The alive counter of a frame whose CRC is right; raises E2eError otherwise.
+#[pyfunction]
+fn check(can_id: u32, data: &[u8]) -> PyResult<u8> {
+    let (spec, c) = e2e_config(can_id)?;
+    let p = payload(spec, data)?;
+    let computed = e2e::p11_crc(c.data_id, &p);
+    if computed != p[0] {
+        return Err(E2eError::new_err(format!(
+            "{}: CRC 0x{:02X} in the frame, 0x{computed:02X} computed",
+            spec.name, p[0]
+        )));
+    }
+    let counter = p[1] & 0x0F;
+    if counter == 15 {
+        return Err(E2eError::new_err(format!("{}: counter 15 is not a Profile 11 value", spec.name)));
+    }
+    Ok(counter)
+}
+
+/// A sweep file's plan: (parameter columns, each run as JSON with its key).
+#[pyfunction]
+fn sweep_plan(path: PathBuf) -> PyResult<Plan> {
+    let spec = SweepSpec::load(&path).map_err(|e| SweepError::new_err(e.to_string()))?;
+    let runs = spec
+        .runs()
+        .iter()
+        .map(|r| serde_json::to_string(r).map(|j| (r.key(), j)))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| HevError::new_err(e.to_string()))?;
+    Ok((spec.swept_keys(), runs))
+}
+
+/// One run of a sweep (its JSON from `sweep_plan`) as a row's JSON; a run
+/// that fails is a row with its error.
+#[pyfunction]
+fn run_row(py: Python<'_>, run_json: &str, columns: Vec<String>) -> PyResult<String> {
+    let spec: RunSpec = serde_json::from_str(run_json).map_err(|e| SweepError::new_err(format!("a run: {e}")))?;
+    let row = py.detach(|| hev_sweep::run::row(&spec, &columns));
+    serde_json::to_string(&row).map_err(|e| HevError::new_err(e.to_string()))
+}
+
+/// Runs a sweep file on this machine (rayon, `jobs` threads, 0 = all
+/// cores) into the table `out`, keeping the rows already there. Returns
+/// (kept, ran, failed).
+#[pyfunction]
+fn sweep_local(py: Python<'_>, path: PathBuf, out: PathBuf, jobs: usize) -> PyResult<(usize, usize, usize)> {
+    let spec = SweepSpec::load(&path).map_err(|e| SweepError::new_err(e.to_string()))?;
+    let done = py
+        .detach(|| hev_sweep::run_local(&spec, &out, jobs, std::time::Duration::from_secs(5), |_, _| {}))
+        .map_err(|e| SweepError::new_err(e.to_string()))?;
+    Ok((done.kept, done.ran, done.failed))
+}
+
+/// The rows of a table (JSON each); the plan's columns must match.
+#[pyfunction]
+fn read_table(path: PathBuf, columns: Vec<String>) -> PyResult<Vec<String>> {
+    let rows = hev_sweep::table::read(&path, &columns).map_err(|e| SweepError::new_err(e.to_string()))?;
+    rows.iter().map(|r| serde_json::to_string(r).map_err(|e| HevError::new_err(e.to_string()))).collect()
+}
+
+/// Writes rows (JSON each) as the table `out`, one per key, in the order of
+/// `keys` (the plan) and then any others.
+#[pyfunction]
+fn write_table(path: PathBuf, columns: Vec<String>, keys: Vec<String>, rows: Vec<String>) -> PyResult<()> {
+    let rows: Vec<Row> = rows
+        .iter()
+        .map(|j| serde_json::from_str(j))
+        .collect::<Result<_, _>>()
+        .map_err(|e| SweepError::new_err(format!("a row: {e}")))?;
+    let ordered = hev_sweep::in_key_order(&keys, rows);
+    hev_sweep::table::write(&path, &columns, &ordered).map_err(|e| SweepError::new_err(e.to_string()))
+}
+
+/// The summary figures of a row, in column order.
+#[pyfunction]
+fn metrics() -> Vec<&'static str> {
+    hev_sweep::METRICS.to_vec()
+}
+
+/// The DBC's messages: (name, CAN ID, E2E data ID or None).
+#[pyfunction]
+fn messages() -> Vec<(&'static str, u16, Option<u16>)> {
+    MESSAGES.iter().map(|m| (m.name, m.id, m.e2e.map(|c| c.data_id))).collect()
+}
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("HevError", py.get_type::<HevError>())?;
+    m.add("ParameterError", py.get_type::<ParameterError>())?;
+    m.add("ScenarioError", py.get_type::<ScenarioError>())?;
+    m.add("SimulationError", py.get_type::<SimulationError>())?;
+    m.add("TraceError", py.get_type::<TraceError>())?;
+    m.add("SweepError", py.get_type::<SweepError>())?;
+    m.add("E2eError", py.get_type::<E2eError>())?;
+    for f in [
+        wrap_pyfunction!(version, m)?,
+        wrap_pyfunction!(run, m)?,
+        wrap_pyfunction!(vehicle_json, m)?,
+        wrap_pyfunction!(decode, m)?,
+        wrap_pyfunction!(protect, m)?,
+        wrap_pyfunction!(check, m)?,
+        wrap_pyfunction!(sweep_plan, m)?,
+        wrap_pyfunction!(run_row, m)?,
+        wrap_pyfunction!(sweep_local, m)?,
+        wrap_pyfunction!(read_table, m)?,
+        wrap_pyfunction!(write_table, m)?,
+        wrap_pyfunction!(metrics, m)?,
+        wrap_pyfunction!(messages, m)?,
+    ] {
+        m.add_function(f)?;
+    }
+    Ok(())
+}
