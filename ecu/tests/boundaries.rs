@@ -157,6 +157,21 @@ fn auto_stays_in_synergy_within_each_hysteresis() {
 }
 
 #[test]
+fn synergy_may_come_back_any_time_after_its_hold_off_not_only_at_its_end() {
+    let mut b = moving(30.0, 60.0, 70.0);
+    assert_eq!(b.ecu.mode(), Mode::Synergy);
+    b.car.mg_rpm = 300.0;
+    assert_eq!(then(&mut b, 30.0, 60.0), Mode::IceOnly, "left at the sun margin: the 5 s hold-off starts");
+    b.car.mg_rpm = 0.0;
+    // the driver eases off through the hold-off and beyond it
+    assert_eq!(then(&mut b, 10.0, 60.0), Mode::IceOnly);
+    b.run_ms(7000);
+    assert_eq!(b.ecu.mode(), Mode::IceOnly, "no power asked: ICE only");
+    // 8.6 s after leaving, power is asked again: the hold-off is long over
+    assert_eq!(then(&mut b, 30.0, 60.0), Mode::Synergy, "re-entered well after the hold-off's end");
+}
+
+#[test]
 fn auto_stops_the_engine_at_a_braked_stop_with_charge_enough() {
     let stop = |brake: f32, soc: f32| {
         let mut b = Bench::new();
