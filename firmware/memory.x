@@ -1,6 +1,10 @@
-/* A generic Cortex-M4F with 256 KiB flash and 64 KiB RAM (STM32F4-class). */
+/* Arm MPS2 with the AN386 FPGA image (Cortex-M4), as QEMU's mps2-an386
+   emulates it: code in SSRAM1 at 0, data in SSRAM2 at 0x20000000. The
+   regions are cut to the budgets of a small automotive MCU: 256 KiB of
+   code, 64 KiB of RAM (ci/size fails the image above 32 KiB of flash and
+   4 KiB of RAM with the stack). */
 MEMORY
 {
-  FLASH : ORIGIN = 0x08000000, LENGTH = 256K
+  FLASH : ORIGIN = 0x00000000, LENGTH = 256K
   RAM   : ORIGIN = 0x20000000, LENGTH = 64K
 }

@@ -1,26 +1,202 @@
-//! The ECU core on a Cortex-M4F, as it would run: frames from the CAN
-//! peripheral into `receive`, the 10 ms task, frames out. The peripheral is
-//! stood in for by `black_box`, so the whole core is linked and measured
-//! (`ci/size`), not optimised away.
+//! The ECU firmware image, on an emulated Cortex-M4 (QEMU `mps2-an386`).
+//!
+//! - the unchanged ECU core on its [`EcuDriver`];
+//! - its CAN controller: SLCAN (Lawicel ASCII) over UART0
+//!   ([`slcan_can::SlcanCan`], an `embedded_can::nb::Can`), as a USB-CAN
+//!   adapter speaks it, so `slcand` or python-can's `slcan` interface
+//!   connects it to a bus;
+//! - the 10 ms task on SysTick (real time), or on each PLANT_Sync's
+//!   simulated time once one arrives (lockstep);
+//! - the malfunction lamp on the FPGA's LED register (an `OutputPin`);
+//! - the calibration and fault memory as postcard records in a RAM region
+//!   kept over a reset ([`board::NvStorage`]);
+//! - no heap; a panic prints its reason over semihosting and exits.
+//!
+//! Every 10 s (and when lines are discarded) it prints a status line over
+//! semihosting: steps, lateness, deadline misses, SLCAN lines discarded,
+//! the stack's high-water mark.
 #![no_std]
 #![no_main]
 
-use core::hint::black_box;
+mod board;
+mod slcan_can;
 
-use cortex_m_rt::entry;
-use hev_ecu::{Calibration, Ecu, faults::FaultMemory};
-use panic_halt as _;
+use core::sync::atomic::Ordering;
+
+use cortex_m_rt::{entry, exception};
+use cortex_m_semihosting::debug;
+use hev_ecu::Ecu;
+use hev_ecu::driver::EcuDriver;
+
+use board::{BoardClock, Led0, NvStorage, Uart0};
+use slcan_can::SlcanCan;
+
+/// The stack is painted with this at boot; the first word not holding it,
+/// from the bottom, is the deepest the stack has been.
+const PAINT: u32 = 0xA5A5_5A5A;
+
+unsafe extern "C" {
+    static mut __sheap: u32;
+    static _stack_start: u32;
+}
+
+/// Paints the free RAM between the static data and the current stack
+/// pointer (less a margin for this function's frame).
+fn paint_stack() {
+    let bottom = core::ptr::addr_of_mut!(__sheap);
+    let sp = cortex_m::register::msp::read() as usize;
+    let mut p = bottom;
+    while (p as usize) < sp - 64 {
+        // SAFETY: free RAM below the live stack, above the statics.
+        unsafe {
+            p.write_volatile(PAINT);
+            p = p.add(1);
+        }
+    }
+}
+
+/// The stack's high-water mark, bytes: from the first unpainted word to the top.
+fn stack_used_b() -> usize {
+    let top = core::ptr::addr_of!(_stack_start) as usize;
+    let mut p: *const u32 = core::ptr::addr_of!(__sheap);
+    // SAFETY: reads of the painted region.
+    while (p as usize) < top && unsafe { p.read_volatile() } == PAINT {
+        p = unsafe { p.add(1) };
+    }
+    top - p as usize
+}
+
+#[exception]
+fn SysTick() {
+    board::tick_1ms();
+}
 
 #[entry]
 fn main() -> ! {
-    let mut ecu = Ecu::new(Calibration::default(), FaultMemory::default());
-    let mut now: u32 = 0;
+    paint_stack();
+    let Some(cp) = cortex_m::Peripherals::take() else { halt("core peripherals taken twice") };
+    board::start_systick(cp.SYST);
+    let mut storage = NvStorage;
+    let ecu = Ecu::from_storage(&mut storage, 0);
+    let dtcs_kept = ecu.faults().records.len();
+    let mut driver = EcuDriver::new(ecu, SlcanCan::new(Uart0::new()), BoardClock, Led0);
+    let mut l = Report::new();
+    l.s("hev-ecu-firmware: mps2-an386, SLCAN on UART0, 10 ms task on SysTick; ").n(dtcs_kept as u64).s(" DTC(s) kept");
+    l.print();
+    let (mut steps, mut misses, mut worst_late_us) = (0u32, 0u32, 0u64);
+    let mut reported_discards = 0u32;
     loop {
-        let (id, data): (u16, [u8; 8]) = black_box((0x300, [0; 8]));
-        ecu.receive(now, id, false, &data);
-        now = now.wrapping_add(10);
-        for m in ecu.step(now) {
-            black_box(m.as_bytes());
+        let lockstep = board::LOCKSTEP.load(Ordering::Relaxed);
+        if !lockstep {
+            let due = driver.deadline_us();
+            let p = driver.poll();
+            if p.stepped {
+                steps += 1;
+                let late = BoardClock::real_us().saturating_sub(due);
+                worst_late_us = worst_late_us.max(late);
+                if late > 10_000 {
+                    misses += 1;
+                }
+            }
+        } else {
+            driver.receive_one();
         }
+        if let Some(tick) = driver.ecu.sync_pending() {
+            // Lockstep from the first PLANT_Sync on: one step per tick at its
+            // simulated time; the frames after it are received at the next
+            // tick's time (as `hev ecu --lockstep` does).
+            board::LOCKSTEP.store(true, Ordering::Release);
+            let now_ms = tick.wrapping_mul(10);
+            board::SIM_US.store(now_ms.wrapping_mul(1000), Ordering::Release);
+            driver.step_now(now_ms);
+            steps += 1;
+            board::SIM_US.store(now_ms.wrapping_add(10).wrapping_mul(1000), Ordering::Release);
+        }
+        let _ = driver.persist(&mut storage);
+        let discarded = driver.can().discarded();
+        if discarded != reported_discards || (steps > 0 && steps % 1000 == 0 && !driver.can().reported_at(steps)) {
+            reported_discards = discarded;
+            let mut l = Report::new();
+            l.s("hev-ecu-firmware: ").n(u64::from(steps)).s(" steps, mode ").s(driver.ecu.mode().name());
+            l.s(", ").n(driver.ecu.faults().records.len() as u64).s(" DTC(s), lateness max ").n(worst_late_us);
+            l.s(" us, ").n(u64::from(misses)).s(" over 10 ms, ").n(u64::from(driver.ecu.deadline_misses()));
+            l.s(" deadline misses, slcan ").n(u64::from(discarded)).s(" lines discarded, ");
+            l.n(u64::from(driver.can().tx_dropped())).s(" frames not sent, stack ").n(stack_used_b() as u64).s(" B");
+            l.print();
+        }
+        if !lockstep {
+            // Sleep to the next SysTick (1 ms) when no byte is waiting.
+            if !driver.can().rx_waiting() {
+                cortex_m::asm::wfi();
+            }
+        }
+    }
+}
+
+/// A status line, written without `core::fmt` (which would double the
+/// image): text and decimal numbers into a fixed buffer, then one
+/// semihosting write.
+struct Report {
+    buf: heapless::Vec<u8, 256>,
+}
+
+impl Report {
+    fn new() -> Self {
+        Report { buf: heapless::Vec::new() }
+    }
+
+    fn s(&mut self, text: &str) -> &mut Self {
+        for b in text.bytes() {
+            let _ = self.buf.push(b);
+        }
+        self
+    }
+
+    fn n(&mut self, mut v: u64) -> &mut Self {
+        let mut digits = [0u8; 20];
+        let mut k = digits.len();
+        loop {
+            k -= 1;
+            digits[k] = b'0' + (v % 10) as u8;
+            v /= 10;
+            if v == 0 {
+                break;
+            }
+        }
+        for d in &digits[k..] {
+            let _ = self.buf.push(*d);
+        }
+        self
+    }
+
+    fn print(&mut self) {
+        let _ = self.buf.push(b'\n');
+        if let Ok(mut out) = cortex_m_semihosting::hio::hstdout() {
+            let _ = out.write_all(&self.buf);
+        }
+    }
+}
+
+fn halt(why: &str) -> ! {
+    Report::new().s("hev-ecu-firmware: halted: ").s(why).print();
+    debug::exit(debug::EXIT_FAILURE);
+    loop {
+        cortex_m::asm::wfi();
+    }
+}
+
+/// A panic halts with its place (file and line) over semihosting; the
+/// message itself would need `core::fmt`.
+#[panic_handler]
+fn panic(info: &core::panic::PanicInfo) -> ! {
+    let mut l = Report::new();
+    l.s("hev-ecu-firmware: panic");
+    if let Some(loc) = info.location() {
+        l.s(" at ").s(loc.file()).s(":").n(u64::from(loc.line()));
+    }
+    l.print();
+    debug::exit(debug::EXIT_FAILURE);
+    loop {
+        cortex_m::asm::wfi();
     }
 }

@@ -13,7 +13,11 @@
 
 pub mod busload;
 pub mod e2e;
+mod frame;
 pub mod signal;
+pub mod slcan;
+
+pub use frame::CanFrame;
 
 /// The generated messages of `dbc/hev.dbc`.
 #[allow(missing_docs, clippy::all)]

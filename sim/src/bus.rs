@@ -11,63 +11,11 @@ use std::cell::RefCell;
 use std::collections::VecDeque;
 use std::rc::Rc;
 
-use embedded_can::{ExtendedId, Frame, Id, StandardId, nb::Can};
+use embedded_can::{ExtendedId, Frame, StandardId, nb::Can};
 
-/// A classic CAN frame, as the in-process bus carries it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct BusFrame {
-    id: Id,
-    dlc: u8,
-    data: [u8; 8],
-    remote: bool,
-}
-
-impl BusFrame {
-    /// The ID's number (11 or 29 bits).
-    pub fn raw_id(&self) -> u32 {
-        hev_protocol::id_raw(self.id)
-    }
-
-    /// Whether the ID is 29-bit.
-    pub fn is_extended(&self) -> bool {
-        matches!(self.id, Id::Extended(_))
-    }
-}
-
-impl Frame for BusFrame {
-    fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
-        if data.len() > 8 {
-            return None;
-        }
-        let mut d = [0u8; 8];
-        d[..data.len()].copy_from_slice(data);
-        Some(BusFrame { id: id.into(), dlc: data.len() as u8, data: d, remote: false })
-    }
-
-    fn new_remote(id: impl Into<Id>, dlc: usize) -> Option<Self> {
-        (dlc <= 8).then(|| BusFrame { id: id.into(), dlc: dlc as u8, data: [0; 8], remote: true })
-    }
-
-    fn is_extended(&self) -> bool {
-        matches!(self.id, Id::Extended(_))
-    }
-
-    fn is_remote_frame(&self) -> bool {
-        self.remote
-    }
-
-    fn id(&self) -> Id {
-        self.id
-    }
-
-    fn dlc(&self) -> usize {
-        self.dlc as usize
-    }
-
-    fn data(&self) -> &[u8] {
-        if self.remote { &[] } else { &self.data[..self.dlc as usize] }
-    }
-}
+/// A classic CAN frame, as the in-process bus carries it (the protocol's
+/// [`hev_protocol::CanFrame`]; SLCAN carries the same).
+pub use hev_protocol::CanFrame as BusFrame;
 
 /// A frame with an 11-bit ID and the given payload.
 pub fn standard_frame(id: u16, data: &[u8]) -> Option<BusFrame> {

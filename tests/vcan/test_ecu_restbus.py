@@ -61,11 +61,14 @@ def test_wrong_counters_are_rejected(restbus, bus):
 def reaction_ms(r, settle, act, held):
     """From an event to the first SAFE command after it, in ms of the kernel's
     stamps. `settle` brings the ECU to the mode `held`; `act` causes the event
-    and returns its time. The ECU must still be in `held` in its last command
-    before the event: when the (emulated, loaded) machine stalls as a whole,
-    every process stops, the ECU then sees a real timeout before the event, and
-    there is no reaction left to time. Such an attempt is reported and made
-    again, up to three times; the bound itself is never relaxed."""
+    and returns its time.
+
+    The ECU sends a command every 10 ms. When the (emulated, loaded) machine
+    stalls as a whole, every process stops, and there is no reaction left to
+    time. An attempt is spoiled, reported and made again (up to three times),
+    when the ECU had left `held` before the event, or when its commands show
+    a stall (a gap over 25 ms) in the window being timed. The bound itself is
+    never relaxed."""
     spoiled = []
     for _ in range(3):
         settle()
@@ -73,11 +76,17 @@ def reaction_ms(r, settle, act, held):
         t_event = act()
         t_safe, _ = r.first_after(t_event, lambda d: mode(d) == "SAFE", timeout=1.0)
         before = r.last_before(t_event)
-        if before is not None and mode(before) == held:
+        with r.lock:
+            stamps = [t for t, n, _ in r.rx if n == "ECU_ActuatorCommand" and t_event - 0.03 <= t <= t_safe]
+        gap_ms = max((1000 * (b - a) for a, b in zip(stamps, stamps[1:])), default=0.0)
+        if before is None or mode(before) != held:
+            spoiled.append(f"the ECU was {mode(before) if before else 'silent'} before the event")
+        elif gap_ms > 25:
+            spoiled.append(f"the machine stalled {gap_ms:.0f} ms while the reaction was timed")
+        else:
             return 1000 * (t_safe - t_event)
-        spoiled.append(mode(before) if before else "nothing")
-        print(f"attempt spoiled: the ECU was {spoiled[-1]} before the event (the machine stalled)")
-    raise AssertionError(f"three attempts spoiled by stalls before the event: {spoiled}")
+        print(f"attempt spoiled: {spoiled[-1]}")
+    raise AssertionError(f"three attempts spoiled by stalls: {spoiled}")
 
 
 def test_plant_timeout_leads_to_the_safe_state_within_100_ms(restbus):

@@ -1,0 +1,196 @@
+//! The board: Arm MPS2 with the AN386 image (Cortex-M4 at 25 MHz), as QEMU's
+//! `mps2-an386` emulates it. Only what the ECU uses: UART0 (CMSDK APB UART)
+//! for SLCAN, the FPGA's LED register for the malfunction lamp, SysTick for
+//! the 1 ms time base, and a RAM region the loader leaves alone as the
+//! "flash" of the calibration and fault memory.
+use core::cell::RefCell;
+use core::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+
+use cortex_m::interrupt::Mutex;
+use cortex_m::peripheral::SYST;
+use cortex_m::peripheral::syst::SystClkSource;
+use hev_ecu::driver::Clock;
+use hev_ecu::storage::{Block, Storage, StorageError};
+
+/// The core clock (MPS2: 25 MHz).
+pub const SYSCLK_HZ: u32 = 25_000_000;
+
+/// CMSDK APB UART0.
+const UART0: usize = 0x4000_4000;
+/// FPGA I/O: LED0 register (bit 0: LED 0).
+const FPGAIO_LED0: usize = 0x4002_8000;
+
+/// UART0 as a byte pipe (polled; QEMU holds bytes back while its one-byte
+/// receive buffer is full, so none are lost).
+pub struct Uart0;
+
+impl Uart0 {
+    const DATA: usize = UART0;
+    const STATE: usize = UART0 + 0x4;
+    const CTRL: usize = UART0 + 0x8;
+    const BAUDDIV: usize = UART0 + 0x10;
+
+    /// Enables transmit and receive at 115200 baud.
+    pub fn new() -> Self {
+        // SAFETY: the UART's registers, at their documented addresses; only
+        // this driver touches them.
+        unsafe {
+            core::ptr::write_volatile(Self::BAUDDIV as *mut u32, SYSCLK_HZ / 115_200);
+            core::ptr::write_volatile(Self::CTRL as *mut u32, 0b11);
+        }
+        Uart0
+    }
+
+    fn state(&self) -> u32 {
+        // SAFETY: a read of the UART's status register.
+        unsafe { core::ptr::read_volatile(Self::STATE as *const u32) }
+    }
+
+    /// A received byte, if one is waiting.
+    pub fn read(&mut self) -> Option<u8> {
+        if self.state() & 0b10 == 0 {
+            return None;
+        }
+        // SAFETY: a read of the data register takes the byte.
+        Some(unsafe { core::ptr::read_volatile(Self::DATA as *const u32) } as u8)
+    }
+
+    /// Sends a byte, waiting at most `spins` polls for room; false if none came.
+    pub fn write(&mut self, b: u8, spins: u32) -> bool {
+        for _ in 0..spins {
+            if self.state() & 0b1 == 0 {
+                // SAFETY: a write of the data register sends the byte.
+                unsafe { core::ptr::write_volatile(Self::DATA as *mut u32, u32::from(b)) };
+                return true;
+            }
+        }
+        false
+    }
+}
+
+/// The malfunction indicator lamp: LED 0 of the FPGA I/O block.
+pub struct Led0;
+
+impl embedded_hal::digital::ErrorType for Led0 {
+    type Error = core::convert::Infallible;
+}
+
+impl embedded_hal::digital::OutputPin for Led0 {
+    fn set_low(&mut self) -> Result<(), Self::Error> {
+        // SAFETY: the LED register; only the lamp uses it.
+        unsafe { core::ptr::write_volatile(FPGAIO_LED0 as *mut u32, 0) };
+        Ok(())
+    }
+
+    fn set_high(&mut self) -> Result<(), Self::Error> {
+        // SAFETY: as above.
+        unsafe { core::ptr::write_volatile(FPGAIO_LED0 as *mut u32, 1) };
+        Ok(())
+    }
+}
+
+/// Milliseconds since boot, counted by the SysTick exception.
+static MS: AtomicU32 = AtomicU32::new(0);
+/// In lockstep the ECU runs on the simulation's clock, not its own.
+pub static LOCKSTEP: AtomicBool = AtomicBool::new(false);
+/// Lockstep: the simulated time, µs (32 bits: 71 min of simulated time).
+pub static SIM_US: AtomicU32 = AtomicU32::new(0);
+
+/// Starts SysTick at 1 kHz from the core clock.
+pub fn start_systick(mut syst: SYST) {
+    syst.set_clock_source(SystClkSource::Core);
+    syst.set_reload(SYSCLK_HZ / 1000 - 1);
+    syst.clear_current();
+    syst.enable_interrupt();
+    syst.enable_counter();
+}
+
+/// Called by the SysTick exception.
+pub fn tick_1ms() {
+    MS.fetch_add(1, Ordering::Relaxed);
+}
+
+/// The ECU's clock: SysTick's milliseconds and the counter within the
+/// current one in real time; the simulation's time in lockstep.
+pub struct BoardClock;
+
+impl BoardClock {
+    /// Real time since boot, µs.
+    pub fn real_us() -> u64 {
+        loop {
+            let ms = MS.load(Ordering::Acquire);
+            let cvr = SYST::get_current();
+            if MS.load(Ordering::Acquire) == ms {
+                let reload = SYSCLK_HZ / 1000 - 1;
+                let sub_us = (reload - cvr.min(reload)) / (SYSCLK_HZ / 1_000_000);
+                return u64::from(ms) * 1000 + u64::from(sub_us);
+            }
+        }
+    }
+}
+
+impl Clock for BoardClock {
+    fn now_us(&mut self) -> u64 {
+        if LOCKSTEP.load(Ordering::Acquire) { u64::from(SIM_US.load(Ordering::Acquire)) } else { Self::real_us() }
+    }
+}
+
+/// One record's room in the "flash": the fault memory's record (16 DTCs
+/// with freeze frames) is the larger, some 500 B.
+const SLOT_BYTES: usize = 640;
+
+/// One record's room.
+struct Slot {
+    len: u32,
+    bytes: [u8; SLOT_BYTES],
+}
+
+/// The calibration and fault memory records, in RAM the loader does not
+/// touch (`.uninit`: not zeroed at boot, not reloaded on a reset), as a
+/// flash sector keeps them. Garbage at power-up fails the records' magic
+/// and CRC-32, and the ECU starts from its defaults.
+#[unsafe(link_section = ".uninit.hev_nv")]
+static mut NV: [Slot; 2] = [const { Slot { len: 0, bytes: [0; SLOT_BYTES] } }; 2];
+
+static NV_LOCK: Mutex<RefCell<()>> = Mutex::new(RefCell::new(()));
+
+/// The records' storage.
+pub struct NvStorage;
+
+fn slot(block: Block) -> usize {
+    match block {
+        Block::Calibration => 0,
+        Block::FaultMemory => 1,
+    }
+}
+
+impl Storage for NvStorage {
+    fn read(&mut self, block: Block, buf: &mut [u8]) -> Result<usize, StorageError> {
+        cortex_m::interrupt::free(|cs| {
+            let _g = NV_LOCK.borrow(cs).borrow_mut();
+            // SAFETY: the only access to NV, inside a critical section.
+            let s = unsafe { &(*core::ptr::addr_of!(NV))[slot(block)] };
+            let n = s.len as usize;
+            if n == 0 || n > SLOT_BYTES {
+                return Err(StorageError::Empty);
+            }
+            let out = buf.get_mut(..n).ok_or(StorageError::TooLarge)?;
+            out.copy_from_slice(&s.bytes[..n]);
+            Ok(n)
+        })
+    }
+
+    fn write(&mut self, block: Block, data: &[u8]) -> Result<(), StorageError> {
+        if data.len() > SLOT_BYTES {
+            return Err(StorageError::TooLarge);
+        }
+        cortex_m::interrupt::free(|cs| {
+            let _g = NV_LOCK.borrow(cs).borrow_mut();
+            // SAFETY: as above.
+            let s = unsafe { &mut (*core::ptr::addr_of_mut!(NV))[slot(block)] };
+            s.bytes[..data.len()].copy_from_slice(data);
+            s.len = data.len() as u32;
+            Ok(())
+        })
+    }
+}

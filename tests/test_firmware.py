@@ -1,0 +1,166 @@
+"""The firmware image itself in the loop (#14): the Cortex-M4 build
+(firmware/, thumbv7em-none-eabihf) on QEMU's emulated Arm MPS2 AN386, its
+CAN controller an SLCAN link over the emulated UART0, on a TCP socket.
+python-can's own `slcan` interface is the adapter on the host side; the
+python restbus plays the plant and the driver through it, with E2E."""
+import os
+import pathlib
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import can
+import pytest
+
+sys.path.insert(0, os.path.dirname(__file__))
+from restbus import Restbus  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+FW = ROOT / "firmware" / "target" / "thumbv7em-none-eabihf" / "release" / "hev-ecu-firmware"
+
+
+def mode(d):
+    return str(d["CmdActiveMode"])
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Image:
+    """qemu-system-arm running the image; its semihosting output in `lines`."""
+
+    def __init__(self):
+        if shutil.which("qemu-system-arm") is None:
+            pytest.fail("qemu-system-arm is missing: ci/setup installs it (apt qemu-system-arm)")
+        if not FW.exists():
+            r = subprocess.run(["cargo", "build", "--release"], cwd=ROOT / "firmware", capture_output=True, text=True)
+            assert r.returncode == 0, f"the firmware did not build (thumbv7em-none-eabihf: ci/setup):\n{r.stderr}"
+        self.port = free_port()
+        self.proc = subprocess.Popen(
+            ["qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none",
+             "-semihosting-config", "enable=on,target=native", "-kernel", str(FW),
+             "-serial", f"tcp:127.0.0.1:{self.port},server=on,wait=on"],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.lines = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self):
+        for line in self.proc.stdout:
+            self.lines.append(line.rstrip("\n"))
+
+    def connect(self):
+        """python-can's slcan interface on the image's UART (QEMU waits for it)."""
+        end = time.monotonic() + 20
+        while True:
+            try:
+                return can.Bus(interface="slcan", channel=f"socket://127.0.0.1:{self.port}", sleep_after_open=0)
+            except can.CanInitializationError:
+                assert self.proc.poll() is None, "\n".join(self.lines)
+                assert time.monotonic() < end, "the emulated UART never listened"
+                time.sleep(0.05)
+
+    def raw(self):
+        """A plain TCP connection to the UART, once QEMU listens."""
+        end = time.monotonic() + 20
+        while True:
+            try:
+                return socket.create_connection(("127.0.0.1", self.port), timeout=5)
+            except ConnectionRefusedError:
+                assert self.proc.poll() is None, "\n".join(self.lines)
+                assert time.monotonic() < end, "the emulated UART never listened"
+                time.sleep(0.05)
+
+    def wait_line(self, pattern, timeout=20.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for line in list(self.lines):
+                m = re.search(pattern, line)
+                if m:
+                    return m
+            assert self.proc.poll() is None, "the image stopped:\n" + "\n".join(self.lines)
+            time.sleep(0.05)
+        raise AssertionError(f"no line matching {pattern!r}; the image printed:\n" + "\n".join(self.lines))
+
+    def stop(self):
+        self.proc.kill()
+        self.proc.wait(5)
+
+
+@pytest.fixture
+def image():
+    im = Image()
+    yield im
+    im.stop()
+
+
+@pytest.fixture
+def restbus(image):
+    bus = image.connect()
+    r = Restbus(bus)
+    yield r
+    r.close()
+    bus.shutdown()
+
+
+def test_the_image_boots_and_answers_as_an_slcan_adapter(image):
+    with image.raw() as s:
+        s.sendall(b"V\rN\rS6\rF\rX\r")
+        got = b""
+        end = time.monotonic() + 10
+        while got.count(b"\r") + got.count(b"\x07") < 5 and time.monotonic() < end:
+            got += s.recv(100)
+    assert got == b"V0101\rNHEV1\r\rF00\r\x07", got
+    image.wait_line(r"hev-ecu-firmware: mps2-an386, SLCAN on UART0")
+
+
+def test_the_image_runs_table_1_on_the_bus(restbus):
+    r = restbus
+    r.values.update(ThrottlePedal=5.0, VehicleSpeed=0.0, BatterySoc=50.0)
+    d = r.wait_for(lambda d: mode(d) == "CHARGING" and d["RingBandForceCmd"] == 3000, timeout=15)
+    assert d["SunBandForceCmd"] == 0 and str(d["MgSwitchCmd"]) == "FORWARD"
+    r.values.update(ThrottlePedal=30.0, BatterySoc=20.0)
+    d = r.wait_for(lambda d: mode(d) == "ICE_ONLY" and d["SunBandForceCmd"] == 2000, timeout=15)
+    assert d["RingBandForceCmd"] == 0 and str(d["MgSwitchCmd"]) == "GROUNDED"
+    r.values.update(BatterySoc=65.0, VehicleSpeed=80.0)
+    d = r.wait_for(lambda d: mode(d) == "SYNERGY" and d["SunBandForceCmd"] == 0, timeout=15)
+    assert str(d["MgSwitchCmd"]) == "REVERSE"
+    for _, n, x in r.rx:
+        if n == "ECU_ActuatorCommand":
+            assert not (x["SunBandForceCmd"] > 64 and x["RingBandForceCmd"] > 64), x
+
+
+def test_garbage_and_truncated_lines_are_discarded_and_counted(image, restbus):
+    r = restbus
+    r.values.update(ThrottlePedal=5.0, BatterySoc=50.0)
+    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=15)
+    raw = r.bus.serialPortOrig
+    # garbage, a frame line cut short, one too long, an ID over 11 bits
+    for junk in [b"\x00\xffgarbage\r", b"t2003DE\r", b"t1008" + b"00" * 12 + b"\r", b"t8001AA\r"]:
+        raw.write(junk)
+    # the image prints its count each time it changes: 1, 2, 3, then 4
+    image.wait_line(r"slcan 4 lines discarded")
+    # the link and the ECU go on: still charging, the next frames accepted
+    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=5)
+    n = len(r.rx)
+    r.wait_for(lambda d: len(r.rx) > n + 20, timeout=5)
+    print("\n".join(image.lines))  # the status lines: lateness, stack high-water mark
+
+
+def test_a_plant_that_falls_silent_gives_the_safe_state(restbus):
+    r = restbus
+    r.values.update(ThrottlePedal=5.0, BatterySoc=50.0)
+    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=15)
+    r.plant_on = False
+    d = r.wait_for(lambda d: mode(d) == "SAFE", timeout=5)
+    assert str(d["MgSwitchCmd"]) == "GROUNDED" and d["EngineThrottleCmd"] == 0
+    st = r.wait_for(lambda s: s["FaultPlantTimeout"] == 1, name="ECU_Status", timeout=5)
+    assert st["MilOn"] == 1
+    r.plant_on = True
+    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=10)
