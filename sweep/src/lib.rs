@@ -34,10 +34,10 @@ pub struct Done {
     pub failed: usize,
 }
 
-/// The runs of `plan` whose key is not in `existing`, in plan order.
-pub fn missing<'a>(plan: &'a [RunSpec], existing: &[Row]) -> Vec<&'a RunSpec> {
+/// The runs of `plan` (whose keys are `keys`) not in `existing`, in plan order.
+pub fn missing<'a>(plan: &'a [RunSpec], keys: &[String], existing: &[Row]) -> Vec<&'a RunSpec> {
     let have: std::collections::HashSet<&str> = existing.iter().map(|r| r.key.as_str()).collect();
-    plan.iter().filter(|r| !have.contains(r.key().as_str())).collect()
+    plan.iter().zip(keys).filter(|(_, k)| !have.contains(k.as_str())).map(|(r, _)| r).collect()
 }
 
 /// `rows` with one row per key (the first): those of `keys` (a plan's) in
@@ -64,10 +64,12 @@ pub fn run_local(
     mut progress: impl FnMut(usize, usize),
 ) -> Result<Done, TableError> {
     let plan = spec.runs();
+    // Each key hashes the vehicle file's contents: computed once per run here.
+    let keys: Vec<String> = plan.iter().map(RunSpec::key).collect();
     let columns = spec.swept_keys();
     let existing = if out.exists() { table::read(out, &columns)? } else { Vec::new() };
     let kept = existing.len();
-    let todo: Vec<RunSpec> = missing(&plan, &existing).into_iter().cloned().collect();
+    let todo: Vec<RunSpec> = missing(&plan, &keys, &existing).into_iter().cloned().collect();
     let pool =
         rayon::ThreadPoolBuilder::new().num_threads(jobs).build().map_err(|e| TableError::Threads(e.to_string()))?;
     let mut rows = existing;
@@ -86,7 +88,6 @@ pub fn run_local(
         }
     }
     let failed = rows[kept..].iter().filter(|r| r.error.is_some()).count();
-    let keys: Vec<String> = plan.iter().map(RunSpec::key).collect();
     table::write(out, &columns, &in_key_order(&keys, rows))?;
     Ok(Done { kept, ran, failed })
 }
