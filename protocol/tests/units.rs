@@ -3,10 +3,10 @@
 //! E2E timeouts and resets, frame conversion and the error messages.
 //! Written against the mutants cargo-mutants left alive (docs/mutants.md);
 //! the byte-for-byte agreement with cantools is in tests/test_protocol.py.
-use embedded_can::{ExtendedId, Frame, Id, StandardId};
+use embedded_can::{ExtendedId, Frame, StandardId};
 use hev_protocol::e2e::{E2eConfig, E2eError, E2eReceiver, E2eSender};
 use hev_protocol::messages::*;
-use hev_protocol::{DecodeError, Message, SignalSpec, decode_frame, id_raw, to_frame};
+use hev_protocol::{CanFrame, DecodeError, Message, SignalSpec, decode_frame, id_raw, to_frame};
 
 fn sig(spec: &'static hev_protocol::MessageSpec, name: &str) -> &'static SignalSpec {
     spec.signal(name).unwrap()
@@ -142,47 +142,16 @@ fn protect_writes_the_counter_and_the_crc() {
     assert!(rx.check(id, &first).is_ok() && rx.check(id, &second).is_ok());
 }
 
-#[derive(Clone, Debug, PartialEq)]
-struct F {
-    id: Id,
-    data: Vec<u8>,
-    remote: bool,
-}
-
-impl Frame for F {
-    fn new(id: impl Into<Id>, data: &[u8]) -> Option<Self> {
-        Some(F { id: id.into(), data: data.to_vec(), remote: false })
-    }
-    fn new_remote(id: impl Into<Id>, _: usize) -> Option<Self> {
-        Some(F { id: id.into(), data: Vec::new(), remote: true })
-    }
-    fn is_extended(&self) -> bool {
-        matches!(self.id, Id::Extended(_))
-    }
-    fn is_remote_frame(&self) -> bool {
-        self.remote
-    }
-    fn id(&self) -> Id {
-        self.id
-    }
-    fn dlc(&self) -> usize {
-        self.data.len()
-    }
-    fn data(&self) -> &[u8] {
-        &self.data
-    }
-}
-
 #[test]
 fn frames_convert_both_ways_and_remote_or_extended_ones_are_refused() {
     let m: Message = PlantBattery::new().into();
-    let f: F = to_frame(&m).unwrap();
+    let f: CanFrame = to_frame(&m).unwrap();
     assert_eq!(id_raw(f.id()), PlantBattery::ID as u32);
     assert_eq!(decode_frame(&f), Ok(m));
-    let ext = F::new(ExtendedId::new(0x1234_5678).unwrap(), &[0; 8]).unwrap();
+    let ext = CanFrame::new(ExtendedId::new(0x1234_5678).unwrap(), &[0; 8]).unwrap();
     assert_eq!(id_raw(ext.id()), 0x1234_5678);
     assert_eq!(decode_frame(&ext), Err(DecodeError::ExtendedId(0x1234_5678)));
-    let rtr = F::new_remote(StandardId::new(PlantBattery::ID).unwrap(), 8).unwrap();
+    let rtr = CanFrame::new_remote(StandardId::new(PlantBattery::ID).unwrap(), 8).unwrap();
     assert_eq!(decode_frame(&rtr), Err(DecodeError::RemoteFrame(PlantBattery::ID as u32)));
 }
 
