@@ -1,6 +1,6 @@
 //! The vehicle body, eq. (9): aerodynamic drag against the air speed
 //! (V − V_D, with a tail wind V_D) and the grade.
-use super::system::{Lin, Vec6, unit};
+use super::system::{Dir, Lin, Vec6};
 use super::{BODY, Environment, Plant};
 
 /// The body's road-load contributions to a step.
@@ -17,8 +17,12 @@ impl Plant {
         let k_aero = 0.5 * vb.air_density_kg_m3 * vb.drag_coefficient * vb.frontal_area_m2;
         let beta = libm::atan(env.grade_pct / 100.0);
         BodyTerms {
-            aero: Lin { g: unit(BODY), f0: -k_aero * v_air * libm::fabs(v_air), df: -2.0 * k_aero * libm::fabs(v_air) },
-            grade: Lin { g: unit(BODY), f0: -vb.mass_kg * vb.gravity_m_s2 * libm::sin(beta), df: 0.0 },
+            aero: Lin {
+                g: Dir::unit(BODY),
+                f0: -k_aero * v_air * libm::fabs(v_air),
+                df: -2.0 * k_aero * libm::fabs(v_air),
+            },
+            grade: Lin { g: Dir::unit(BODY), f0: -vb.mass_kg * vb.gravity_m_s2 * libm::sin(beta), df: 0.0 },
         }
     }
 }

@@ -20,7 +20,7 @@ impl ConverterTerm {
         sys.q[CARRIER] += self.f0[1];
         for (r, &ri) in IDX.iter().enumerate() {
             for (c, &ci) in IDX.iter().enumerate() {
-                sys.jac[(ri, ci)] += self.jac[r][c];
+                sys.jac[ri][ci] += self.jac[r][c];
             }
         }
     }

@@ -1,7 +1,7 @@
 //! The driveline: bearing damping of the PSD's members and the wheels, and
 //! the propeller shaft (eq. 10's torque path), a spring integrated by the
 //! trapezoidal rule so it neither makes nor loses energy, with its damper.
-use super::system::{Lin, Vec6, unit};
+use super::system::{Dir, Lin, Vec6};
 use super::{CARRIER, FRONT, Plant, REAR, RING, State};
 
 /// The driveline's contributions to a step.
@@ -16,7 +16,7 @@ pub(super) struct DrivelineTerms {
 
 impl DrivelineTerms {
     /// Direction of the shaft's twist rate.
-    pub fn shaft_direction(&self) -> Vec6 {
+    pub fn shaft_direction(&self) -> Dir {
         self.spring.g
     }
 
@@ -36,15 +36,13 @@ impl Plant {
         let w_sun = g_sun.dot(v);
         let dampers = [
             Lin { g: g_sun, f0: -c_psd * w_sun, df: -c_psd },
-            Lin { g: unit(CARRIER), f0: -c_psd * v[CARRIER], df: -c_psd },
-            Lin { g: unit(RING), f0: -c_psd * v[RING], df: -c_psd },
-            Lin { g: unit(REAR), f0: -c_wb * v[REAR], df: -c_wb },
-            Lin { g: unit(FRONT), f0: -c_wb * v[FRONT], df: -c_wb },
+            Lin { g: Dir::unit(CARRIER), f0: -c_psd * v[CARRIER], df: -c_psd },
+            Lin { g: Dir::unit(RING), f0: -c_psd * v[RING], df: -c_psd },
+            Lin { g: Dir::unit(REAR), f0: -c_wb * v[REAR], df: -c_wb },
+            Lin { g: Dir::unit(FRONT), f0: -c_wb * v[FRONT], df: -c_wb },
         ];
         let i_fd = p.driveline.final_drive_ratio;
-        let mut g_sh = Vec6::zeros();
-        g_sh[RING] = 1.0;
-        g_sh[REAR] = -i_fd;
+        let g_sh = Dir::pair(RING, 1.0, REAR, -i_fd);
         let u0 = g_sh.dot(v);
         let k_sh = p.driveline.propeller_shaft_stiffness_nm_per_rad;
         let c_sh = p.driveline.propeller_shaft_damping_nm_s_per_rad;

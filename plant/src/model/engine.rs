@@ -1,6 +1,6 @@
 //! The engine (Fig. 3): torque map with idle governor and fuel-cut
 //! limiter, fuel flow from the BSFC map, the ignition and the starter.
-use super::system::{Lin, Vec6, unit};
+use super::system::{Dir, Lin, Vec6};
 use super::{Actuators, ENGINE, Plant, State};
 use crate::table::interp2;
 use crate::units::rad_s_to_rpm;
@@ -122,7 +122,7 @@ impl Plant {
         let (t_e, throttle_eff) = at(v[ENGINE]);
         let slope_e = (at(v[ENGINE] + h).0 - at(v[ENGINE] - h).0) / (2.0 * h);
         EngineTerm {
-            lin: Lin { g: unit(ENGINE), f0: t_e, df: slope_e.min(0.0) },
+            lin: Lin { g: Dir::unit(ENGINE), f0: t_e, df: slope_e.min(0.0) },
             torque_nm: t_e,
             throttle_pct: throttle_eff,
         }

@@ -1,7 +1,7 @@
 //! Friction elements, eq. (8)'s shape: the two brake bands (BB1 on the
 //! ring, BB2 on the sun) and the converter's lock-up clutch, each with a
 //! first-order actuator.
-use super::system::{Lin, Vec6, unit};
+use super::system::{Dir, Lin, Vec6};
 use super::{CARRIER, ENGINE, Plant, RING, State};
 use crate::model::Actuators;
 use crate::params::BrakeBandParams;
@@ -57,9 +57,7 @@ impl Plant {
         let p = &self.params;
         let d = &self.d;
         let k = p.solver.friction_sharpness;
-        let mut g_lu = Vec6::zeros();
-        g_lu[ENGINE] = 1.0;
-        g_lu[CARRIER] = -1.0;
+        let g_lu = Dir::pair(ENGINE, 1.0, CARRIER, -1.0);
         let (f_lu, df_lu) =
             friction(next.lockup_force_n, d.lockup_gain_m, g_lu.dot(v), p.lockup_clutch.threshold_speed_rad_s, k);
         let g_sun = self.g_sun();
@@ -71,7 +69,7 @@ impl Plant {
         FrictionTerms {
             lockup: Lin { g: g_lu, f0: f_lu, df: df_lu },
             sun_band: Lin { g: g_sun, f0: f_sb, df: df_sb },
-            ring_band: Lin { g: unit(RING), f0: f_rb, df: df_rb },
+            ring_band: Lin { g: Dir::unit(RING), f0: f_rb, df: df_rb },
         }
     }
 }

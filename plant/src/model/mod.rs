@@ -67,7 +67,7 @@ pub use state::{EnergyAccounts, Outputs, Sample, State};
 use crate::params::VehicleParams;
 use crate::units::{RAD_S_PER_RPM, rad_s_to_rpm};
 use friction::band_gain_m;
-use system::{Mat6, System, Vec6};
+use system::{Dir, Mat6, System, Vec6};
 
 /// Engine (converter pump) index in the velocity vector.
 pub const ENGINE: usize = 0;
@@ -309,11 +309,8 @@ impl Plant {
 
     /// Direction of the sun's speed in the coordinates, eq. (7):
     /// ω_s = (1 + ξ) ω_c − ξ ω_r.
-    fn g_sun(&self) -> Vec6 {
-        let mut g = Vec6::zeros();
-        g[CARRIER] = self.d.sun_a;
-        g[RING] = self.d.sun_b;
-        g
+    fn g_sun(&self) -> Dir {
+        Dir::pair(CARRIER, self.d.sun_a, RING, self.d.sun_b)
     }
 
     /// Advances by `params.solver.step_s` with `substeps` integrator steps.

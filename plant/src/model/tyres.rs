@@ -1,7 +1,7 @@
 //! Tyres, eq. (11): longitudinal slip and the Pacejka-shaped force-slip
 //! curve at each axle, the force on the body and its moment on the wheel
 //! (eq. 10); rolling resistance as a moment at each axle.
-use super::system::{Lin, System, Vec6, unit};
+use super::system::{Dir, Lin, System, Vec6};
 use super::{BODY, FRONT, Plant, REAR};
 
 /// One axle's tyre force, linearised: (wheel index, force, ∂F/∂ω, ∂F/∂V).
@@ -26,10 +26,10 @@ impl TyreTerms {
         for &(wi, f, dfw, dfv) in &self.forces {
             sys.q[wi] -= f * r;
             sys.q[BODY] += f;
-            sys.jac[(wi, wi)] -= dfw * r;
-            sys.jac[(wi, BODY)] -= dfv * r;
-            sys.jac[(BODY, wi)] += dfw;
-            sys.jac[(BODY, BODY)] += dfv;
+            sys.jac[wi][wi] -= dfw * r;
+            sys.jac[wi][BODY] -= dfv * r;
+            sys.jac[BODY][wi] += dfw;
+            sys.jac[BODY][BODY] += dfv;
         }
     }
 
@@ -85,7 +85,7 @@ impl Plant {
         let roll = |wi: usize, fz: f64| {
             let th = libm::tanh(v[wi] * d.rolling_sharpness);
             let m = f_roll * fz * r;
-            Lin { g: unit(wi), f0: -m * th, df: -m * d.rolling_sharpness * (1.0 - th * th) }
+            Lin { g: Dir::unit(wi), f0: -m * th, df: -m * d.rolling_sharpness * (1.0 - th * th) }
         };
         TyreTerms {
             forces: [(REAR, fr, dfr_dw, dfr_dv), (FRONT, ff, dff_dw, dff_dv)],
