@@ -32,11 +32,38 @@ fn locate(axis: &[f64], x: f64) -> (usize, f64) {
 
 /// y(x) over a strictly increasing axis.
 pub fn interp1(xs: &[f64], ys: &[f64], x: f64) -> f64 {
-    if xs.len() == 1 {
-        return ys[0];
+    Located::on(xs, x).value(ys)
+}
+
+/// Where x lies on an axis: found once, read from every table over that
+/// axis (the same bits as [`interp1`] on each).
+#[derive(Clone, Copy, Debug)]
+pub struct Located {
+    i: usize,
+    w: f64,
+    single: bool,
+}
+
+impl Located {
+    /// Locates `x` on `xs`.
+    #[inline]
+    pub fn on(xs: &[f64], x: f64) -> Located {
+        if xs.len() == 1 {
+            return Located { i: 0, w: 0.0, single: true };
+        }
+        let (i, w) = locate(xs, x);
+        Located { i, w, single: false }
     }
-    let (i, w) = locate(xs, x);
-    ys[i] + w * (ys[i + 1] - ys[i])
+
+    /// The value of the table `ys` (over the located axis) at x.
+    #[inline]
+    pub fn value(&self, ys: &[f64]) -> f64 {
+        if self.single {
+            return ys[0];
+        }
+        let i = self.i;
+        ys[i] + self.w * (ys[i + 1] - ys[i])
+    }
 }
 
 /// z(x, y): `rows[j][i]` is the value at `ys[j]`, `xs[i]`.

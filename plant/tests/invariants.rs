@@ -57,3 +57,40 @@ proptest! {
         }
     }
 }
+
+/// A step depends only on the state, the inputs and its length: what the
+/// plant keeps from one step to the next (the actuators' lag factors, the
+/// grade's force) follows a change of step length or of grade. A plant that
+/// has been stepping at one length and grade, and a fresh plant given the
+/// same state, take the same step at another length and grade, bit for bit.
+#[test]
+fn a_step_after_a_change_of_length_or_grade_is_a_fresh_plants_step() {
+    let params = VehicleParams::paper();
+    let act = Actuators {
+        sun_band_force_n: 2000.0,
+        throttle_pct: 40.0,
+        lockup_force_n: 500.0,
+        brake_pedal_pct: 5.0,
+        ..Actuators::default()
+    };
+    let mut running = Plant::new(params.clone());
+    let flat = Environment::default();
+    for _ in 0..500 {
+        running.step(1e-3, &act, &flat).expect("steps");
+    }
+    let bits = |p: &Plant| -> Vec<u64> {
+        let s = p.state();
+        s.v.iter()
+            .chain([s.sun_band_force_n, s.lockup_force_n, s.service_brake_torque_nm, s.fuel_used_g].iter())
+            .map(|x| x.to_bits())
+            .collect()
+    };
+    for (dt_s, grade_pct) in [(5e-4, 0.0), (5e-4, 6.0), (1e-3, 6.0), (1e-3, -3.0)] {
+        let mut fresh = Plant::new(params.clone());
+        fresh.set_state(*running.state()).expect("a finite state");
+        let env = Environment { grade_pct, ..Environment::default() };
+        running.step(dt_s, &act, &env).expect("steps");
+        fresh.step(dt_s, &act, &env).expect("steps");
+        assert_eq!(bits(&running), bits(&fresh), "dt {dt_s} s, grade {grade_pct} %");
+    }
+}

@@ -15,14 +15,21 @@ impl Plant {
         let vb = &self.params.vehicle;
         let v_air = v[BODY] - env.wind_speed_mps;
         let k_aero = 0.5 * vb.air_density_kg_m3 * vb.drag_coefficient * vb.frontal_area_m2;
-        let beta = libm::atan(env.grade_pct / 100.0);
         BodyTerms {
             aero: Lin {
                 g: Dir::unit(BODY),
                 f0: -k_aero * v_air * libm::fabs(v_air),
                 df: -2.0 * k_aero * libm::fabs(v_air),
             },
-            grade: Lin { g: Dir::unit(BODY), f0: -vb.mass_kg * vb.gravity_m_s2 * libm::sin(beta), df: 0.0 },
+            // the step's grade (`refresh_cache`)
+            grade: Lin { g: Dir::unit(BODY), f0: self.cache.grade_force_n, df: 0.0 },
         }
+    }
+
+    /// The grade's force along the road, eq. (9): −m g sin β, β = atan(grade).
+    pub(super) fn grade_force_n(&self, grade_pct: f64) -> f64 {
+        let vb = &self.params.vehicle;
+        let beta = libm::atan(grade_pct / 100.0);
+        -vb.mass_kg * vb.gravity_m_s2 * libm::sin(beta)
     }
 }

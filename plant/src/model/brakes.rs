@@ -23,12 +23,11 @@ impl Plant {
         (pedal / 100.0 * b.max_torque_nm - regen).max(0.0)
     }
 
-    /// The applied brake torque after the hydraulic lag, into `next`.
-    pub(super) fn lag_service_brakes(&self, next: &mut State, s0: &State, act: &Actuators, dt_s: f64) {
-        let tau = self.params.service_brakes.actuator_time_constant_s;
+    /// The applied brake torque after the hydraulic lag (`factor` = 1 −
+    /// e^{−dt/τ}), into `next`.
+    pub(super) fn lag_service_brakes(&self, next: &mut State, s0: &State, act: &Actuators, factor: f64) {
         let want = self.service_brake_demand_nm(act);
-        next.service_brake_torque_nm =
-            s0.service_brake_torque_nm + (want - s0.service_brake_torque_nm) * (1.0 - libm::exp(-dt_s / tau));
+        next.service_brake_torque_nm = s0.service_brake_torque_nm + (want - s0.service_brake_torque_nm) * factor;
     }
 
     /// Friction at the rear and front wheels for the applied torque in `next`.

@@ -2,7 +2,7 @@
 //! on the PSD's carrier, from the capacity and torque-ratio curves.
 use super::system::{System, Vec6};
 use super::{CARRIER, ENGINE, Plant};
-use crate::table::interp1;
+use crate::table::Located;
 
 /// The converter's contribution to a step: forces on (engine, carrier) and
 /// their 2×2 Jacobian by forward differences.
@@ -42,8 +42,9 @@ impl Plant {
         let t = &self.params.torque_converter;
         let floor = t.pump_speed_floor_rad_s;
         let sr = turbine_rad_s / pump_rad_s.max(floor);
-        let c = interp1(&t.speed_ratio, &t.capacity_nm_s2_per_rad2, sr);
-        let tr = interp1(&t.speed_ratio, &t.torque_ratio, sr);
+        let at = Located::on(&t.speed_ratio, sr);
+        let c = at.value(&t.capacity_nm_s2_per_rad2);
+        let tr = at.value(&t.torque_ratio);
         let pump = c * pump_rad_s * libm::fabs(pump_rad_s);
         (pump, tr * pump)
     }

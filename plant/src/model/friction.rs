@@ -29,26 +29,14 @@ pub(super) struct FrictionTerms {
 
 impl Plant {
     /// The applied forces after the actuators' first-order lag (exact for a
-    /// command held over the step), written into `next`.
-    pub(super) fn lag_actuators(&self, next: &mut State, s0: &State, act: &Actuators, dt_s: f64) {
+    /// command held over the step: `factor` = 1 − e^{−dt/τ} of sun band, ring
+    /// band and lock-up clutch), written into `next`.
+    pub(super) fn lag_actuators(&self, next: &mut State, s0: &State, act: &Actuators, factor: [f64; 3]) {
         let p = &self.params;
-        let lag = |applied: f64, cmd: f64, max: f64, tau: f64| {
-            applied + (cmd.clamp(0.0, max) - applied) * (1.0 - libm::exp(-dt_s / tau))
-        };
-        next.sun_band_force_n =
-            lag(s0.sun_band_force_n, act.sun_band_force_n, p.sun_band.max_force_n, p.sun_band.actuator_time_constant_s);
-        next.ring_band_force_n = lag(
-            s0.ring_band_force_n,
-            act.ring_band_force_n,
-            p.ring_band.max_force_n,
-            p.ring_band.actuator_time_constant_s,
-        );
-        next.lockup_force_n = lag(
-            s0.lockup_force_n,
-            act.lockup_force_n,
-            p.lockup_clutch.max_force_n,
-            p.lockup_clutch.actuator_time_constant_s,
-        );
+        let lag = |applied: f64, cmd: f64, max: f64, factor: f64| applied + (cmd.clamp(0.0, max) - applied) * factor;
+        next.sun_band_force_n = lag(s0.sun_band_force_n, act.sun_band_force_n, p.sun_band.max_force_n, factor[0]);
+        next.ring_band_force_n = lag(s0.ring_band_force_n, act.ring_band_force_n, p.ring_band.max_force_n, factor[1]);
+        next.lockup_force_n = lag(s0.lockup_force_n, act.lockup_force_n, p.lockup_clutch.max_force_n, factor[2]);
     }
 
     /// The lock-up clutch (between pump and turbine, i.e. engine and

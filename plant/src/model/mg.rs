@@ -27,7 +27,7 @@
 //! holds over every step (booked in `book_mg`).
 use super::system::{Lin, Vec6};
 use super::{EnergyAccounts, MgSwitch, Plant};
-use crate::table::interp1;
+use crate::table::Located;
 use crate::units::RAD_S_PER_RPM;
 
 /// What limited the drive at the step's start, if anything.
@@ -119,7 +119,8 @@ impl Plant {
         let b = &self.params.battery;
         let soc_pct = soc * 100.0;
         let v_oc = self.open_circuit_voltage_v(soc).max(1.0);
-        let at = |t: &[f64]| interp1(&b.limit_soc_axis_pct, t, soc_pct).max(0.0);
+        let soc_at = Located::on(&b.limit_soc_axis_pct, soc_pct);
+        let at = |t: &[f64]| soc_at.value(t).max(0.0);
         let mut dis = at(&b.discharge_current_limit_a).min(at(&b.discharge_power_limit_kw) * 1000.0 / v_oc);
         let mut chg = at(&b.charge_current_limit_a).min(at(&b.charge_power_limit_kw) * 1000.0 / v_oc);
         if soc_pct <= b.min_soc_pct {

@@ -101,11 +101,30 @@ struct Derived {
     rolling_sharpness: f64,
 }
 
+/// What a step of a given length keeps from the last one: the first-order
+/// actuators' factors `1 − e^{−dt/τ}` (the same bits each time, so computed
+/// once per step length) and the grade's force (once per grade).
+#[derive(Clone, Copy, Debug)]
+struct StepCache {
+    dt_bits: u64,
+    /// Sun band, ring band, lock-up clutch, service brakes.
+    lag: [f64; 4],
+    grade_bits: u64,
+    grade_force_n: f64,
+}
+
+impl StepCache {
+    /// Nothing cached (no step is NaN long).
+    const EMPTY: StepCache =
+        StepCache { dt_bits: f64::NAN.to_bits(), lag: [0.0; 4], grade_bits: f64::NAN.to_bits(), grade_force_n: 0.0 };
+}
+
 /// The plant: parameters, state, energy accounts.
 #[derive(Clone, Debug)]
 pub struct Plant {
     params: VehicleParams,
     d: Derived,
+    cache: StepCache,
     state: State,
     initial: State,
     energy: EnergyAccounts,
@@ -196,8 +215,15 @@ impl Plant {
             distance_m: 0.0,
             time_s: 0.0,
         };
-        let mut plant =
-            Plant { params, d, state, initial: state, energy: EnergyAccounts::default(), outputs: Outputs::default() };
+        let mut plant = Plant {
+            params,
+            d,
+            cache: StepCache::EMPTY,
+            state,
+            initial: state,
+            energy: EnergyAccounts::default(),
+            outputs: Outputs::default(),
+        };
         plant.outputs = plant.evaluate_outputs();
         plant
     }
@@ -313,6 +339,26 @@ impl Plant {
         Dir::pair(CARRIER, self.d.sun_a, RING, self.d.sun_b)
     }
 
+    /// Recomputes what the cache holds if the step's length or the grade
+    /// changed.
+    fn refresh_cache(&mut self, dt_s: f64, env: &Environment) {
+        let p = &self.params;
+        if dt_s.to_bits() != self.cache.dt_bits {
+            let factor = |tau: f64| 1.0 - libm::exp(-dt_s / tau);
+            self.cache.lag = [
+                factor(p.sun_band.actuator_time_constant_s),
+                factor(p.ring_band.actuator_time_constant_s),
+                factor(p.lockup_clutch.actuator_time_constant_s),
+                factor(p.service_brakes.actuator_time_constant_s),
+            ];
+            self.cache.dt_bits = dt_s.to_bits();
+        }
+        if env.grade_pct.to_bits() != self.cache.grade_bits {
+            self.cache.grade_force_n = self.grade_force_n(env.grade_pct);
+            self.cache.grade_bits = env.grade_pct.to_bits();
+        }
+    }
+
     /// Advances by `params.solver.step_s` with `substeps` integrator steps.
     pub fn advance(&mut self, act: &Actuators, env: &Environment) -> Result<(), StepError> {
         let n = self.params.solver.substeps;
@@ -328,11 +374,13 @@ impl Plant {
     /// its work at the midpoint, then the state moves on.
     pub fn step(&mut self, dt_s: f64, act: &Actuators, env: &Environment) -> Result<(), StepError> {
         check_inputs(dt_s, act, env)?;
+        self.refresh_cache(dt_s, env);
         let s0 = self.state;
         let v = Vec6::from(s0.v);
         let mut next = s0;
-        self.lag_actuators(&mut next, &s0, act, dt_s);
-        self.lag_service_brakes(&mut next, &s0, act, dt_s);
+        let lag = self.cache.lag;
+        self.lag_actuators(&mut next, &s0, act, [lag[0], lag[1], lag[2]]);
+        self.lag_service_brakes(&mut next, &s0, act, lag[3]);
         self.ignition(&mut next, &s0, act);
         let t = Terms {
             engine: self.engine_term(&v, act.throttle_pct, next.ignition_on, next.cranking),
