@@ -166,7 +166,8 @@ struct SigInfo<'a> {
     comment: &'a str,
     /// Accessor name, with the unit as suffix.
     fname: String,
-    /// `SPEC.signals[idx]`.
+    /// `SIGNALS[idx]`: the signal's table entry as a constant, so that an
+    /// accessor's layout and scaling fold into its code.
     spec_ref: String,
     kind: Kind,
 }
@@ -299,7 +300,7 @@ fn sig_info<'a>(dbc: &'a Dbc, m: &MsgInfo<'a>, idx: usize, s: &'a can_dbc::Signa
         choices,
         comment: dbc.signal_comment(msg.id, &s.name).unwrap_or(""),
         fname: format!("{base}{}", unit_suffix(&s.unit, &msg.name, &s.name)),
-        spec_ref: format!("{}.signals[{idx}]", m.spec_name),
+        spec_ref: format!("{}[{idx}]", signals_name(m)),
         kind: signal_kind(m, s, signed, choices),
     }
 }
@@ -349,7 +350,7 @@ fn signal_spec(m: &MsgInfo, si: &SigInfo) -> String {
         lit(si.max),
         esc(&s.unit),
         choice_lits.join(", "),
-        esc(si.comment)
+        esc(si.comment),
     )
 }
 
@@ -427,10 +428,34 @@ fn accessor(si: &SigInfo) -> String {
 }
 
 /// The message's `MessageSpec` table.
+/// The name of a message's constant array of signal table entries.
+fn signals_name(m: &MsgInfo) -> String {
+    format!("{}_SIGNALS", m.spec_name.trim_end_matches("_SPEC"))
+}
+
 fn message_spec(m: &MsgInfo, sig_specs: &str) -> String {
     let send = if m.send_type == 1 { "SendType::Event" } else { "SendType::Cyclic" };
+    let signals = signals_name(m);
+    let n = m.msg.signals.len();
+    // per signal: its limits as a constant, its field, two comparisons
+    let checks: Vec<String> = m
+        .msg
+        .signals
+        .iter()
+        .map(|s| {
+            let signed = s.value_type == ValueType::Signed;
+            let (min, max) = (num(&s.min), num(&s.max));
+            let (f, o) = (lit(s.factor), lit(s.offset));
+            let lim = format!("SignalLimits::of({}, {signed}, {f}, {o}, {}, {})", s.size, lit(min), lit(max));
+            format!("SignalLimits::field_in(w, {}, {}, {signed}, const {{ {lim} }})", s.start_bit, s.size)
+        })
+        .collect();
     format!(
-        "/// Layout of `{name}` (ID {raw_id:#x}).\npub static {spec_name}: MessageSpec = MessageSpec {{\n    name: \"{name}\",\n    id: {raw_id:#x},\n    dlc: 8,\n    transmitter: \"{transmitter}\",\n    receivers: &[{receivers}],\n    cycle_time_ms: {cycle},\n    send_type: {send},\n    e2e: {e2e},\n    comment: if cfg!(feature = \"comments\") {{ \"{comment}\" }} else {{ \"\" }},\n    signals: &[\n{sig_specs}    ],\n}};\n",
+        "/// The signals of `{name}`, in DBC order.\nstatic {signals}: [SignalSpec; {n}] = [\n{sig_specs}];\n\
+         /// Whether every signal of `{name}` is inside its range: `check_ranges`' loop with the layouts and limits as constants.\n#[inline]\nfn {in_range}(data: &[u8; 8]) -> bool {{\n    let w = u64::from_le_bytes(*data);\n    {checks}\n}}\n\
+         /// Layout of `{name}` (ID {raw_id:#x}).\npub static {spec_name}: MessageSpec = MessageSpec {{\n    name: \"{name}\",\n    id: {raw_id:#x},\n    dlc: 8,\n    transmitter: \"{transmitter}\",\n    receivers: &[{receivers}],\n    cycle_time_ms: {cycle},\n    send_type: {send},\n    e2e: {e2e},\n    comment: if cfg!(feature = \"comments\") {{ \"{comment}\" }} else {{ \"\" }},\n    signals: &{signals},\n    in_range: {in_range},\n}};\n",
+        in_range = format!("{}_in_range", m.spec_name.trim_end_matches("_SPEC").to_lowercase()),
+        checks = if checks.is_empty() { "let _ = w;\n    true".to_string() } else { checks.join("\n        && ") },
         name = m.msg.name,
         raw_id = m.raw_id,
         spec_name = m.spec_name,

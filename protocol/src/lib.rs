@@ -23,7 +23,7 @@ pub use frame::CanFrame;
 #[allow(missing_docs, clippy::all)]
 pub mod messages {
     use crate::DecodeError;
-    use crate::signal::{MessageSpec, SendType, SignalError, SignalSpec};
+    use crate::signal::{MessageSpec, SendType, SignalError, SignalLimits, SignalSpec};
     include!(concat!(env!("OUT_DIR"), "/messages.rs"));
 }
 

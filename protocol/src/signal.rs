@@ -44,6 +44,133 @@ pub struct SignalSpec {
     pub comment: &'static str,
 }
 
+/// A signal's ranges in the forms a codec compares with, so that a check is
+/// two integer comparisons and not a scaling per frame. The generated range
+/// checks ([`MessageSpec::in_range`]) hold them as constants.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SignalLimits {
+    /// Raw values the bits can hold.
+    pub bits: (i64, i64),
+    /// The smallest raw value inside the DBC's `[min|max]` and the bits
+    /// ([`raw_in_dbc_range`]); `raw_min > raw_max` where there is none.
+    pub raw_min: i64,
+    /// The largest.
+    pub raw_max: i64,
+    /// The physical range a value saturates into: the DBC's, or the bits'
+    /// where the DBC gives none.
+    pub phys_min: f64,
+    /// Its top.
+    pub phys_max: f64,
+}
+
+impl SignalLimits {
+    /// The limits of a signal with this layout, scaling and range.
+    pub const fn of(size: u8, signed: bool, factor: f64, offset: f64, min: f64, max: f64) -> SignalLimits {
+        let bits = bit_range(size, signed);
+        let (lo, hi) = bits;
+        let has_range = !(min == 0.0 && max == 0.0);
+        let (phys_min, phys_max) = if has_range {
+            (min, max)
+        } else {
+            let (a, b) = (lo as f64 * factor + offset, hi as f64 * factor + offset);
+            if a <= b { (a, b) } else { (b, a) }
+        };
+        macro_rules! inside {
+            ($raw:expr) => {
+                raw_in_dbc_range($raw, bits, factor, offset, min, max)
+            };
+        }
+        // The raw values inside form one interval (the scaling is
+        // monotone): find one of them, then its two ends by bisection.
+        let guess = if has_range {
+            // `as` saturates (and takes NaN to 0); then into the bits
+            let c = (((min + max) / 2.0 - offset) / factor) as i64;
+            if c < lo {
+                lo
+            } else if c > hi {
+                hi
+            } else {
+                c
+            }
+        } else {
+            lo
+        };
+        let candidates = [guess, guess.saturating_sub(1), guess.saturating_add(1), lo, hi];
+        let mut seed = None;
+        let mut k = 0;
+        while k < candidates.len() {
+            if seed.is_none() && inside!(candidates[k]) {
+                seed = Some(candidates[k]);
+            }
+            k += 1;
+        }
+        let Some(seed) = seed else {
+            return SignalLimits { bits, raw_min: 1, raw_max: 0, phys_min, phys_max };
+        };
+        // the first inside in [lo, seed]: `a` outside, `b` inside
+        let raw_min = if inside!(lo) {
+            lo
+        } else {
+            let (mut a, mut b) = (lo, seed);
+            while b - a > 1 {
+                let m = a + (b - a) / 2;
+                if inside!(m) { b = m } else { a = m }
+            }
+            b
+        };
+        // the last inside in [seed, hi]: `a` inside, `b` outside
+        let raw_max = if inside!(hi) {
+            hi
+        } else {
+            let (mut a, mut b) = (seed, hi);
+            while b - a > 1 {
+                let m = a + (b - a) / 2;
+                if inside!(m) { a = m } else { b = m }
+            }
+            a
+        };
+        SignalLimits { bits, raw_min, raw_max, phys_min, phys_max }
+    }
+}
+
+impl SignalLimits {
+    /// Whether the field at `start_bit`, `size` bits wide, of a payload read
+    /// as one little-endian word is inside `limits` (for the generated
+    /// checks, which give every argument as a constant).
+    #[inline(always)]
+    pub const fn field_in(word: u64, start_bit: u8, size: u8, signed: bool, limits: SignalLimits) -> bool {
+        let r = SignalSpec::raw_field(word, start_bit, size, signed);
+        r >= limits.raw_min && r <= limits.raw_max
+    }
+}
+
+/// Raw values `size` bits can hold.
+const fn bit_range(size: u8, signed: bool) -> (i64, i64) {
+    if signed {
+        (-(1i64 << (size - 1)), (1i64 << (size - 1)) - 1)
+    } else if size >= 63 {
+        (0, i64::MAX)
+    } else {
+        (0, (1i64 << size) - 1)
+    }
+}
+
+/// Whether a raw value lies inside the bits and the DBC's `[min|max]`
+/// (`min == max == 0`: no range), compared as physical values with half a
+/// resolution step of slack, as min and max are physical values that a raw
+/// count may only approximate. [`SignalLimits`] tabulates it.
+pub const fn raw_in_dbc_range(raw: i64, bits: (i64, i64), factor: f64, offset: f64, min: f64, max: f64) -> bool {
+    if raw < bits.0 || raw > bits.1 {
+        return false;
+    }
+    if min == 0.0 && max == 0.0 {
+        return true;
+    }
+    let phys = raw as f64 * factor + offset;
+    let slack = factor.abs() * 1e-6;
+    phys >= min - slack && phys <= max + slack
+}
+
 /// Why a value could not be written into a signal.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SignalErrorKind {
@@ -83,16 +210,29 @@ impl core::fmt::Display for SignalError {
 }
 
 impl SignalSpec {
+    #[inline]
     const fn mask(&self) -> u64 {
         if self.size >= 64 { u64::MAX } else { (1u64 << self.size) - 1 }
     }
 
     /// The raw bits, zero-extended.
+    #[inline]
     pub fn get_unsigned(&self, data: &[u8; 8]) -> u64 {
         (u64::from_le_bytes(*data) >> self.start_bit) & self.mask()
     }
 
+    /// The raw value in a payload read as one little-endian word, signed or
+    /// not: [`SignalSpec::get_raw`] as a `const fn` of the layout, for the
+    /// generated checks.
+    #[inline(always)]
+    pub const fn raw_field(word: u64, start_bit: u8, size: u8, signed: bool) -> i64 {
+        let mask = if size >= 64 { u64::MAX } else { (1u64 << size) - 1 };
+        let u = (word >> start_bit) & mask;
+        if signed && size < 64 && (u >> (size - 1)) & 1 == 1 { (u | !mask) as i64 } else { u as i64 }
+    }
+
     /// The raw bits, sign-extended where the signal is signed.
+    #[inline]
     pub fn get_signed(&self, data: &[u8; 8]) -> i64 {
         let u = self.get_unsigned(data);
         if self.signed && self.size < 64 && (u >> (self.size - 1)) & 1 == 1 {
@@ -103,11 +243,13 @@ impl SignalSpec {
     }
 
     /// The raw value as the DBC reads it (signed or not).
+    #[inline]
     pub fn get_raw(&self, data: &[u8; 8]) -> i64 {
         if self.signed { self.get_signed(data) } else { self.get_unsigned(data) as i64 }
     }
 
     /// The physical value: raw × factor + offset.
+    #[inline]
     pub fn get_physical(&self, data: &[u8; 8]) -> f64 {
         self.get_raw(data) as f64 * self.factor + self.offset
     }
@@ -119,36 +261,30 @@ impl SignalSpec {
 
     /// Raw values the bits can hold.
     pub const fn bit_range(&self) -> (i64, i64) {
-        if self.signed {
-            (-(1i64 << (self.size - 1)), (1i64 << (self.size - 1)) - 1)
-        } else if self.size >= 63 {
-            (0, i64::MAX)
-        } else {
-            (0, (1i64 << self.size) - 1)
-        }
+        bit_range(self.size, self.signed)
     }
 
     fn has_range(&self) -> bool {
         !(self.min == 0.0 && self.max == 0.0)
     }
 
-    /// Whether a raw value lies inside the DBC's `[min|max]` and the bits.
+    /// Whether a raw value lies inside the DBC's `[min|max]` and the bits
+    /// ([`raw_in_dbc_range`]).
+    #[inline]
     pub fn raw_in_range(&self, raw: i64) -> bool {
-        let (lo, hi) = self.bit_range();
-        if raw < lo || raw > hi {
-            return false;
-        }
-        if !self.has_range() {
-            return true;
-        }
-        let phys = raw as f64 * self.factor + self.offset;
-        // Half a resolution step of slack: min and max are physical values
-        // that a raw count may only approximate.
-        let slack = libm::fabs(self.factor) * 1e-6;
-        phys >= self.min - slack && phys <= self.max + slack
+        raw_in_dbc_range(raw, self.bit_range(), self.factor, self.offset, self.min, self.max)
+    }
+
+    /// [`SignalLimits`] of this signal.
+    pub const fn limits(&self) -> SignalLimits {
+        SignalLimits::of(self.size, self.signed, self.factor, self.offset, self.min, self.max)
     }
 
     /// Writes raw bits without any check (bits beyond the width are dropped).
+    // inlined into each setter on a host (its constants fold: #15's ECU
+    // budget); a call on the target, whose build is for size (#14)
+    #[cfg_attr(target_os = "none", inline)]
+    #[cfg_attr(not(target_os = "none"), inline(always))]
     pub fn set_raw_unchecked(&self, data: &mut [u8; 8], raw: i64) {
         let mask = self.mask() << self.start_bit;
         let word = u64::from_le_bytes(*data);
@@ -168,6 +304,7 @@ impl SignalSpec {
     /// Writes a physical value: refuses NaN, ±inf and values outside
     /// `[min|max]`, then rounds to the nearest raw count (ties to even, as
     /// Python's `round` does in cantools).
+    #[inline]
     pub fn set_physical(&self, data: &mut [u8; 8], value: f64) -> Result<(), SignalError> {
         if !value.is_finite() {
             return Err(SignalError { message: self.message, signal: self.name, kind: SignalErrorKind::NotFinite });
@@ -186,6 +323,10 @@ impl SignalSpec {
 
     /// The physical range a value saturates into: the DBC's [min, max], or
     /// the raw bits' range where the DBC gives none.
+    // inlined into each setter on a host (its constants fold: #15's ECU
+    // budget); a call on the target, whose build is for size (#14)
+    #[cfg_attr(target_os = "none", inline)]
+    #[cfg_attr(not(target_os = "none"), inline(always))]
     pub fn physical_range(&self) -> (f64, f64) {
         if self.has_range() {
             (self.min, self.max)
@@ -200,6 +341,10 @@ impl SignalSpec {
     /// written as the value nearest 0), rounded to its resolution; returns
     /// whether the value had to be saturated. For values that come out of a
     /// model or a controller, where the wire's range is the limit.
+    // inlined into each setter on a host (its constants fold: #15's ECU
+    // budget); a call on the target, whose build is for size (#14)
+    #[cfg_attr(target_os = "none", inline)]
+    #[cfg_attr(not(target_os = "none"), inline(always))]
     pub fn set_physical_saturating(&self, data: &mut [u8; 8], value: f64) -> bool {
         let (min, max) = self.physical_range();
         let v = if value.is_nan() { 0.0 } else { value };
@@ -244,6 +389,9 @@ pub struct MessageSpec {
     pub comment: &'static str,
     /// Its signals, in DBC order.
     pub signals: &'static [SignalSpec],
+    /// Whether every signal is inside its range: what [`MessageSpec::check_ranges`]
+    /// checks, generated with each layout and limit as a constant.
+    pub in_range: fn(&[u8; 8]) -> bool,
 }
 
 impl MessageSpec {
@@ -253,7 +401,11 @@ impl MessageSpec {
     }
 
     /// The first signal whose raw value lies outside its DBC range.
+    #[inline]
     pub fn check_ranges(&self, data: &[u8; 8]) -> Result<(), SignalError> {
+        if (self.in_range)(data) {
+            return Ok(());
+        }
         for s in self.signals {
             let raw = s.get_raw(data);
             if !s.raw_in_range(raw) {

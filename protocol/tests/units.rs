@@ -6,6 +6,7 @@
 use embedded_can::{ExtendedId, Frame, StandardId};
 use hev_protocol::e2e::{E2eConfig, E2eError, E2eReceiver, E2eSender};
 use hev_protocol::messages::*;
+use hev_protocol::signal::SignalLimits;
 use hev_protocol::{CanFrame, DecodeError, Message, SignalSpec, decode_frame, id_raw, to_frame};
 
 fn sig(spec: &'static hev_protocol::MessageSpec, name: &str) -> &'static SignalSpec {
@@ -259,4 +260,99 @@ fn a_strict_setters_error_gives_the_physical_value_with_its_offset() {
     const S: SignalSpec = custom(false, 8, 1.0, 10.0, 10.0, 100.0);
     let e = S.set_raw_checked(&mut [0u8; 8], 200).unwrap_err().to_string();
     assert!(e.contains("210") && e.contains("[10, 100]"), "{e}");
+}
+
+/// The raw values `limits` tabulates against the definition it tabulates,
+/// at both ends of the range, both ends of the bits and across the bits.
+fn limits_agree_with_the_definition(s: &SignalSpec) -> Result<(), String> {
+    use hev_protocol::signal::raw_in_dbc_range;
+    let l = s.limits();
+    if l != SignalLimits::of(s.size, s.signed, s.factor, s.offset, s.min, s.max) || l.bits != s.bit_range() {
+        return Err(format!("{}.{}: limits are not those of its fields", s.message, s.name));
+    }
+    let (lo, hi) = l.bits;
+    let mut probes: Vec<i64> = vec![lo, lo.saturating_add(1), hi.saturating_sub(1), hi];
+    for end in [l.raw_min, l.raw_max] {
+        probes.extend((-2..=2).map(|d| end.saturating_add(d)));
+    }
+    // a fixed pseudo-random walk over the bits (an LCG: repeatable)
+    let mut x: u64 = 0x2545_f491_4f6c_dd1d;
+    let span = (hi as i128 - lo as i128 + 1) as u128;
+    for _ in 0..2000 {
+        x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        probes.push((lo as i128 + ((x as u128) % span) as i128) as i64);
+    }
+    for r in probes {
+        let want = raw_in_dbc_range(r, l.bits, s.factor, s.offset, s.min, s.max);
+        let tabulated = r >= l.raw_min && r <= l.raw_max;
+        if tabulated != want || s.raw_in_range(r) != want {
+            return Err(format!("{}.{}: raw {r}: tabulated {}, defined {want} ({l:?})", s.message, s.name, !want));
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn every_dbc_signals_tabulated_range_is_its_defined_range() {
+    let mut n = 0;
+    for m in hev_protocol::MESSAGES {
+        for s in m.signals {
+            limits_agree_with_the_definition(s).unwrap();
+            n += 1;
+        }
+    }
+    assert!(n > 50, "{n} signals");
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(3000))]
+    /// Any layout and scaling: ranges that are whole counts, ranges between
+    /// counts, offsets, negative factors, empty and inverted ranges.
+    #[test]
+    fn any_signals_tabulated_range_is_its_defined_range(
+        signed in proptest::bool::ANY,
+        size in 1u8..=32,
+        factor in proptest::prop_oneof![0.001..100.0f64, -100.0..-0.001f64, proptest::strategy::Just(1.0), proptest::strategy::Just(0.05)],
+        offset in proptest::prop_oneof![-1000.0..1000.0f64, proptest::strategy::Just(0.0)],
+        min in proptest::prop_oneof![-1e5..1e5f64, proptest::strategy::Just(0.0)],
+        width in proptest::prop_oneof![0.0..1e5f64, proptest::strategy::Just(0.0), -10.0..0.0f64],
+    ) {
+        let s = custom(signed, size, factor, offset, min, min + width);
+        proptest::prop_assert_eq!(limits_agree_with_the_definition(&s), Ok(()));
+    }
+}
+
+/// Each message's generated range check says what its signals' checks say,
+/// on payloads in range, payloads with one signal pushed out and random ones.
+#[test]
+fn every_messages_generated_range_check_is_its_signals_checks() {
+    let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+    let mut next = || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let (mut inside, mut outside) = (0, 0);
+    for m in hev_protocol::MESSAGES {
+        let mut payloads: Vec<[u8; 8]> = (0..3000).map(|_| next().to_le_bytes()).collect();
+        // every signal at each end of its range and one count beyond
+        for s in m.signals {
+            for raw in [s.limits().raw_min, s.limits().raw_max, s.limits().raw_min - 1, s.limits().raw_max + 1] {
+                let mut d = [0u8; 8];
+                for o in m.signals {
+                    o.set_raw_unchecked(&mut d, o.limits().raw_min.max(o.bit_range().0));
+                }
+                s.set_raw_unchecked(&mut d, raw);
+                payloads.push(d);
+            }
+        }
+        for d in payloads {
+            let want = m.signals.iter().all(|s| s.raw_in_range(s.get_raw(&d)));
+            assert_eq!((m.in_range)(&d), want, "{}: {d:02x?}", m.name);
+            assert_eq!(m.check_ranges(&d).is_ok(), want, "{}: {d:02x?}", m.name);
+            if want { inside += 1 } else { outside += 1 }
+        }
+    }
+    assert!(inside > 100 && outside > 100, "{inside} in range, {outside} out");
 }

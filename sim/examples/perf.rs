@@ -1,6 +1,8 @@
 //! The figures `ci/perf` prints (#15), measured in one process:
 //! - `perf steps N`: N plant steps (1 ms, Synergy, moving), nothing else,
 //!   for callgrind to count (ci/perf takes the difference of two N);
+//! - `perf udds S`: the first S seconds of the UDDS closed loop, for
+//!   callgrind to count (ci/perf takes the difference of two S);
 //! - `perf times`: the plant step's time (best of 5 × 100,000 steps), one
 //!   UDDS closed loop and the three paper runs closed loop, in real-time
 //!   multiples.
@@ -32,6 +34,12 @@ fn main() {
             }
             println!("{}", plant.state().v[0]);
         }
+        Some("udds") => {
+            let mut udds = Scenario::load("udds").expect("built in");
+            udds.duration_s = args.next().and_then(|a| a.parse().ok()).unwrap_or(60.0);
+            let r = closed_loop::run(&udds, &params, None, false).expect("UDDS runs");
+            println!("{}", r.frames);
+        }
         Some("times") => {
             let (mut plant, act, env) = warm_plant(&params);
             let mut best = f64::MAX;
@@ -58,7 +66,7 @@ fn main() {
             println!("paper_runs_closed_loop_x_real_time {:.0}", sim_s / t.elapsed().as_secs_f64());
         }
         _ => {
-            eprintln!("usage: perf steps N | perf times");
+            eprintln!("usage: perf steps N | perf udds S | perf times");
             std::process::exit(2);
         }
     }
