@@ -105,6 +105,13 @@ impl Loopback {
         std::mem::take(&mut self.shared.borrow_mut().tap)
     }
 
+    /// As [`Loopback::take_tap`], into `frames` (emptied first): the two
+    /// buffers swap, so neither allocates again once grown.
+    pub fn swap_tap(&self, frames: &mut Vec<BusFrame>) {
+        frames.clear();
+        std::mem::swap(frames, &mut self.shared.borrow_mut().tap);
+    }
+
     /// Frames port `i` lost to a full queue.
     pub fn overruns(&self, i: usize) -> u64 {
         self.shared.borrow().overruns.get(i).copied().unwrap_or(0)

@@ -97,6 +97,8 @@ pub struct Rig<E: Can<Frame = BusFrame> = Port> {
     driver_port: Port,
     step_ms: u64,
     t_ms: u64,
+    /// The last tick's frames (kept, so that a tick does not allocate).
+    frames: Vec<BusFrame>,
 }
 
 impl Rig {
@@ -136,7 +138,7 @@ impl<E: Can<Frame = BusFrame>> Rig<E> {
         let ecu = EcuDriver::new(ecu, wrap(bus.port()), clock.clone(), Lamp::default());
         let plant = PlantDriver::new(PlantNode::new(params.clone(), initial_soc_pct), bus.port());
         let driver_port = bus.port();
-        Ok(Rig { bus, clock, ecu, plant, driver: DriverNode::new(), driver_port, step_ms, t_ms: 0 })
+        Ok(Rig { bus, clock, ecu, plant, driver: DriverNode::new(), driver_port, step_ms, t_ms: 0, frames: Vec::new() })
     }
 
     /// Another node's end of the rig's bus (a console, a restbus).
@@ -153,7 +155,7 @@ impl<E: Can<Frame = BusFrame>> Rig<E> {
     /// node drives), the plant's due frames, the ECU's poll and step, the
     /// plant takes what arrived and integrates 10 ms. Returns every frame
     /// that crossed the bus in the tick, in order.
-    pub fn tick(&mut self, driver: Option<&DriverInputs>) -> Result<Vec<BusFrame>, SimError> {
+    pub fn tick(&mut self, driver: Option<&DriverInputs>) -> Result<&[BusFrame], SimError> {
         let t = self.t_ms;
         self.clock.set_us(t * 1000);
         if let Some(inputs) = driver {
@@ -171,7 +173,8 @@ impl<E: Can<Frame = BusFrame>> Rig<E> {
             self.t_ms += self.step_ms;
             self.plant.advance(self.t_ms).map_err(|e| SimError::Plant { t_ms: self.t_ms, source: e })?;
         }
-        Ok(self.bus.take_tap())
+        self.bus.swap_tap(&mut self.frames);
+        Ok(&self.frames)
     }
 }
 

@@ -179,9 +179,17 @@ impl PlantNode {
 
     /// The frames due at `now_ms` (a multiple of 10), each at its own DBC cycle time.
     pub fn frames_due(&mut self, now_ms: u64) -> Vec<Message> {
+        let mut out = Vec::new();
+        self.frames_due_into(now_ms, &mut out);
+        out
+    }
+
+    /// As [`PlantNode::frames_due`], into `out` (emptied first), so that a
+    /// tick need not allocate.
+    pub fn frames_due_into(&mut self, now_ms: u64, out: &mut Vec<Message>) {
+        out.clear();
         let s = self.plant.sample();
         let o = *self.plant.outputs();
-        let mut out: Vec<Message> = Vec::new();
         let due = |spec: &hev_protocol::MessageSpec| {
             spec.cycle_time_ms > 0 && now_ms.is_multiple_of(spec.cycle_time_ms as u64)
         };
@@ -263,7 +271,6 @@ impl PlantNode {
         for m in out.iter_mut() {
             self.protect(m);
         }
-        out
     }
 
     /// Counter and CRC, one alive counter per message (PLANT_* IDs are 0x300..=0x309).
@@ -283,12 +290,15 @@ pub struct PlantDriver<C: Can> {
     can: C,
     /// Frames the bus would not take.
     pub send_failed: u64,
+    /// The frames of the tick being sent (kept, so that a tick does not
+    /// allocate).
+    due: Vec<Message>,
 }
 
 impl<C: Can> PlantDriver<C> {
     /// The node on a bus.
     pub fn new(node: PlantNode, can: C) -> Self {
-        PlantDriver { node, can, send_failed: 0 }
+        PlantDriver { node, can, send_failed: 0, due: Vec::new() }
     }
 
     /// The bus, e.g. to close it.
@@ -307,10 +317,13 @@ impl<C: Can> PlantDriver<C> {
 
     /// Sends the frames due at `now_ms`; returns how many went out.
     pub fn transmit_due(&mut self, now_ms: u64) -> u32 {
+        let mut due = std::mem::take(&mut self.due);
+        self.node.frames_due_into(now_ms, &mut due);
         let mut sent = 0;
-        for m in self.node.frames_due(now_ms) {
-            sent += self.transmit(&m) as u32;
+        for m in &due {
+            sent += self.transmit(m) as u32;
         }
+        self.due = due;
         sent
     }
 
