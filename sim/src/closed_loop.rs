@@ -216,8 +216,11 @@ pub fn run_with(
 ) -> Result<ClosedLoop, SimError> {
     let mut rig = Rig::with_calibration(params, sc.initial_soc_pct, cal, |p| p)?;
     let total_ms = (sc.duration_s * 1000.0).round() as u64;
-    let mut samples: Vec<Sample> = vec![rig.plant.node.plant.sample()];
-    let mut modes = vec![rig.ecu.ecu.mode()];
+    let ticks = (total_ms / 10 + 1) as usize;
+    let mut samples: Vec<Sample> = Vec::with_capacity(ticks);
+    samples.push(rig.plant.node.plant.sample());
+    let mut modes = Vec::with_capacity(ticks);
+    modes.push(rig.ecu.ecu.mode());
     let mut frames = 0u64;
     let mut pacer = Pacer::new(std::time::Duration::from_millis(10));
     let mut driver = ScenarioDriver::new(sc, params);
