@@ -97,6 +97,9 @@ enum Cmd {
         /// Paces each 10 ms tick on the wall clock (absolute deadlines) and reports the jitter.
         #[arg(long)]
         realtime: bool,
+        /// With --log: the in-process bus also carries the lockstep handshake (PLANT_Sync, ECU_SyncAck), so that the trace is, byte for byte, the one `hev plant --lockstep` writes against `hev ecu --lockstep` on vcan0.
+        #[arg(long, requires = "log")]
+        handshake: bool,
         /// No ECU and no bus: Table 1's settings straight on the plant (paper runs only).
         #[arg(long)]
         open_loop: bool,
@@ -330,7 +333,7 @@ fn main() -> ExitCode {
 
 fn dispatch(cmd: Cmd) -> Result<(), CliError> {
     match cmd {
-        Cmd::Run { scenario, out, log, realtime, open_loop, duration_s, channel, clock, vehicle } => {
+        Cmd::Run { scenario, out, log, realtime, handshake, open_loop, duration_s, channel, clock, vehicle } => {
             let params = vehicle.load()?;
             if open_loop {
                 run_open_loop(&scenario, &out, duration_s, &params)
@@ -340,7 +343,7 @@ fn dispatch(cmd: Cmd) -> Result<(), CliError> {
                         "--duration-s is for --open-loop; a scenario sets its own length".into(),
                     ));
                 }
-                let trace = log.then(|| clock.t0_us()).transpose()?.map(|t0| (t0, channel.as_str()));
+                let trace = log.then(|| clock.t0_us()).transpose()?.map(|t0| (t0, channel.as_str(), handshake));
                 run(&scenario, &out, trace, realtime, &params)
             }
         }
@@ -452,7 +455,7 @@ fn ecu(can: &str, duration_s: Option<f64>, storage: &Path, lockstep: bool) -> Re
         .map_err(CliError::Usage)?;
     let r = hev_host::ecu_host::run(can, storage, duration, lockstep)?;
     println!(
-        "hev ecu on {can}: {} steps, {} frames in, {} out ({} refused), {} dropped by the kernel, mode {:?}, {} DTCs, step lateness p50 {} us p99 {} us max {} us",
+        "hev ecu on {can}: {} steps, {} frames in, {} out ({} refused), {} dropped by the kernel, mode {:?}, {} DTCs, step lateness p50 {} us p99 {} us max {} us, per step {:.1} socket calls and {:.1} wake-ups",
         r.steps,
         r.received,
         r.sent,
@@ -462,7 +465,9 @@ fn ecu(can: &str, duration_s: Option<f64>, storage: &Path, lockstep: bool) -> Re
         r.dtcs,
         r.lateness_us.0,
         r.lateness_us.1,
-        r.lateness_us.2
+        r.lateness_us.2,
+        r.socket_calls as f64 / r.steps.max(1) as f64,
+        r.wakeups as f64 / r.steps.max(1) as f64,
     );
     Ok(())
 }
@@ -509,7 +514,7 @@ fn summary_line(name: &str, r: &hev_plant::runs::RunResult, modes: &[&str], eta_
 fn run(
     which: &str,
     out: &Path,
-    log: Option<(u64, &str)>,
+    log: Option<(u64, &str, bool)>,
     realtime: bool,
     params: &VehicleParams,
 ) -> Result<(), CliError> {
@@ -522,10 +527,11 @@ fn run(
     for sc in scenarios {
         let mut trace = if log.is_some() { Some(create(&out.join(format!("{}.log", sc.name)))?) } else { None };
         let t0 = std::time::Instant::now();
-        let tr = trace.as_mut().zip(log).map(|(w, (t0_us, channel))| closed_loop::Trace {
+        let tr = trace.as_mut().zip(log).map(|(w, (t0_us, channel, handshake))| closed_loop::Trace {
             out: w as &mut dyn Write,
             t0_us,
             channel,
+            handshake,
         });
         let r = closed_loop::run(&sc, params, tr, realtime)?;
         if let Some(w) = trace.as_mut() {
@@ -693,14 +699,16 @@ fn plant(
     let speed = simulated_s / r.wall_s;
     if lockstep {
         println!(
-            "lockstep on {can}: {speed:.1}x real time, {} frames out, {} in, {} dropped by the kernel, {} ticks unanswered, sync round trip p50 {} us p99 {} us max {} us",
+            "lockstep on {can}: {speed:.1}x real time, {} frames out, {} in, {} dropped by the kernel, {} ticks unanswered, sync round trip p50 {} us p99 {} us max {} us, per tick {:.1} socket calls and {:.1} wake-ups",
             r.frames_sent,
             r.frames_received,
             r.kernel_drops,
             r.ack_timeouts,
             r.round_trip_us.0,
             r.round_trip_us.1,
-            r.round_trip_us.2
+            r.round_trip_us.2,
+            r.socket_calls as f64 / r.ticks.max(1) as f64,
+            r.wakeups as f64 / r.ticks.max(1) as f64,
         );
     } else {
         println!(

@@ -70,6 +70,10 @@ pub struct EcuRunReport {
     pub mode: Mode,
     /// DTCs stored.
     pub dtcs: usize,
+    /// System calls on the socket over the run (reads and sends).
+    pub socket_calls: u64,
+    /// Times the process blocked and was woken over the run.
+    pub wakeups: u64,
 }
 
 struct Counts {
@@ -102,7 +106,10 @@ pub fn run(
         .map_err(|source| HostError::Storage { path: storage_dir.to_path_buf(), source })?;
     let mut storage = FileStorage(storage_dir.to_path_buf());
     let ecu = Ecu::from_storage(&mut storage, 0);
+    // what a supervisor (a test, a script) waits for before it starts the plant
+    eprintln!("hev ecu: ready on {iface} ({})", if lockstep { "lockstep" } else { "real time" });
     let start = Instant::now();
+    let wakeups_at_start = crate::socket::wakeups();
     let over = |start: Instant| crate::stop_requested() || duration.is_some_and(|d| start.elapsed() >= d);
     let mut c = Counts { steps: 0, received: 0, sent: 0, send_failed: 0 };
     let mut lateness = Vec::new();
@@ -116,10 +123,13 @@ pub fn run(
             if let Some(tick) = driver.ecu.sync_pending() {
                 let now_ms = tick.wrapping_mul(10);
                 sim.set_us(now_ms as u64 * 1000);
+                // the step's frames and the answer in one batch
+                driver.can().cork();
                 let p = driver.step_now(now_ms);
+                let f = driver.can().uncork();
                 c.steps += 1;
-                c.sent += p.sent as u64;
-                c.send_failed += p.send_failed as u64;
+                c.sent += f.sent as u64;
+                c.send_failed += (p.send_failed as usize + f.failed) as u64;
                 store(&mut driver, &mut storage);
                 // The frames that arrive from now on belong to the next
                 // tick: they are received at its time, as on the
@@ -137,12 +147,14 @@ pub fn run(
         while !over(start) {
             let due = start + Duration::from_micros(driver.deadline_us());
             let now = Instant::now();
+            driver.can().cork();
             let p = driver.poll();
+            let f = driver.can().uncork();
             c.received += p.received as u64;
             if p.stepped {
                 c.steps += 1;
-                c.sent += p.sent as u64;
-                c.send_failed += p.send_failed as u64;
+                c.sent += f.sent as u64;
+                c.send_failed += (p.send_failed as usize + f.failed) as u64;
                 lateness.push(now.saturating_duration_since(due).as_micros() as u64);
                 store(&mut driver, &mut storage);
             }
@@ -163,5 +175,7 @@ pub fn run(
         lateness_us: hev_sim::percentiles(lateness),
         mode: ecu.mode(),
         dtcs: ecu.faults().records.len(),
+        socket_calls: bus.socket_calls(),
+        wakeups: crate::socket::wakeups() - wakeups_at_start,
     })
 }

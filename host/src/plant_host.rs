@@ -7,7 +7,7 @@ use embedded_can::Frame;
 use hev_plant::VehicleParams;
 use hev_plant::runs::RunResult;
 use hev_protocol::Message;
-use hev_protocol::e2e::{E2eReceiver, E2eSender};
+use hev_protocol::e2e::E2eReceiver;
 use hev_protocol::messages::*;
 use hev_sim::candump;
 use hev_sim::driver_model::ScenarioDriver;
@@ -72,6 +72,12 @@ pub struct PlantRun {
     pub round_trip_us: (u64, u64, u64),
     /// Wall time of the run.
     pub wall_s: f64,
+    /// System calls on the socket over the run (reads and sends).
+    pub socket_calls: u64,
+    /// Times the process blocked and was woken over the run.
+    pub wakeups: u64,
+    /// Ticks run.
+    pub ticks: u64,
 }
 
 /// The plant's state between frames: what it saw of the ECU.
@@ -107,7 +113,6 @@ struct Host<'a> {
     plant: PlantDriver<SocketBus>,
     driver: DriverNode,
     scenario_driver: ScenarioDriver,
-    sync_tx: E2eSender,
     seen: Seen,
     epoch_us: u64,
     last_stamp_us: Option<u64>,
@@ -140,23 +145,6 @@ impl Host<'_> {
         }
     }
 
-    /// Sends a message, retrying while the transmit queue is full (100 × 100 µs).
-    fn send(&mut self, m: &Message, t_ms: u64) -> Result<(), HostError> {
-        // The plant reads the driver's frames as the ECU does.
-        if m.spec().transmitter == "DRIVER" {
-            self.plant.node.receive(t_ms, m.spec().id, m.as_bytes());
-        }
-        for _ in 0..100 {
-            if self.plant.transmit(m) {
-                self.sent += 1;
-                self.log(t_ms, |st, iface| candump::format_line(st, iface, m.spec().id as u32, false, m.as_bytes()));
-                return Ok(());
-            }
-            std::thread::sleep(Duration::from_micros(100));
-        }
-        Err(HostError::BusStuck { iface: self.o.iface.to_string() })
-    }
-
     /// Tick `tick`'s frames at `t_ms`: the driver's (if it drives), the
     /// plant's due ones, and in lockstep PLANT_Sync.
     fn send_tick(&mut self, t_ms: u64, tick: u32) -> Result<(), HostError> {
@@ -168,14 +156,25 @@ impl Host<'_> {
         }
         out.extend(self.plant.node.frames_due(t_ms));
         if self.o.timing == Timing::Lockstep {
-            let mut s = PlantSync::new();
-            s.set_sync_tick_saturating(tick).set_sync_step_ms_saturating(10);
-            let mut m: Message = s.into();
-            m.protect(&mut self.sync_tx);
-            out.push(m);
+            out.push(self.plant.node.sync_message(tick));
+        }
+        // One batch: one system call and one wake-up of the ECU (the send
+        // retries a full queue 100 × 100 µs). The trace is written after it
+        // went, while the ECU works on it.
+        self.plant.can().cork();
+        for m in &out {
+            // the plant reads the driver's frames as the ECU does
+            if m.spec().transmitter == "DRIVER" {
+                self.plant.node.receive(t_ms, m.spec().id, m.as_bytes());
+            }
+            self.plant.transmit(m);
+        }
+        if self.plant.can().uncork().failed > 0 {
+            return Err(HostError::BusStuck { iface: self.o.iface.to_string() });
         }
         for m in &out {
-            self.send(m, t_ms)?;
+            self.sent += 1;
+            self.log(t_ms, |st, iface| candump::format_line(st, iface, m.spec().id as u32, false, m.as_bytes()));
         }
         Ok(())
     }
@@ -214,7 +213,6 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
         plant,
         driver: DriverNode::new(),
         scenario_driver: ScenarioDriver::new(o.scenario, o.params),
-        sync_tx: E2eSender::new(),
         seen: Seen { last_mode: String::from("-"), ack_rx: E2eReceiver::new(14) },
         epoch_us: hev_sim::closed_loop::epoch_now_us(),
         last_stamp_us: None,
@@ -225,6 +223,7 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
         o,
     };
     let total_ms = (h.o.scenario.duration_s * 1000.0).round() as u64;
+    let wakeups_at_start = crate::socket::wakeups();
     let mut samples = vec![h.plant.node.plant.sample()];
     let mut modes = vec![String::from("-")];
     let mut ack_timeouts = 0u64;
@@ -255,6 +254,7 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
         modes.push(h.seen.last_mode.clone());
     }
     let kernel_drops = h.plant.can().kernel_drops();
+    let socket_calls = h.plant.can().socket_calls();
     Ok(PlantRun {
         result: RunResult { samples, plant: h.plant.node.plant },
         modes,
@@ -266,6 +266,9 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
         ack_timeouts,
         round_trip_us: percentiles(rtt),
         wall_s: h.start.elapsed().as_secs_f64(),
+        socket_calls,
+        wakeups: crate::socket::wakeups() - wakeups_at_start,
+        ticks: tick as u64,
     })
 }
 

@@ -5,8 +5,11 @@
 //!   reads, from the DBC's receivers, as a chip's filter banks would be, so
 //!   foreign traffic never reaches its receive queue;
 //! - a **sized receive buffer** (`SO_RCVBUF`);
-//! - **kernel drop counts** (`SO_RXQ_OVFL`): every frame is read with
-//!   `recvmsg`, and the count the kernel attaches is kept.
+//! - **kernel drop counts** (`SO_RXQ_OVFL`): the count the kernel attaches
+//!   to every frame read is kept;
+//! - **batches**: what is waiting is read with one `recvmmsg`, and a corked
+//!   adapter sends a tick's frames with one `sendmmsg` (one system call and
+//!   one wake-up of the reader per batch, not one per frame).
 #![allow(unsafe_code)]
 use std::os::fd::AsRawFd;
 use std::time::Duration;
@@ -66,6 +69,9 @@ pub enum Wait {
 /// traffic (some 1,200 frames a second) at the kernel's per-frame cost.
 pub const RECEIVE_BUFFER_BYTES: i32 = 1 << 20;
 
+/// Frames one `recvmmsg` or `sendmmsg` carries at most.
+pub const BATCH: usize = 32;
+
 /// A node's end of a SocketCAN interface.
 pub struct SocketBus {
     socket: CanSocket,
@@ -78,6 +84,22 @@ pub struct SocketBus {
     /// A frame read together with a new drop count: delivered after the
     /// overrun is reported.
     held: Option<CanFrame>,
+    /// Frames read in the last batch and not yet taken, each with the
+    /// kernel's drop count when it was read.
+    inbox: std::collections::VecDeque<(CanFrame, u32)>,
+    /// While corked, what `transmit` was given, for one `sendmmsg`.
+    outbox: Option<Vec<CanFrame>>,
+    /// System calls on the socket: reads and sends.
+    calls: u64,
+}
+
+/// What [`SocketBus::uncork`] sent.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Flushed {
+    /// Frames the kernel took.
+    pub sent: usize,
+    /// Frames it refused (a full queue after every retry, or an error).
+    pub failed: usize,
 }
 
 /// What the adapter's receive and transmit report, as a CAN controller
@@ -142,7 +164,17 @@ impl SocketBus {
             Wait::NonBlocking => socket.set_nonblocking(true).map_err(opt("O_NONBLOCK"))?,
             Wait::Timeout(d) => socket.set_read_timeout(d).map_err(opt("SO_RCVTIMEO"))?,
         }
-        Ok(SocketBus { socket, iface: iface.to_string(), ids, drops: 0, reported_drops: 0, held: None })
+        Ok(SocketBus {
+            socket,
+            iface: iface.to_string(),
+            ids,
+            drops: 0,
+            reported_drops: 0,
+            held: None,
+            inbox: std::collections::VecDeque::with_capacity(BATCH),
+            outbox: None,
+            calls: 0,
+        })
     }
 
     /// The interface's name (for traces: `canplayer` needs no mapping).
@@ -160,40 +192,119 @@ impl SocketBus {
         self.drops
     }
 
-    /// Reads one frame with `recvmsg`, keeping the drop count the kernel
-    /// attaches (`SO_RXQ_OVFL`).
-    fn read(&mut self) -> std::io::Result<CanFrame> {
-        let mut frame: libc::can_frame = unsafe { std::mem::zeroed() };
-        let mut iov = libc::iovec {
-            iov_base: (&mut frame as *mut libc::can_frame).cast(),
-            iov_len: std::mem::size_of::<libc::can_frame>(),
-        };
+    /// System calls made on the socket so far (reads and sends).
+    pub fn socket_calls(&self) -> u64 {
+        self.calls
+    }
+
+    /// Reads what is waiting, up to [`BATCH`] frames, with one `recvmmsg`
+    /// into the inbox, each with the drop count the kernel attaches
+    /// (`SO_RXQ_OVFL`). It waits as the socket is set up for the first frame
+    /// only (`MSG_WAITFORONE`).
+    fn read_batch(&mut self) -> std::io::Result<()> {
+        const FRAME: usize = std::mem::size_of::<libc::can_frame>();
+        // SAFETY: plain C structs, for which all zeroes is a valid value.
+        let mut frames: [libc::can_frame; BATCH] = unsafe { std::mem::zeroed() };
+        let mut iovs: [libc::iovec; BATCH] = unsafe { std::mem::zeroed() };
+        let mut msgs: [libc::mmsghdr; BATCH] = unsafe { std::mem::zeroed() };
         // room for one u32 control message (and the timestamps some kernels add)
-        let mut control = [0u64; 16];
-        let mut msg: libc::msghdr = unsafe { std::mem::zeroed() };
-        msg.msg_iov = &mut iov;
-        msg.msg_iovlen = 1;
-        msg.msg_control = control.as_mut_ptr().cast();
-        msg.msg_controllen = std::mem::size_of_val(&control) as _;
-        // SAFETY: msg points at live buffers of the lengths given.
-        let n = unsafe { libc::recvmsg(self.socket.as_raw_fd(), &mut msg, 0) };
+        let mut control = [[0u64; 16]; BATCH];
+        for (((m, iov), frame), ctl) in msgs.iter_mut().zip(&mut iovs).zip(&mut frames).zip(&mut control) {
+            iov.iov_base = (frame as *mut libc::can_frame).cast();
+            iov.iov_len = FRAME;
+            m.msg_hdr.msg_iov = iov;
+            m.msg_hdr.msg_iovlen = 1;
+            m.msg_hdr.msg_control = ctl.as_mut_ptr().cast();
+            m.msg_hdr.msg_controllen = std::mem::size_of_val(ctl) as _;
+        }
+        self.calls += 1;
+        // SAFETY: every header points at live buffers of the lengths given.
+        let n = unsafe {
+            libc::recvmmsg(
+                self.socket.as_raw_fd(),
+                msgs.as_mut_ptr(),
+                BATCH as libc::c_uint,
+                libc::MSG_WAITFORONE,
+                std::ptr::null_mut(),
+            )
+        };
         if n < 0 {
             return Err(std::io::Error::last_os_error());
         }
-        if n as usize != std::mem::size_of::<libc::can_frame>() {
-            return Err(std::io::Error::from(std::io::ErrorKind::InvalidData));
-        }
-        // SAFETY: the kernel filled msg_control with msg_controllen bytes of cmsgs.
-        unsafe {
-            let mut c = libc::CMSG_FIRSTHDR(&msg);
-            while !c.is_null() {
-                if (*c).cmsg_level == libc::SOL_SOCKET && (*c).cmsg_type == libc::SO_RXQ_OVFL {
-                    self.drops = std::ptr::read_unaligned(libc::CMSG_DATA(c).cast::<u32>());
+        for (m, frame) in msgs.iter().zip(frames).take(n as usize) {
+            if m.msg_len as usize != FRAME {
+                return Err(std::io::Error::from(std::io::ErrorKind::InvalidData));
+            }
+            // SAFETY: the kernel filled msg_control with msg_controllen bytes of cmsgs.
+            unsafe {
+                let mut c = libc::CMSG_FIRSTHDR(&m.msg_hdr);
+                while !c.is_null() {
+                    if (*c).cmsg_level == libc::SOL_SOCKET && (*c).cmsg_type == libc::SO_RXQ_OVFL {
+                        self.drops = std::ptr::read_unaligned(libc::CMSG_DATA(c).cast::<u32>());
+                    }
+                    c = libc::CMSG_NXTHDR(&m.msg_hdr, c);
                 }
-                c = libc::CMSG_NXTHDR(&msg, c);
+            }
+            self.inbox.push_back((CanFrame::from(frame), self.drops));
+        }
+        Ok(())
+    }
+
+    /// Sends `frames` in order with one `sendmmsg` per [`BATCH`]; returns how
+    /// many the kernel took (fewer if its queue filled: the rest were not
+    /// sent).
+    pub fn transmit_batch(&mut self, frames: &[CanFrame]) -> std::io::Result<usize> {
+        use socketcan::frame::AsPtr;
+        let mut sent = 0;
+        for chunk in frames.chunks(BATCH) {
+            // SAFETY: plain C structs, for which all zeroes is a valid value.
+            let mut iovs: [libc::iovec; BATCH] = unsafe { std::mem::zeroed() };
+            let mut msgs: [libc::mmsghdr; BATCH] = unsafe { std::mem::zeroed() };
+            for ((m, iov), f) in msgs.iter_mut().zip(&mut iovs).zip(chunk) {
+                iov.iov_base = f.as_ptr().cast_mut().cast();
+                iov.iov_len = f.size();
+                m.msg_hdr.msg_iov = iov;
+                m.msg_hdr.msg_iovlen = 1;
+            }
+            self.calls += 1;
+            // SAFETY: each header points at a frame of `chunk`, alive and
+            // unchanged for the call (the kernel only reads it).
+            let n =
+                unsafe { libc::sendmmsg(self.socket.as_raw_fd(), msgs.as_mut_ptr(), chunk.len() as libc::c_uint, 0) };
+            if n < 0 {
+                let e = std::io::Error::last_os_error();
+                return if matches!(e.raw_os_error(), Some(libc::EAGAIN | libc::ENOBUFS)) { Ok(sent) } else { Err(e) };
+            }
+            sent += n as usize;
+            if (n as usize) < chunk.len() {
+                break;
             }
         }
-        Ok(CanFrame::from(frame))
+        Ok(sent)
+    }
+
+    /// From now on `transmit` keeps its frames for [`SocketBus::uncork`]
+    /// (and reports them accepted).
+    pub fn cork(&mut self) {
+        self.outbox.get_or_insert_with(|| Vec::with_capacity(BATCH));
+    }
+
+    /// Sends what was kept since [`SocketBus::cork`], in order, in batches,
+    /// retrying a full queue (100 × 100 µs), and stops keeping.
+    pub fn uncork(&mut self) -> Flushed {
+        let Some(out) = self.outbox.take() else { return Flushed::default() };
+        let mut done = 0;
+        for _ in 0..100 {
+            match self.transmit_batch(&out[done..]) {
+                Ok(n) => done += n,
+                Err(_) => break,
+            }
+            if done == out.len() {
+                break;
+            }
+            std::thread::sleep(Duration::from_micros(100));
+        }
+        Flushed { sent: done, failed: out.len() - done }
     }
 }
 
@@ -202,6 +313,11 @@ impl Can for SocketBus {
     type Error = BusError;
 
     fn transmit(&mut self, frame: &CanFrame) -> nb::Result<Option<CanFrame>, BusError> {
+        if let Some(out) = self.outbox.as_mut() {
+            out.push(*frame);
+            return Ok(None);
+        }
+        self.calls += 1;
         self.socket.transmit(frame).map_err(|e| e.map(BusError::Socket))
     }
 
@@ -213,22 +329,36 @@ impl Can for SocketBus {
         if let Some(f) = self.held.take() {
             return Ok(f);
         }
-        let f = match self.read() {
-            Ok(CanFrame::Error(f)) => {
-                return Err(nb::Error::Other(BusError::Socket(socketcan::Error::from(f.into_error()))));
+        if self.inbox.is_empty() {
+            match self.read_batch() {
+                Ok(()) => {}
+                Err(e) if e.should_retry() => return Err(nb::Error::WouldBlock),
+                Err(e) => return Err(nb::Error::Other(BusError::Socket(e.into()))),
             }
-            Ok(f) => f,
-            Err(e) if e.should_retry() => return Err(nb::Error::WouldBlock),
-            Err(e) => return Err(nb::Error::Other(BusError::Socket(e.into()))),
-        };
-        if self.drops != self.reported_drops {
-            let lost = self.drops.wrapping_sub(self.reported_drops);
-            self.reported_drops = self.drops;
+        }
+        let Some((f, drops)) = self.inbox.pop_front() else { return Err(nb::Error::WouldBlock) };
+        if let CanFrame::Error(f) = f {
+            return Err(nb::Error::Other(BusError::Socket(socketcan::Error::from(f.into_error()))));
+        }
+        if drops != self.reported_drops {
+            let lost = drops.wrapping_sub(self.reported_drops);
+            self.reported_drops = drops;
             self.held = Some(f);
             return Err(nb::Error::Other(BusError::Overrun { lost }));
         }
         Ok(f)
     }
+}
+
+/// How often this process has blocked and been woken (voluntary context
+/// switches, `getrusage`): what a lockstep tick costs in wake-ups.
+pub fn wakeups() -> u64 {
+    // SAFETY: getrusage writes one rusage into the struct given.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } != 0 {
+        return 0;
+    }
+    u.ru_nvcsw as u64
 }
 
 #[cfg(test)]

@@ -99,6 +99,9 @@ pub struct Rig<E: Can<Frame = BusFrame> = Port> {
     t_ms: u64,
     /// The last tick's frames (kept, so that a tick does not allocate).
     frames: Vec<BusFrame>,
+    /// Whether the plant sends PLANT_Sync after its frames, as a lockstep
+    /// plant process does (the ECU then answers with ECU_SyncAck).
+    handshake: bool,
 }
 
 impl Rig {
@@ -138,12 +141,31 @@ impl<E: Can<Frame = BusFrame>> Rig<E> {
         let ecu = EcuDriver::new(ecu, wrap(bus.port()), clock.clone(), Lamp::default());
         let plant = PlantDriver::new(PlantNode::new(params.clone(), initial_soc_pct), bus.port());
         let driver_port = bus.port();
-        Ok(Rig { bus, clock, ecu, plant, driver: DriverNode::new(), driver_port, step_ms, t_ms: 0, frames: Vec::new() })
+        Ok(Rig {
+            bus,
+            clock,
+            ecu,
+            plant,
+            driver: DriverNode::new(),
+            driver_port,
+            step_ms,
+            t_ms: 0,
+            frames: Vec::new(),
+            handshake: false,
+        })
     }
 
     /// Another node's end of the rig's bus (a console, a restbus).
     pub fn port(&self) -> Port {
         self.bus.port()
+    }
+
+    /// Puts the lockstep handshake on the rig's bus, as `hev plant
+    /// --lockstep` and `hev ecu --lockstep` put it on vcan0: PLANT_Sync after
+    /// the plant's frames of each tick, ECU_SyncAck after the ECU's. The bus
+    /// then carries what the two processes' bus carries, frame for frame.
+    pub fn set_handshake(&mut self, on: bool) {
+        self.handshake = on;
     }
 
     /// Simulated time.
@@ -167,6 +189,10 @@ impl<E: Can<Frame = BusFrame>> Rig<E> {
         }
         while self.driver_port.receive().is_ok() {} // the scenario's driver reads nothing
         self.plant.transmit_due(t);
+        if self.handshake {
+            let sync = self.plant.node.sync_message((t / 10) as u32);
+            self.plant.transmit(&sync);
+        }
         self.ecu.poll();
         self.plant.receive_all(t);
         for _ in 0..(10 / self.step_ms) {
@@ -188,6 +214,10 @@ pub struct Trace<'a> {
     pub t0_us: u64,
     /// The channel written on each line (the interface a replay goes to).
     pub channel: &'a str,
+    /// Whether the bus also carries the lockstep handshake
+    /// ([`Rig::set_handshake`]): the trace is then, byte for byte, the one
+    /// `hev plant --lockstep` writes against `hev ecu --lockstep` on vcan0.
+    pub handshake: bool,
 }
 
 /// The wall clock now, µs since the epoch (a trace's default t0).
@@ -215,6 +245,7 @@ pub fn run_with(
     realtime: bool,
 ) -> Result<ClosedLoop, SimError> {
     let mut rig = Rig::with_calibration(params, sc.initial_soc_pct, cal, |p| p)?;
+    rig.set_handshake(log.as_ref().is_some_and(|t| t.handshake));
     let total_ms = (sc.duration_s * 1000.0).round() as u64;
     let ticks = (total_ms / 10 + 1) as usize;
     let mut samples: Vec<Sample> = Vec::with_capacity(ticks);

@@ -28,6 +28,7 @@ pub struct PlantNode {
     rx_env: E2eReceiver,
     rx_drv: E2eReceiver,
     tx: [E2eSender; 10],
+    sync_tx: E2eSender,
     /// Frames refused (E2E, DLC, range).
     pub rejected: u64,
     /// Whether the safe defaults are in force.
@@ -77,6 +78,7 @@ impl PlantNode {
             rx_env: E2eReceiver::new(3),
             rx_drv: E2eReceiver::new(3),
             tx: [E2eSender::new(); 10],
+            sync_tx: E2eSender::new(),
             rejected: 0,
             safe_defaults: true,
         }
@@ -274,6 +276,17 @@ impl PlantNode {
     }
 
     /// Counter and CRC, one alive counter per message (PLANT_* IDs are 0x300..=0x309).
+    /// PLANT_Sync for lockstep tick `tick` (of 10 ms), E2E-protected: what
+    /// a lockstep plant sends after its tick's frames; the ECU answers it
+    /// with ECU_SyncAck once it has stepped.
+    pub fn sync_message(&mut self, tick: u32) -> Message {
+        let mut s = PlantSync::new();
+        s.set_sync_tick_saturating(tick).set_sync_step_ms_saturating(10);
+        let mut m: Message = s.into();
+        m.protect(&mut self.sync_tx);
+        m
+    }
+
     fn protect(&mut self, m: &mut Message) {
         let slot = m.spec().id.wrapping_sub(PlantEngine::ID) as usize;
         if let Some(tx) = self.tx.get_mut(slot) {

@@ -4,6 +4,7 @@ import os
 import pathlib
 import subprocess
 import sys
+import threading
 import time
 
 import can
@@ -18,6 +19,23 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 HEV = ROOT / "target" / "release" / "hev"
 DB = cantools.database.load_file(str(ROOT / "dbc" / "hev.dbc"), strict=True)
 CHANNEL = os.environ.get("HEV_CAN", "vcan0")
+
+
+def wait_ready(p, ready="hev ecu: ready"):
+    """Reads the process's stderr (a text pipe) up to its ready line: the
+    ECU prints it once its socket and filters are set up. Fails with what it
+    printed if it exits first; kills it after 60 s without the line."""
+    timer = threading.Timer(60, p.kill)
+    timer.start()
+    seen = []
+    try:
+        for line in p.stderr:
+            seen.append(line)
+            if line.startswith(ready):
+                return
+    finally:
+        timer.cancel()
+    pytest.fail(f"exited (status {p.wait()}) before it was ready: {''.join(seen)}")
 
 
 def open_bus():
@@ -43,8 +61,7 @@ def ecu(tmp_path):
     rt = ["--rt-priority", "20"] if os.geteuid() == 0 else []
     p = subprocess.Popen([str(HEV), "ecu", "--can", CHANNEL, "--storage", str(tmp_path / "nvm"), *rt],
                          stderr=subprocess.PIPE, text=True)
-    time.sleep(0.2)
-    assert p.poll() is None, p.stderr.read()
+    wait_ready(p)
     yield p
     p.terminate()
     p.wait(5)

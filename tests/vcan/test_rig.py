@@ -10,7 +10,7 @@ import time
 import can
 import pytest
 
-from conftest import CHANNEL, DB, HEV, open_bus
+from conftest import CHANNEL, DB, HEV, open_bus, wait_ready
 
 SCENARIOS = {
     "engine-drive": dict(engine=(1400, 1600), mode="ICE_ONLY"),
@@ -28,8 +28,7 @@ def settled(csv_path, col, until_s=None):
 def ecu_proc(tmp_path, *extra):
     p = subprocess.Popen([str(HEV), "ecu", "--can", CHANNEL, "--storage", str(tmp_path / "nvm"), *extra],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(0.3)
-    assert p.poll() is None, p.stderr.read()
+    wait_ready(p)
     return p
 
 
