@@ -3,6 +3,7 @@
 CAN controller an SLCAN link over the emulated UART0, on a TCP socket.
 python-can's own `slcan` interface is the adapter on the host side; the
 python restbus plays the plant and the driver through it, with E2E."""
+import hashlib
 import os
 import pathlib
 import re
@@ -17,6 +18,7 @@ import can
 import pytest
 
 sys.path.insert(0, os.path.dirname(__file__))
+from pins import PAPER, T0  # noqa: E402
 from restbus import Restbus  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -40,16 +42,20 @@ class Image:
         if shutil.which("qemu-system-arm") is None:
             pytest.fail("qemu-system-arm is missing: ci/setup installs it (apt qemu-system-arm)")
         if not FW.exists():
-            r = subprocess.run(["cargo", "build", "--release"], cwd=ROOT / "firmware", capture_output=True, text=True)
-            assert r.returncode == 0, f"the firmware did not build (thumbv7em-none-eabihf: ci/setup):\n{r.stderr}"
+            Image.build()
         self.port = free_port()
         self.proc = subprocess.Popen(
             ["qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none",
              "-semihosting-config", "enable=on,target=native", "-kernel", str(FW),
-             "-serial", f"tcp:127.0.0.1:{self.port},server=on,wait=on"],
+             "-serial", f"tcp:127.0.0.1:{self.port},server=on,wait=on,nodelay=on"],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.lines = []
         threading.Thread(target=self._read, daemon=True).start()
+
+    @staticmethod
+    def build():
+        r = subprocess.run(["cargo", "build", "--release"], cwd=ROOT / "firmware", capture_output=True, text=True)
+        assert r.returncode == 0, f"the firmware did not build (thumbv7em-none-eabihf: ci/setup):\n{r.stderr}"
 
     def _read(self):
         for line in self.proc.stdout:
@@ -164,3 +170,46 @@ def test_a_plant_that_falls_silent_gives_the_safe_state(restbus):
     assert st["MilOn"] == 1
     r.plant_on = True
     r.wait_for(lambda d: mode(d) == "CHARGING", timeout=10)
+
+
+def sha256(path):
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+TICKS = {"engine-drive": 4000, "recharge": 2000, "synergy": 4000}
+
+
+@pytest.mark.parametrize("name", sorted(PAPER))
+def test_hev_fil_runs_the_paper_run_with_the_image_in_lockstep_byte_for_byte(hev, name, tmp_path):
+    """One command (`hev fil`) starts the emulated chip, links the plant to
+    its UART and runs the scenario in lockstep: the trace and the CSV are
+    the pinned ones of the host ECU on vcan0 (tests/pins.py), byte for byte."""
+    if not FW.exists():
+        Image.build()
+    log, csv = tmp_path / f"{name}.log", tmp_path / f"{name}.csv"
+    r = subprocess.run([hev, "fil", name, "--image", str(FW), "--log", str(log), "--csv", str(csv), "--t0", str(T0)],
+                       capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, r.stderr + r.stdout
+    assert " 0 ticks unanswered" in r.stdout, r.stdout
+    assert sha256(csv) == PAPER[name]["csv"], "the image's run differs from the host ECU's"
+    assert sha256(log) == PAPER[name]["lockstep_log"], "the image's frames differ from the host ECU's"
+    # the image's own account: every tick stepped, none over its budget, no line lost
+    status = [s for s in r.stdout.splitlines() if re.match(r"image: hev-ecu-firmware: \d+ steps", s)]
+    assert status, r.stdout
+    last = status[-1]
+    assert f": {TICKS[name]} steps" in last, last
+    assert " 0 deadline misses" in last and " 0 lines discarded" in last and " 0 frames not sent" in last, last
+
+
+def test_hev_fil_names_the_part_that_failed(hev, tmp_path):
+    r = subprocess.run([hev, "fil", "recharge", "--image", str(tmp_path / "nosuch.elf")], capture_output=True, text=True)
+    assert r.returncode == 1 and "no firmware image at" in r.stderr and "nosuch.elf" in r.stderr, r.stderr
+    if not FW.exists():
+        Image.build()
+    r = subprocess.run([hev, "fil", "recharge", "--image", str(FW), "--qemu", str(tmp_path / "no-qemu")],
+                       capture_output=True, text=True)
+    assert r.returncode == 1 and "no-qemu cannot be started" in r.stderr, r.stderr
+    bad = tmp_path / "not-an-image.elf"
+    bad.write_bytes(b"\x7fELF but not one")
+    r = subprocess.run([hev, "fil", "recharge", "--image", str(bad)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1 and "the emulator exited" in r.stderr, r.stderr

@@ -20,25 +20,48 @@ const UART0: usize = 0x4000_4000;
 /// FPGA I/O: LED0 register (bit 0: LED 0).
 const FPGAIO_LED0: usize = 0x4002_8000;
 
-/// UART0 as a byte pipe (polled; QEMU holds bytes back while its one-byte
-/// receive buffer is full, so none are lost).
+/// UART0 as a byte pipe, read by polling (QEMU holds bytes back while its
+/// one-byte receive buffer is full, so none are lost); its receive
+/// interrupt only wakes the core from `wfi`, so that a byte is taken as
+/// soon as it arrives and the emulator hands over the next.
 pub struct Uart0;
+
+/// UART0's receive interrupt on the MPS2 (IRQ 0; its transmit one is 1).
+#[derive(Clone, Copy)]
+pub struct Uart0Rx;
+
+// SAFETY: 0 is the MPS2 AN386's UART0 receive interrupt number.
+unsafe impl cortex_m::interrupt::InterruptNumber for Uart0Rx {
+    fn number(self) -> u16 {
+        0
+    }
+}
 
 impl Uart0 {
     const DATA: usize = UART0;
     const STATE: usize = UART0 + 0x4;
     const CTRL: usize = UART0 + 0x8;
+    const INTCLEAR: usize = UART0 + 0xC;
     const BAUDDIV: usize = UART0 + 0x10;
 
-    /// Enables transmit and receive at 115200 baud.
+    /// Enables transmit and receive at 115200 baud, and the receive
+    /// interrupt (CTRL bit 3) in the NVIC.
     pub fn new() -> Self {
         // SAFETY: the UART's registers, at their documented addresses; only
-        // this driver touches them.
+        // this driver touches them. Unmasking IRQ 0 is sound: its handler
+        // (`DefaultHandler` in main.rs) only clears the UART's flag.
         unsafe {
             core::ptr::write_volatile(Self::BAUDDIV as *mut u32, SYSCLK_HZ / 115_200);
-            core::ptr::write_volatile(Self::CTRL as *mut u32, 0b11);
+            core::ptr::write_volatile(Self::CTRL as *mut u32, 0b1011);
+            cortex_m::peripheral::NVIC::unmask(Uart0Rx);
         }
         Uart0
+    }
+
+    /// Acknowledges the receive interrupt (the byte stays for `read`).
+    pub fn clear_rx_interrupt() {
+        // SAFETY: a write of 1 to INTCLEAR's RX bit clears only that flag.
+        unsafe { core::ptr::write_volatile(Self::INTCLEAR as *mut u32, 0b10) };
     }
 
     fn state(&self) -> u32 {
@@ -95,6 +118,23 @@ static MS: AtomicU32 = AtomicU32::new(0);
 pub static LOCKSTEP: AtomicBool = AtomicBool::new(false);
 /// Lockstep: the simulated time, µs (32 bits: 71 min of simulated time).
 pub static SIM_US: AtomicU32 = AtomicU32::new(0);
+
+/// Whether the loader started the image for lockstep: its semihosting
+/// command line (QEMU's `-append`) holds the word `lockstep`. It then steps
+/// only on PLANT_Sync from its first moment, as `hev ecu --lockstep` does,
+/// and not on SysTick before the first one arrives.
+pub fn lockstep_requested() -> bool {
+    let mut buf = [0u8; 64];
+    let mut block = [buf.as_mut_ptr() as usize, buf.len()];
+    // SAFETY: SYS_GET_CMDLINE writes at most block[1] bytes into block[0]
+    // and their count into block[1].
+    let status =
+        unsafe { cortex_m_semihosting::syscall1(cortex_m_semihosting::nr::GET_CMDLINE, block.as_mut_ptr() as usize) };
+    // the line ends at its NUL (QEMU leaves the length as it was)
+    let n = block[1].min(buf.len());
+    let line = buf[..n].split(|b| *b == 0).next().unwrap_or(&[]);
+    status == 0 && line.split(|b| *b == b' ').any(|w| w == b"lockstep")
+}
 
 /// Starts SysTick at 1 kHz from the core clock.
 pub fn start_systick(mut syst: SYST) {

@@ -71,17 +71,30 @@ fn SysTick() {
     board::tick_1ms();
 }
 
+/// Every device interrupt; the only one unmasked is UART0's receive
+/// interrupt, which wakes the core from `wfi`: it is acknowledged here and
+/// the byte is read by the main loop.
+#[exception]
+unsafe fn DefaultHandler(_irqn: i16) {
+    board::Uart0::clear_rx_interrupt();
+}
+
 #[entry]
 fn main() -> ! {
     paint_stack();
     let Some(cp) = cortex_m::Peripherals::take() else { halt("core peripherals taken twice") };
     board::start_systick(cp.SYST);
+    // before the driver reads the clock: in lockstep it is simulated time
+    let lockstep_boot = board::lockstep_requested();
+    board::LOCKSTEP.store(lockstep_boot, Ordering::Release);
     let mut storage = NvStorage;
     let ecu = Ecu::from_storage(&mut storage, 0);
     let dtcs_kept = ecu.faults().records.len();
     let mut driver = EcuDriver::new(ecu, SlcanCan::new(Uart0::new()), BoardClock, Led0);
     let mut l = Report::new();
-    l.s("hev-ecu-firmware: mps2-an386, SLCAN on UART0, 10 ms task on SysTick; ").n(dtcs_kept as u64).s(" DTC(s) kept");
+    l.s("hev-ecu-firmware: mps2-an386, SLCAN on UART0, 10 ms task ");
+    l.s(if lockstep_boot { "on each PLANT_Sync (lockstep)" } else { "on SysTick" });
+    l.s("; ").n(dtcs_kept as u64).s(" DTC(s) kept");
     l.print();
     let (mut steps, mut misses, mut worst_late_us) = (0u32, 0u32, 0u64);
     let mut reported_discards = 0u32;
@@ -124,11 +137,11 @@ fn main() -> ! {
             l.n(u64::from(driver.can().tx_dropped())).s(" frames not sent, stack ").n(stack_used_b() as u64).s(" B");
             l.print();
         }
-        if !lockstep {
-            // Sleep to the next SysTick (1 ms) when no byte is waiting.
-            if !driver.can().rx_waiting() {
-                cortex_m::asm::wfi();
-            }
+        // Sleep to the next byte or SysTick (1 ms) when no byte is waiting:
+        // checked with interrupts masked, so that one arriving between the
+        // check and the `wfi` still wakes it.
+        if !lockstep && !driver.can().rx_waiting() {
+            cortex_m::asm::wfi();
         }
     }
 }

@@ -178,6 +178,30 @@ enum Cmd {
         #[command(flatten)]
         vehicle: VehicleArgs,
     },
+    /// Firmware in the loop: the ECU's own Cortex-M4 image on QEMU's emulated Arm MPS2 AN386 (its CAN an SLCAN link on UART0) against the plant, in lockstep, for a scenario. Starts the emulator, runs, stops it; the trace is the one `hev plant --lockstep` writes against `hev ecu --lockstep` on vcan0, byte for byte. Exits 1 naming the part that failed (emulator, image, link, unanswered ticks).
+    Fil {
+        /// Built-in scenario or a scenario file.
+        scenario: String,
+        /// The firmware image (ELF).
+        #[arg(long, default_value = "firmware/target/thumbv7em-none-eabihf/release/hev-ecu-firmware")]
+        image: PathBuf,
+        /// The emulator.
+        #[arg(long, default_value = "qemu-system-arm")]
+        qemu: String,
+        /// candump-format trace of every frame sent and received.
+        #[arg(long)]
+        log: Option<PathBuf>,
+        /// CSV of the run (every 10 ms).
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// The interface named on the trace's lines (where a replay goes).
+        #[arg(long, default_value = "vcan0")]
+        channel: String,
+        #[command(flatten)]
+        clock: ClockArgs,
+        #[command(flatten)]
+        vehicle: VehicleArgs,
+    },
     /// The paper's Figs. 7-9 and Table 2 from closed-loop runs, with the
     /// analytical checks: report.html, report.md, PNG plots and CSVs.
     Report {
@@ -315,6 +339,7 @@ fn main() -> ExitCode {
         Cmd::Encode { .. } => "encode",
         Cmd::Ecu { .. } => "ecu",
         Cmd::Plant { .. } => "plant",
+        Cmd::Fil { .. } => "fil",
         Cmd::Report { .. } => "report",
         Cmd::Console { .. } => "console",
         Cmd::Busload => "busload",
@@ -352,6 +377,12 @@ fn dispatch(cmd: Cmd) -> Result<(), CliError> {
         Cmd::Console { can, record_inputs, initial_soc_pct } => console(can, record_inputs, initial_soc_pct),
         Cmd::Report { out, from: Some(trace), .. } => report_trace(&trace, &out),
         Cmd::Report { out, from: None, vehicle } => report(&out, &vehicle.load()?),
+        Cmd::Fil { scenario, image, qemu, log, csv, channel, clock, vehicle } => {
+            let params = vehicle.load()?;
+            let t0_us = clock.t0_us()?;
+            hev_host::stop_on_signals();
+            fil(&scenario, &image, &qemu, &channel, PlantFiles { log, csv, t0_us }, &params)
+        }
         Cmd::Plant { scenario, can, lockstep, no_driver, log, csv, rt_priority, clock, vehicle } => {
             let params = vehicle.load()?;
             let t0_us = clock.t0_us()?;
@@ -676,6 +707,7 @@ fn plant(
     use hev_host::plant_host::{PlantHostOptions, Timing, run};
     let r = run(PlantHostOptions {
         iface: can,
+        channel: can,
         scenario: &sc,
         drive,
         timing: if lockstep { Timing::Lockstep } else { Timing::RealTime },
@@ -687,8 +719,59 @@ fn plant(
     if let (Some(w), Some(path)) = (trace.as_mut(), log.as_ref()) {
         w.flush().map_err(|source| CliError::Output { path: path.clone(), source })?;
     }
+    print_plant_run(&sc, &r, csv.as_deref(), can, lockstep, params)
+}
+
+/// The firmware image in the loop (hev_host::fil).
+fn fil(
+    scenario: &str,
+    image: &Path,
+    qemu: &str,
+    channel: &str,
+    files: PlantFiles,
+    params: &VehicleParams,
+) -> Result<(), CliError> {
+    let PlantFiles { log, csv, t0_us } = files;
+    let sc = Scenario::load(scenario)?;
+    let mut trace = log.as_deref().map(create).transpose()?;
+    use hev_host::plant_host::{PlantHostOptions, Timing};
+    let r = hev_host::fil::run(hev_host::fil::FilOptions {
+        image,
+        qemu,
+        plant: PlantHostOptions {
+            iface: "the firmware image",
+            channel,
+            scenario: &sc,
+            drive: true,
+            timing: Timing::Lockstep,
+            params,
+            log: trace.as_mut().map(|w| w as &mut dyn Write),
+            t0_us,
+            ack_timeout: std::time::Duration::from_millis(1000),
+        },
+    })?;
+    if let (Some(w), Some(path)) = (trace.as_mut(), log.as_ref()) {
+        w.flush().map_err(|source| CliError::Output { path: path.clone(), source })?;
+    }
+    print_plant_run(&sc, &r.plant, csv.as_deref(), "the image's SLCAN link", true, params)?;
+    println!("SLCAN lines refused on the link: {}", r.refused);
+    for line in &r.image_output {
+        println!("image: {line}");
+    }
+    Ok(())
+}
+
+/// A plant process's report: its CSV, the run's summary line and the bus's.
+fn print_plant_run(
+    sc: &Scenario,
+    r: &hev_host::plant_host::PlantRun,
+    csv: Option<&Path>,
+    can: &str,
+    lockstep: bool,
+    params: &VehicleParams,
+) -> Result<(), CliError> {
     if let Some(path) = csv {
-        write_samples(&path, &r.result.samples)?;
+        write_samples(path, &r.result.samples)?;
     }
     let modes: Vec<&str> = r.modes.iter().map(String::as_str).collect();
     let eta_chg = hev_sim::open_loop::charge_path_efficiency(params)?;

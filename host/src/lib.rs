@@ -5,12 +5,16 @@
 //! - [`ecu_host`]: `hev ecu`, the firmware's core and driver on the socket;
 //! - [`plant_host`]: `hev plant`, the plant (and the scenario's DRIVER) in
 //!   real time or in lockstep with the ECU;
-//! - [`storage`]: the ECU's records in files.
+//! - [`storage`]: the ECU's records in files;
+//! - [`slcan_bus`]: an SLCAN stream (an emulated chip's UART) as a bus, and
+//!   [`fil`]: `hev fil`, the firmware image on QEMU in lockstep with the plant.
 #![deny(unsafe_code)]
 
 pub mod ecu_host;
+pub mod fil;
 pub mod pacing;
 pub mod plant_host;
+pub mod slcan_bus;
 pub mod socket;
 pub mod storage;
 
@@ -40,6 +44,12 @@ pub enum HostError {
     /// Bad options.
     #[error("{0}")]
     Usage(String),
+    /// The SLCAN link (hev fil).
+    #[error(transparent)]
+    Slcan(#[from] slcan_bus::SlcanBusError),
+    /// The emulated chip (hev fil).
+    #[error(transparent)]
+    Fil(#[from] fil::FilError),
 }
 
 static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);

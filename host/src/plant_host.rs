@@ -18,7 +18,57 @@ use hev_sim::{SimError, percentiles};
 
 use crate::HostError;
 use crate::pacing::Pacer;
+use crate::slcan_bus::SlcanBus;
 use crate::socket::{Accept, SocketBus, Wait};
+
+/// What the plant process needs of its bus beside `embedded_can`: a tick's
+/// frames sent as one batch, and counts for its report.
+pub trait PlantBus: embedded_can::nb::Can {
+    /// Keeps what `transmit` is given, for [`PlantBus::uncork`].
+    fn cork(&mut self);
+    /// Sends what was kept; false if any of it did not go.
+    fn uncork(&mut self) -> bool;
+    /// Frames lost on the receive side (the kernel's count), if it knows.
+    fn drops(&self) -> u32 {
+        0
+    }
+    /// System calls made on the bus so far.
+    fn calls(&self) -> u64;
+    /// Lines or frames the link refused or could not read (SLCAN), if any.
+    fn link_errors(&self) -> u32 {
+        0
+    }
+}
+
+impl PlantBus for SocketBus {
+    fn cork(&mut self) {
+        SocketBus::cork(self);
+    }
+    fn uncork(&mut self) -> bool {
+        SocketBus::uncork(self).failed == 0
+    }
+    fn drops(&self) -> u32 {
+        self.kernel_drops()
+    }
+    fn calls(&self) -> u64 {
+        self.socket_calls()
+    }
+}
+
+impl PlantBus for SlcanBus {
+    fn cork(&mut self) {
+        SlcanBus::cork(self);
+    }
+    fn uncork(&mut self) -> bool {
+        SlcanBus::uncork(self)
+    }
+    fn calls(&self) -> u64 {
+        SlcanBus::calls(self)
+    }
+    fn link_errors(&self) -> u32 {
+        self.refused().saturating_add(self.discarded())
+    }
+}
 
 /// How the plant keeps time.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -33,6 +83,9 @@ pub enum Timing {
 pub struct PlantHostOptions<'a> {
     /// The interface.
     pub iface: &'a str,
+    /// The channel the trace's lines name (where a replay goes): the
+    /// interface, or for a link that is not one, the bus it stands for.
+    pub channel: &'a str,
     /// The run (its initial SOC, length and, if `drive`, the driver's inputs).
     pub scenario: &'a Scenario,
     /// Whether this process also sends the scenario's DRIVER frames.
@@ -78,6 +131,8 @@ pub struct PlantRun {
     pub wakeups: u64,
     /// Ticks run.
     pub ticks: u64,
+    /// Lines or frames the link refused or could not read (SLCAN).
+    pub link_errors: u32,
 }
 
 /// The plant's state between frames: what it saw of the ECU.
@@ -108,9 +163,9 @@ impl Seen {
 
 /// The plant process between ticks: its node on the bus, the scenario's
 /// DRIVER node, the lockstep sync, the trace and the counts.
-struct Host<'a> {
+struct Host<'a, B: PlantBus> {
     o: PlantHostOptions<'a>,
-    plant: PlantDriver<SocketBus>,
+    plant: PlantDriver<B>,
     driver: DriverNode,
     scenario_driver: ScenarioDriver,
     seen: Seen,
@@ -122,7 +177,7 @@ struct Host<'a> {
     received: u64,
 }
 
-impl Host<'_> {
+impl<B: PlantBus> Host<'_, B> {
     /// A trace timestamp: simulated time in lockstep, the wall clock else.
     /// The trace's time for a frame at simulated `t_sim_ms`: t0 plus
     /// simulated time in lockstep, the wall clock in real time; strictly
@@ -141,7 +196,7 @@ impl Host<'_> {
     fn log(&mut self, t_ms: u64, line: impl FnOnce(u64, &str) -> String) {
         let stamp = self.stamp(t_ms);
         if let Some(w) = self.o.log.as_deref_mut() {
-            let _ = writeln!(w, "{}", line(stamp, self.o.iface));
+            let _ = writeln!(w, "{}", line(stamp, self.o.channel));
         }
     }
 
@@ -169,7 +224,7 @@ impl Host<'_> {
             }
             self.plant.transmit(m);
         }
-        if self.plant.can().uncork().failed > 0 {
+        if !self.plant.can().uncork() {
             return Err(HostError::BusStuck { iface: self.o.iface.to_string() });
         }
         for m in &out {
@@ -195,7 +250,7 @@ impl Host<'_> {
     }
 }
 
-/// Runs the plant on the bus for the scenario's length.
+/// Runs the plant on the SocketCAN interface `o.iface` for the scenario's length.
 pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
     let wait = match o.timing {
         Timing::Lockstep => Wait::Timeout(Duration::from_millis(1)),
@@ -204,11 +259,17 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
     // The plant reads what the DBC addresses to it; its trace also records
     // the driver's commands when another node drives.
     let socket = SocketBus::open(o.iface, Accept::NodeAnd("PLANT", &[DriverCommand::ID]), wait)?;
+    run_on(o, socket)
+}
+
+/// Runs the plant on `bus` for the scenario's length (reads on it wait at
+/// most a millisecond in lockstep, not at all in real time).
+pub fn run_on<B: PlantBus>(o: PlantHostOptions<'_>, bus: B) -> Result<PlantRun, HostError> {
     let step_ms = (o.params.solver.step_s * 1000.0).round() as u64;
     if step_ms == 0 || 10 % step_ms != 0 {
         return Err(SimError::Step { step_s: o.params.solver.step_s }.into());
     }
-    let plant = PlantDriver::new(PlantNode::new(o.params.clone(), o.scenario.initial_soc_pct), socket);
+    let plant = PlantDriver::new(PlantNode::new(o.params.clone(), o.scenario.initial_soc_pct), bus);
     let mut h = Host {
         plant,
         driver: DriverNode::new(),
@@ -253,8 +314,9 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
         samples.push(h.plant.node.plant.sample());
         modes.push(h.seen.last_mode.clone());
     }
-    let kernel_drops = h.plant.can().kernel_drops();
-    let socket_calls = h.plant.can().socket_calls();
+    let kernel_drops = h.plant.can().drops();
+    let socket_calls = h.plant.can().calls();
+    let link_errors = h.plant.can().link_errors();
     Ok(PlantRun {
         result: RunResult { samples, plant: h.plant.node.plant },
         modes,
@@ -269,6 +331,7 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
         socket_calls,
         wakeups: crate::socket::wakeups() - wakeups_at_start,
         ticks: tick as u64,
+        link_errors,
     })
 }
 
@@ -282,7 +345,7 @@ fn sleep_until(start: Instant, t_ms: u64) {
 
 /// Lockstep: takes frames until the ECU answers `tick` or the ack timeout
 /// passes; returns the round trip in µs if it answered.
-fn lockstep_wait(h: &mut Host, t_ms: u64, tick: u32) -> Option<u64> {
+fn lockstep_wait<B: PlantBus>(h: &mut Host<'_, B>, t_ms: u64, tick: u32) -> Option<u64> {
     let t_sync = Instant::now();
     while t_sync.elapsed() < h.o.ack_timeout {
         if h.take(t_ms, tick) == Some(true) {
@@ -294,7 +357,7 @@ fn lockstep_wait(h: &mut Host, t_ms: u64, tick: u32) -> Option<u64> {
 
 /// Real time: the tick's solver steps, each on its own deadline, taking
 /// what arrived before each; returns the new simulated time.
-fn realtime_steps(h: &mut Host, mut t: u64, tick: u32) -> Result<u64, HostError> {
+fn realtime_steps<B: PlantBus>(h: &mut Host<'_, B>, mut t: u64, tick: u32) -> Result<u64, HostError> {
     for _ in 0..(10 / h.step_ms) {
         while h.take(t, tick).is_some() {}
         t += h.step_ms;
