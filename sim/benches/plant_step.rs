@@ -1,6 +1,7 @@
-//! One plant step, a 100 s engine-drive run at the default 1 ms step, and
-//! one UDDS closed loop (ECU at 10 ms, plant at 1 ms, every frame encoded,
-//! E2E-protected and checked; #13's goal: at most 0.5 s).
+//! One plant step, one closed-loop tick (10 ms: the driver's, the plant's
+//! and the ECU's frames encoded, E2E-protected and checked, one ECU step and
+//! ten plant steps), a 100 s engine-drive run at the default 1 ms step, and
+//! one UDDS closed loop (#13's goal: at most 0.5 s).
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
 use hev_plant::{Environment, Plant, VehicleParams};
 use hev_sim::open_loop::PaperRun;
@@ -15,6 +16,18 @@ fn bench(c: &mut Criterion) {
     }
     c.bench_function("plant step (1 ms, synergy, moving)", |b| {
         b.iter(|| plant.advance(black_box(&act), black_box(&env)).unwrap())
+    });
+    let synergy = hev_sim::Scenario::load("synergy").unwrap();
+    let mut rig = hev_sim::closed_loop::Rig::new(&params, synergy.initial_soc_pct).unwrap();
+    let inputs = |t_ms: u64| hev_sim::driver_node::DriverInputs::from_scenario(&synergy, t_ms as f64 / 1000.0);
+    while rig.time_ms() < 20_000 {
+        rig.tick(Some(&inputs(rig.time_ms()))).unwrap();
+    }
+    c.bench_function("closed-loop tick (10 ms, synergy, moving)", |b| {
+        b.iter(|| {
+            let i = inputs(rig.time_ms().min(40_000));
+            rig.tick(Some(black_box(&i))).unwrap().len()
+        })
     });
     let mut g = c.benchmark_group("run");
     g.sample_size(10);
