@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use hev_host::plant_host::{PlantHostOptions, Timing};
 use hev_plant::VehicleParams;
 use hev_plant::runs::{summarise, write_csv};
 use hev_protocol::busload;
@@ -701,11 +702,9 @@ fn plant(
     files: PlantFiles,
     params: &VehicleParams,
 ) -> Result<(), CliError> {
-    let PlantFiles { log, csv, t0_us } = files;
     let sc = Scenario::load(scenario)?;
-    let mut trace = log.as_deref().map(create).transpose()?;
-    use hev_host::plant_host::{PlantHostOptions, Timing, run};
-    let r = run(PlantHostOptions {
+    let mut trace = files.open_trace()?;
+    let r = hev_host::plant_host::run(PlantHostOptions {
         iface: can,
         channel: can,
         scenario: &sc,
@@ -713,13 +712,11 @@ fn plant(
         timing: if lockstep { Timing::Lockstep } else { Timing::RealTime },
         params,
         log: trace.as_mut().map(|w| w as &mut dyn Write),
-        t0_us,
+        t0_us: files.t0_us,
         ack_timeout: std::time::Duration::from_millis(200),
     })?;
-    if let (Some(w), Some(path)) = (trace.as_mut(), log.as_ref()) {
-        w.flush().map_err(|source| CliError::Output { path: path.clone(), source })?;
-    }
-    print_plant_run(&sc, &r, csv.as_deref(), can, lockstep, params)
+    files.flush_trace(trace)?;
+    print_plant_run(&sc, &r, files.csv.as_deref(), can, lockstep, params)
 }
 
 /// The firmware image in the loop (hev_host::fil).
@@ -731,34 +728,43 @@ fn fil(
     files: PlantFiles,
     params: &VehicleParams,
 ) -> Result<(), CliError> {
-    let PlantFiles { log, csv, t0_us } = files;
     let sc = Scenario::load(scenario)?;
-    let mut trace = log.as_deref().map(create).transpose()?;
-    use hev_host::plant_host::{PlantHostOptions, Timing};
-    let r = hev_host::fil::run(hev_host::fil::FilOptions {
-        image,
-        qemu,
-        plant: PlantHostOptions {
-            iface: "the firmware image",
-            channel,
-            scenario: &sc,
-            drive: true,
-            timing: Timing::Lockstep,
-            params,
-            log: trace.as_mut().map(|w| w as &mut dyn Write),
-            t0_us,
-            ack_timeout: std::time::Duration::from_millis(1000),
-        },
-    })?;
-    if let (Some(w), Some(path)) = (trace.as_mut(), log.as_ref()) {
-        w.flush().map_err(|source| CliError::Output { path: path.clone(), source })?;
-    }
-    print_plant_run(&sc, &r.plant, csv.as_deref(), "the image's SLCAN link", true, params)?;
+    let mut trace = files.open_trace()?;
+    let plant = PlantHostOptions {
+        iface: "the firmware image",
+        channel,
+        scenario: &sc,
+        drive: true,
+        timing: Timing::Lockstep,
+        params,
+        log: trace.as_mut().map(|w| w as &mut dyn Write),
+        t0_us: files.t0_us,
+        // the emulated chip answers more slowly than a process
+        ack_timeout: std::time::Duration::from_millis(1000),
+    };
+    let r = hev_host::fil::run(hev_host::fil::FilOptions { image, qemu, plant })?;
+    files.flush_trace(trace)?;
+    print_plant_run(&sc, &r.plant, files.csv.as_deref(), "the image's SLCAN link", true, params)?;
     println!("SLCAN lines refused on the link: {}", r.refused);
     for line in &r.image_output {
         println!("image: {line}");
     }
     Ok(())
+}
+
+impl PlantFiles {
+    /// The trace, if `--log` asked for one.
+    fn open_trace(&self) -> Result<Option<BufWriter<File>>, CliError> {
+        self.log.as_deref().map(create).transpose()
+    }
+
+    /// Writes out what the trace holds.
+    fn flush_trace(&self, trace: Option<BufWriter<File>>) -> Result<(), CliError> {
+        if let (Some(mut w), Some(path)) = (trace, self.log.as_ref()) {
+            w.flush().map_err(|source| CliError::Output { path: path.clone(), source })?;
+        }
+        Ok(())
+    }
 }
 
 /// A plant process's report: its CSV, the run's summary line and the bus's.
