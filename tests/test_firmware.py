@@ -213,3 +213,18 @@ def test_hev_fil_names_the_part_that_failed(hev, tmp_path):
     bad.write_bytes(b"\x7fELF but not one")
     r = subprocess.run([hev, "fil", "recharge", "--image", str(bad)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 1 and "the emulator exited" in r.stderr, r.stderr
+
+
+def test_hev_fil_counts_the_images_instructions_per_step(hev):
+    """QEMU's -icount makes the image's cycle counts instruction counts."""
+    if not FW.exists():
+        Image.build()
+    r = subprocess.run([hev, "fil", "recharge", "--image", str(FW), "--icount"], capture_output=True, text=True,
+                       timeout=1800)
+    assert r.returncode == 0, r.stderr + r.stdout
+    m = re.search(r"instructions per 10 ms step .*: mean (\d+), max (\d+)", r.stdout)
+    assert m, r.stdout
+    mean, worst = int(m.group(1)), int(m.group(2))
+    print(f"the image's step: {mean} instructions on average, {worst} at most")
+    # an ECU step is thousands of instructions: zero or millions would be a broken count
+    assert 1_000 < mean <= worst < 1_000_000, (mean, worst)

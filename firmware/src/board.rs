@@ -169,6 +169,22 @@ impl BoardClock {
     }
 }
 
+impl BoardClock {
+    /// Core clock cycles since boot (SysTick's count, 25 MHz; wraps after
+    /// some 49 days). Under QEMU's `-icount shift=0` a cycle is 40
+    /// instructions, which makes this an instruction counter.
+    pub fn cycles() -> u64 {
+        loop {
+            let ms = MS.load(Ordering::Acquire);
+            let cvr = SYST::get_current();
+            if MS.load(Ordering::Acquire) == ms {
+                let reload = SYSCLK_HZ / 1000 - 1;
+                return u64::from(ms) * u64::from(reload + 1) + u64::from(reload - cvr.min(reload));
+            }
+        }
+    }
+}
+
 impl Clock for BoardClock {
     fn now_us(&mut self) -> u64 {
         if LOCKSTEP.load(Ordering::Acquire) { u64::from(SIM_US.load(Ordering::Acquire)) } else { Self::real_us() }

@@ -97,13 +97,19 @@ fn main() -> ! {
     l.s("; ").n(dtcs_kept as u64).s(" DTC(s) kept");
     l.print();
     let (mut steps, mut misses, mut worst_late_us) = (0u32, 0u32, 0u64);
+    // core cycles per step with its frames (an instruction count under -icount)
+    let (mut step_cycles_max, mut step_cycles_sum) = (0u64, 0u64);
     let mut reported_discards = 0u32;
     loop {
         let lockstep = board::LOCKSTEP.load(Ordering::Relaxed);
         if !lockstep {
             let due = driver.deadline_us();
+            let c0 = BoardClock::cycles();
             let p = driver.poll();
             if p.stepped {
+                let dc = BoardClock::cycles().wrapping_sub(c0);
+                step_cycles_max = step_cycles_max.max(dc);
+                step_cycles_sum = step_cycles_sum.wrapping_add(dc);
                 steps += 1;
                 let late = BoardClock::real_us().saturating_sub(due);
                 worst_late_us = worst_late_us.max(late);
@@ -121,7 +127,11 @@ fn main() -> ! {
             board::LOCKSTEP.store(true, Ordering::Release);
             let now_ms = tick.wrapping_mul(10);
             board::SIM_US.store(now_ms.wrapping_mul(1000), Ordering::Release);
+            let c0 = BoardClock::cycles();
             driver.step_now(now_ms);
+            let dc = BoardClock::cycles().wrapping_sub(c0);
+            step_cycles_max = step_cycles_max.max(dc);
+            step_cycles_sum = step_cycles_sum.wrapping_add(dc);
             steps += 1;
             board::SIM_US.store(now_ms.wrapping_add(10).wrapping_mul(1000), Ordering::Release);
         }
@@ -135,6 +145,7 @@ fn main() -> ! {
             l.s(" us, ").n(u64::from(misses)).s(" over 10 ms, ").n(u64::from(driver.ecu.deadline_misses()));
             l.s(" deadline misses, slcan ").n(u64::from(discarded)).s(" lines discarded, ");
             l.n(u64::from(driver.can().tx_dropped())).s(" frames not sent, stack ").n(stack_used_b() as u64).s(" B");
+            l.s(", step cycles mean ").n(step_cycles_sum / u64::from(steps.max(1))).s(" max ").n(step_cycles_max);
             l.print();
         }
         // Sleep to the next byte or SysTick (1 ms) when no byte is waiting:

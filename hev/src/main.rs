@@ -198,6 +198,9 @@ enum Cmd {
         /// The interface named on the trace's lines (where a replay goes).
         #[arg(long, default_value = "vcan0")]
         channel: String,
+        /// Counts instructions: the emulator's clock advances 1 ns per instruction (QEMU -icount shift=0), and the image's cycles per step become instructions per step (slower).
+        #[arg(long)]
+        icount: bool,
         #[command(flatten)]
         clock: ClockArgs,
         #[command(flatten)]
@@ -378,11 +381,11 @@ fn dispatch(cmd: Cmd) -> Result<(), CliError> {
         Cmd::Console { can, record_inputs, initial_soc_pct } => console(can, record_inputs, initial_soc_pct),
         Cmd::Report { out, from: Some(trace), .. } => report_trace(&trace, &out),
         Cmd::Report { out, from: None, vehicle } => report(&out, &vehicle.load()?),
-        Cmd::Fil { scenario, image, qemu, log, csv, channel, clock, vehicle } => {
+        Cmd::Fil { scenario, image, qemu, log, csv, channel, icount, clock, vehicle } => {
             let params = vehicle.load()?;
             let t0_us = clock.t0_us()?;
             hev_host::stop_on_signals();
-            fil(&scenario, &image, &qemu, &channel, PlantFiles { log, csv, t0_us }, &params)
+            fil(&scenario, &image, (&qemu, icount), &channel, PlantFiles { log, csv, t0_us }, &params)
         }
         Cmd::Plant { scenario, can, lockstep, no_driver, log, csv, rt_priority, clock, vehicle } => {
             let params = vehicle.load()?;
@@ -723,7 +726,7 @@ fn plant(
 fn fil(
     scenario: &str,
     image: &Path,
-    qemu: &str,
+    (qemu, icount): (&str, bool),
     channel: &str,
     files: PlantFiles,
     params: &VehicleParams,
@@ -742,12 +745,30 @@ fn fil(
         // the emulated chip answers more slowly than a process
         ack_timeout: std::time::Duration::from_millis(1000),
     };
-    let r = hev_host::fil::run(hev_host::fil::FilOptions { image, qemu, plant })?;
+    let r = hev_host::fil::run(hev_host::fil::FilOptions { image, qemu, icount, plant })?;
     files.flush_trace(trace)?;
     print_plant_run(&sc, &r.plant, files.csv.as_deref(), "the image's SLCAN link", true, params)?;
     println!("SLCAN lines refused on the link: {}", r.refused);
     for line in &r.image_output {
         println!("image: {line}");
+    }
+    if icount {
+        // the last status line's "step cycles mean M max X", 40 instructions a cycle
+        let cycles = r.image_output.iter().rev().find_map(|l| {
+            let rest = l.split_once("step cycles mean ")?.1;
+            let (mean, max) = rest.split_once(" max ")?;
+            Some((mean.trim().parse::<u64>().ok()?, max.trim().parse::<u64>().ok()?))
+        });
+        match cycles {
+            Some((mean, max)) => println!(
+                "instructions per 10 ms step (the step and the sending of its frames), on the target (-icount shift=0, 40 per cycle): mean {}, max {}",
+                mean * 40,
+                max * 40
+            ),
+            None => {
+                println!("instructions per step: the image printed no status line (it prints one every 1000 steps)")
+            }
+        }
     }
     Ok(())
 }

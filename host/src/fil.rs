@@ -70,6 +70,10 @@ pub struct FilOptions<'a> {
     pub image: &'a Path,
     /// The emulator (`qemu-system-arm`).
     pub qemu: &'a str,
+    /// Runs the emulator with `-icount shift=0`: its clock advances 1 ns
+    /// per instruction, so the image's cycle counts are instruction counts
+    /// (40 per 25 MHz cycle). Slower.
+    pub icount: bool,
     /// The plant's run: its scenario, vehicle, trace, channel name. Its
     /// `iface` names the link in errors; it always runs in lockstep.
     pub plant: PlantHostOptions<'a>,
@@ -121,6 +125,7 @@ fn start(o: &FilOptions<'_>, port: u16) -> Result<Emulator, HostError> {
     }
     let mut child = Command::new(o.qemu)
         .args(["-M", "mps2-an386", "-nographic", "-monitor", "none"])
+        .args(if o.icount { &["-icount", "shift=0,align=off,sleep=off"][..] } else { &[][..] })
         // its semihosting command line asks for lockstep from boot
         .args(["-semihosting-config", "enable=on,target=native,arg=hev-ecu-firmware,arg=lockstep", "-kernel"])
         .arg(o.image)
