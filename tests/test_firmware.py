@@ -38,14 +38,17 @@ def free_port():
 class Image:
     """qemu-system-arm running the image; its semihosting output in `lines`."""
 
-    def __init__(self):
+    def __init__(self, tmp=None):
         if shutil.which("qemu-system-arm") is None:
             pytest.fail("qemu-system-arm is missing: ci/setup installs it (apt qemu-system-arm)")
         if not FW.exists():
             Image.build()
         self.port = free_port()
+        # QEMU's monitor on a socket, where a test resets the chip
+        self.monitor_path = str(tmp / "monitor.sock") if tmp else None
         self.proc = subprocess.Popen(
-            ["qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none",
+            ["qemu-system-arm", "-M", "mps2-an386", "-nographic",
+             "-monitor", f"unix:{self.monitor_path},server=on,wait=off" if self.monitor_path else "none",
              "-semihosting-config", "enable=on,target=native", "-kernel", str(FW),
              "-serial", f"tcp:127.0.0.1:{self.port},server=on,wait=on,nodelay=on"],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -94,14 +97,27 @@ class Image:
             time.sleep(0.05)
         raise AssertionError(f"no line matching {pattern!r}; the image printed:\n" + "\n".join(self.lines))
 
+    def monitor(self, command):
+        """A command to QEMU's monitor (e.g. system_reset: the chip's reset)."""
+        with socket.socket(socket.AF_UNIX) as s:
+            s.settimeout(10)
+            s.connect(self.monitor_path)
+            got = b""
+            while not got.endswith(b"(qemu) "):  # its banner, then the prompt
+                got += s.recv(4096)
+            s.sendall(command.encode() + b"\n")
+            got = b""
+            while b"(qemu) " not in got:  # the command echoed, done, the next prompt
+                got += s.recv(4096)
+
     def stop(self):
         self.proc.kill()
         self.proc.wait(5)
 
 
 @pytest.fixture
-def image():
-    im = Image()
+def image(tmp_path):
+    im = Image(tmp_path)
     yield im
     im.stop()
 
@@ -228,3 +244,35 @@ def test_hev_fil_counts_the_images_instructions_per_step(hev):
     print(f"the image's step: {mean} instructions on average, {worst} at most")
     # an ECU step is thousands of instructions: zero or millions would be a broken count
     assert 1_000 < mean <= worst < 1_000_000, (mean, worst)
+
+
+def test_a_reset_of_the_chip_keeps_its_fault_memory_and_it_rejoins_the_bus(image, restbus):
+    """The DTC stored before a reset (QEMU's system_reset: the core and its
+    peripherals restart, RAM stays) is read back from the records at boot;
+    the image opens its SLCAN channel again and runs on."""
+    r = restbus
+    r.values.update(ThrottlePedal=5.0, BatterySoc=50.0)
+    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=15)
+    r.plant_on = False
+    r.wait_for(lambda s: s["FaultPlantTimeout"] == 1, name="ECU_Status", timeout=5)
+    r.plant_on = True
+    st = r.wait_for(lambda s: s["FaultPlantTimeout"] == 0 and s["DtcCount"] >= 1, name="ECU_Status", timeout=10)
+    dtcs = st["DtcCount"]
+    boots = sum("SLCAN on UART0" in s for s in image.lines)
+    image.monitor("system_reset")
+    # the second boot line, with what it kept
+    m = None
+    end = time.monotonic() + 20
+    while m is None and time.monotonic() < end:
+        lines = [s for s in image.lines if "SLCAN on UART0" in s]
+        if len(lines) > boots:
+            m = re.search(r"(\d+) DTC\(s\) kept", lines[-1])
+        time.sleep(0.05)
+    assert m, "no second boot:\n" + "\n".join(image.lines)
+    assert int(m.group(1)) == dtcs, (m.group(0), dtcs)
+    # an adapter starts closed after a reset: the host opens it again
+    r.bus.serialPortOrig.write(b"O\r")
+    n = len(r.rx)
+    r.wait_for(lambda d: len(r.rx) > n and mode(d) == "CHARGING", timeout=15)
+    st = r.wait_for(lambda s: s["DtcCount"] >= dtcs, name="ECU_Status", timeout=5)
+    assert st["DtcCount"] == dtcs, st
