@@ -276,3 +276,29 @@ def test_a_reset_of_the_chip_keeps_its_fault_memory_and_it_rejoins_the_bus(image
     r.wait_for(lambda d: len(r.rx) > n and mode(d) == "CHARGING", timeout=15)
     st = r.wait_for(lambda s: s["DtcCount"] >= dtcs, name="ECU_Status", timeout=5)
     assert st["DtcCount"] == dtcs, st
+
+
+def test_hev_fil_stops_and_says_so_when_the_emulated_chip_dies_mid_run(hev, tmp_path):
+    """The emulator killed mid-run: `hev fil` ends at once (not a tick
+    timeout per remaining tick), exit 1, naming the emulator's end."""
+    if not FW.exists():
+        Image.build()
+    pidfile = tmp_path / "qemu.pid"
+    wrapper = tmp_path / "qemu"
+    wrapper.write_text(f"#!/bin/sh\necho $$ > {pidfile}\nexec qemu-system-arm \"$@\"\n")
+    wrapper.chmod(0o755)
+    log = tmp_path / "run.log"
+    p = subprocess.Popen([hev, "fil", "synergy", "--image", str(FW), "--qemu", str(wrapper), "--log", str(log)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # under way: the trace has grown past its first buffers
+    end = time.monotonic() + 120
+    while not (log.exists() and log.stat().st_size > 64_000):
+        assert p.poll() is None, p.communicate()
+        assert time.monotonic() < end, "the run never got under way"
+        time.sleep(0.05)
+    os.kill(int(pidfile.read_text()), 9)
+    t = time.monotonic()
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 1, out + err
+    assert "the emulator exited (signal: 9" in err, err
+    assert time.monotonic() - t < 10, "it waited for the dead chip"

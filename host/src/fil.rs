@@ -205,7 +205,14 @@ pub fn run(o: FilOptions<'_>) -> Result<FilRun, HostError> {
     bus.forward_only(&ecu_reads);
     let mut plant = o.plant;
     plant.timing = plant_host::Timing::Lockstep;
-    let r = plant_host::run_on(plant, bus)?;
+    let r = match plant_host::run_on(plant, bus) {
+        Ok(r) => r,
+        // the link closed: the emulator's end, if it ended, says why
+        Err(e @ (HostError::LinkLost { .. } | HostError::BusStuck { .. })) => {
+            return Err(exited(&mut emu).map_or(e, HostError::from));
+        }
+        Err(e) => return Err(e),
+    };
     if r.ack_timeouts > 0 {
         return Err(FilError::Unanswered { ticks: r.ack_timeouts, output: emu.output() }.into());
     }

@@ -44,6 +44,16 @@ pub enum HostError {
     /// Bad options.
     #[error("{0}")]
     Usage(String),
+    /// The link to the other node closed mid-run.
+    #[error("{iface}: the link closed at {t_ms} ms of simulated time ({why}); the run stopped there")]
+    LinkLost {
+        /// The link.
+        iface: String,
+        /// Simulated time when it was seen.
+        t_ms: u64,
+        /// Why.
+        why: String,
+    },
     /// The SLCAN link (hev fil).
     #[error(transparent)]
     Slcan(#[from] slcan_bus::SlcanBusError),

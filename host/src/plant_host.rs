@@ -38,6 +38,10 @@ pub trait PlantBus: embedded_can::nb::Can {
     fn link_errors(&self) -> u32 {
         0
     }
+    /// Why the link is gone for good (the far end closed it), if it is.
+    fn lost(&self) -> Option<String> {
+        None
+    }
 }
 
 impl PlantBus for SocketBus {
@@ -67,6 +71,9 @@ impl PlantBus for SlcanBus {
     }
     fn link_errors(&self) -> u32 {
         self.refused().saturating_add(self.discarded())
+    }
+    fn lost(&self) -> Option<String> {
+        SlcanBus::lost(self).map(str::to_string)
     }
 }
 
@@ -225,7 +232,10 @@ impl<B: PlantBus> Host<'_, B> {
             self.plant.transmit(m);
         }
         if !self.plant.can().uncork() {
-            return Err(HostError::BusStuck { iface: self.o.iface.to_string() });
+            return Err(match self.plant.can().lost() {
+                Some(why) => HostError::LinkLost { iface: self.o.iface.to_string(), t_ms, why },
+                None => HostError::BusStuck { iface: self.o.iface.to_string() },
+            });
         }
         for m in &out {
             self.sent += 1;
@@ -303,6 +313,9 @@ pub fn run_on<B: PlantBus>(o: PlantHostOptions<'_>, bus: B) -> Result<PlantRun, 
                     Some(us) => rtt.push(us),
                     None => ack_timeouts += 1,
                 }
+                if let Some(why) = h.plant.can().lost() {
+                    return Err(HostError::LinkLost { iface: h.o.iface.to_string(), t_ms: t, why });
+                }
                 for _ in 0..(10 / step_ms) {
                     t += step_ms;
                     h.advance(t)?;
@@ -347,7 +360,7 @@ fn sleep_until(start: Instant, t_ms: u64) {
 /// passes; returns the round trip in µs if it answered.
 fn lockstep_wait<B: PlantBus>(h: &mut Host<'_, B>, t_ms: u64, tick: u32) -> Option<u64> {
     let t_sync = Instant::now();
-    while t_sync.elapsed() < h.o.ack_timeout {
+    while t_sync.elapsed() < h.o.ack_timeout && h.plant.can().lost().is_none() {
         if h.take(t_ms, tick) == Some(true) {
             return Some(t_sync.elapsed().as_micros() as u64);
         }

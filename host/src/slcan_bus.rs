@@ -62,6 +62,8 @@ pub struct SlcanBus {
     refused: u32,
     /// Reads and writes on the stream.
     calls: u64,
+    /// Why the stream is gone for good, once it is.
+    lost: Option<String>,
 }
 
 impl SlcanBus {
@@ -79,6 +81,7 @@ impl SlcanBus {
             outbox: None,
             refused: 0,
             calls: 0,
+            lost: None,
         };
         for command in ["C", "S6", "O"] {
             bus.command(command)?;
@@ -122,6 +125,12 @@ impl SlcanBus {
         self.forward = Some(ids.to_vec());
     }
 
+    /// Why the stream is gone for good (the far end closed it or it
+    /// failed), if it is.
+    pub fn lost(&self) -> Option<&str> {
+        self.lost.as_deref()
+    }
+
     /// Lines the adapter refused (its BEL answers).
     pub fn refused(&self) -> u32 {
         self.refused
@@ -150,7 +159,13 @@ impl SlcanBus {
             return true;
         }
         self.calls += 1;
-        self.stream.write_all(&out).is_ok()
+        match self.stream.write_all(&out) {
+            Ok(()) => true,
+            Err(e) => {
+                self.lost = Some(e.to_string());
+                false
+            }
+        }
     }
 
     /// Reads what is there (waiting up to the read timeout for the first
@@ -206,7 +221,10 @@ impl Can for SlcanBus {
                 Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
                     return Err(nb::Error::WouldBlock);
                 }
-                Err(source) => return Err(nb::Error::Other(SlcanBusError::Io { link: self.link.clone(), source })),
+                Err(source) => {
+                    self.lost = Some(source.to_string());
+                    return Err(nb::Error::Other(SlcanBusError::Io { link: self.link.clone(), source }));
+                }
             }
         }
         self.inbox.pop_front().ok_or(nb::Error::WouldBlock)
