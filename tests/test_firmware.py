@@ -302,3 +302,22 @@ def test_hev_fil_stops_and_says_so_when_the_emulated_chip_dies_mid_run(hev, tmp_
     assert p.returncode == 1, out + err
     assert "the emulator exited (signal: 9" in err, err
     assert time.monotonic() - t < 10, "it waited for the dead chip"
+
+
+def test_the_controllers_tests_pass_on_the_target():
+    """hev_ecu::testbench's tests (Table 1's modes, the band interlock, E2E,
+    input timeouts, the stored records), built for the Cortex-M4 and run on
+    the emulated chip: each reports over semihosting, and the emulator's
+    exit status is theirs (a failing one exits 1)."""
+    r = subprocess.run(["cargo", "build", "--release", "--features", "target-tests", "--bin", "hev-ecu-target-tests"],
+                       cwd=ROOT / "firmware", capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    elf = FW.parent / "hev-ecu-target-tests"
+    r = subprocess.run(["qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none",
+                        "-semihosting-config", "enable=on,target=native", "-kernel", str(elf)],
+                       capture_output=True, text=True, timeout=300)
+    print(r.stdout)
+    assert r.returncode == 0, r.stdout + r.stderr
+    results = re.findall(r"^test (\w+) \.\.\. (.*)$", r.stdout, re.M)
+    assert len(results) >= 7 and all(res == "ok" for _, res in results), results
+    assert "target tests: all passed" in r.stdout

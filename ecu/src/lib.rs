@@ -22,6 +22,8 @@ pub mod faults;
 pub mod mg_control;
 pub mod storage;
 pub mod table1;
+#[cfg(any(test, feature = "testbench"))]
+pub mod testbench;
 
 use hev_protocol::e2e::{E2eReceiver, E2eSender};
 use hev_protocol::messages::{
