@@ -155,33 +155,26 @@ pub fn tick_1ms() {
 pub struct BoardClock;
 
 impl BoardClock {
-    /// Real time since boot, µs.
-    pub fn real_us() -> u64 {
+    /// Core clock cycles since boot: SysTick's milliseconds and its count
+    /// within the current one (25 MHz; wraps after some 49 days), read
+    /// again if a SysTick came between the two. Under QEMU's `-icount
+    /// shift=0` a cycle is 40 instructions, which makes this an
+    /// instruction counter.
+    pub fn cycles() -> u64 {
+        const PER_MS: u32 = SYSCLK_HZ / 1000;
         loop {
             let ms = MS.load(Ordering::Acquire);
             let cvr = SYST::get_current();
             if MS.load(Ordering::Acquire) == ms {
-                let reload = SYSCLK_HZ / 1000 - 1;
-                let sub_us = (reload - cvr.min(reload)) / (SYSCLK_HZ / 1_000_000);
-                return u64::from(ms) * 1000 + u64::from(sub_us);
+                let reload = PER_MS - 1;
+                return u64::from(ms) * u64::from(PER_MS) + u64::from(reload - cvr.min(reload));
             }
         }
     }
-}
 
-impl BoardClock {
-    /// Core clock cycles since boot (SysTick's count, 25 MHz; wraps after
-    /// some 49 days). Under QEMU's `-icount shift=0` a cycle is 40
-    /// instructions, which makes this an instruction counter.
-    pub fn cycles() -> u64 {
-        loop {
-            let ms = MS.load(Ordering::Acquire);
-            let cvr = SYST::get_current();
-            if MS.load(Ordering::Acquire) == ms {
-                let reload = SYSCLK_HZ / 1000 - 1;
-                return u64::from(ms) * u64::from(reload + 1) + u64::from(reload - cvr.min(reload));
-            }
-        }
+    /// Real time since boot, µs.
+    pub fn real_us() -> u64 {
+        Self::cycles() / u64::from(SYSCLK_HZ / 1_000_000)
     }
 }
 
