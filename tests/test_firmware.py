@@ -270,12 +270,13 @@ def test_a_reset_of_the_chip_keeps_its_fault_memory_and_it_rejoins_the_bus(image
         time.sleep(0.05)
     assert m, "no second boot:\n" + "\n".join(image.lines)
     assert int(m.group(1)) == dtcs, (m.group(0), dtcs)
-    # an adapter starts closed after a reset: the host opens it again
+    # an adapter starts closed after a reset: the host opens it again. Until
+    # then the ECU ran without inputs, which may add DTCs (a timeout, a cold
+    # start's deadline miss): the kept ones stay, the mode comes back.
     r.bus.serialPortOrig.write(b"O\r")
     n = len(r.rx)
     r.wait_for(lambda d: len(r.rx) > n and mode(d) == "CHARGING", timeout=15)
-    st = r.wait_for(lambda s: s["DtcCount"] >= dtcs, name="ECU_Status", timeout=5)
-    assert st["DtcCount"] == dtcs, st
+    r.wait_for(lambda s: s["DtcCount"] >= dtcs, name="ECU_Status", timeout=5)
 
 
 def test_hev_fil_stops_and_says_so_when_the_emulated_chip_dies_mid_run(hev, tmp_path):
