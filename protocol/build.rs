@@ -167,8 +167,13 @@ struct SigInfo<'a> {
     /// Accessor name, with the unit as suffix.
     fname: String,
     /// `SIGNALS[idx]`: the signal's table entry as a constant, so that an
-    /// accessor's layout and scaling fold into its code.
+    /// accessor's layout and scaling fold into its code (the checked
+    /// setters, whose errors name the signal).
     spec_ref: String,
+    /// `CODECS[idx]`: its layout and scaling alone (the getters and the
+    /// unchecked and saturating setters; an image that uses only these does
+    /// not link the names and value tables).
+    codec_ref: String,
     kind: Kind,
 }
 
@@ -301,6 +306,7 @@ fn sig_info<'a>(dbc: &'a Dbc, m: &MsgInfo<'a>, idx: usize, s: &'a can_dbc::Signa
         comment: dbc.signal_comment(msg.id, &s.name).unwrap_or(""),
         fname: format!("{base}{}", unit_suffix(&s.unit, &msg.name, &s.name)),
         spec_ref: format!("{}[{idx}]", signals_name(m)),
+        codec_ref: format!("{}[{idx}]", codecs_name(m)),
         kind: signal_kind(m, s, signed, choices),
     }
 }
@@ -397,27 +403,28 @@ fn accessor(si: &SigInfo) -> String {
         si.max,
         s.unit
     );
-    let (fname, spec_ref, name, min, max) = (&si.fname, &si.spec_ref, &s.name, si.min, si.max);
+    let (fname, spec_ref, codec_ref, name, min, max) =
+        (&si.fname, &si.spec_ref, &si.codec_ref, &s.name, si.min, si.max);
     let get = if si.signed { "get_signed" } else { "get_unsigned" };
     match &si.kind {
         Kind::Enum { type_name } => format!(
-            "{doc}    pub fn {fname}(&self) -> {type_name} {{\n        {type_name}::from_raw({spec_ref}.{get}(&self.raw))\n    }}\n\
-             \x20   /// Sets `{name}`. Every named value lies in the signal's range (checked when\n    /// this was generated); an `Unknown` value outside it saturates into it.\n    pub fn set_{fname}(&mut self, value: {type_name}) -> &mut Self {{\n        {spec_ref}.set_physical_saturating(&mut self.raw, value.raw() as f64);\n        self\n    }}\n\
+            "{doc}    pub fn {fname}(&self) -> {type_name} {{\n        {type_name}::from_raw({codec_ref}.{get}(&self.raw))\n    }}\n\
+             \x20   /// Sets `{name}`. Every named value lies in the signal's range (checked when\n    /// this was generated); an `Unknown` value outside it saturates into it.\n    pub fn set_{fname}(&mut self, value: {type_name}) -> &mut Self {{\n        {codec_ref}.set_physical_saturating(&mut self.raw, value.raw() as f64);\n        self\n    }}\n\
              \x20   /// Sets `{name}`; an `Unknown` value outside the signal's range is refused.\n    pub fn try_set_{fname}(&mut self, value: {type_name}) -> Result<&mut Self, SignalError> {{\n        {spec_ref}.set_raw_checked(&mut self.raw, value.raw() as i64)?;\n        Ok(self)\n    }}\n"
         ),
         Kind::Bool => format!(
-            "{doc}    pub fn {fname}(&self) -> bool {{\n        {spec_ref}.get_unsigned(&self.raw) != 0\n    }}\n\
-             \x20   /// Sets `{name}`.\n    pub fn set_{fname}(&mut self, value: bool) -> &mut Self {{\n        {spec_ref}.set_raw_unchecked(&mut self.raw, value as i64);\n        self\n    }}\n"
+            "{doc}    pub fn {fname}(&self) -> bool {{\n        {codec_ref}.get_unsigned(&self.raw) != 0\n    }}\n\
+             \x20   /// Sets `{name}`.\n    pub fn set_{fname}(&mut self, value: bool) -> &mut Self {{\n        {codec_ref}.set_raw_unchecked(&mut self.raw, value as i64);\n        self\n    }}\n"
         ),
         Kind::Int { ty } => format!(
-            "{doc}    pub fn {fname}(&self) -> {ty} {{\n        {spec_ref}.{get}(&self.raw) as {ty}\n    }}\n\
+            "{doc}    pub fn {fname}(&self) -> {ty} {{\n        {codec_ref}.{get}(&self.raw) as {ty}\n    }}\n\
              \x20   /// Sets `{name}`, refusing a value outside its DBC range.\n    pub fn set_{fname}(&mut self, value: {ty}) -> Result<&mut Self, SignalError> {{\n        {spec_ref}.set_raw_checked(&mut self.raw, value as i64)?;\n        Ok(self)\n    }}\n\
-             \x20   /// Sets `{name}`, saturating into its DBC range [{min}, {max}].\n    pub fn set_{fname}_saturating(&mut self, value: {ty}) -> &mut Self {{\n        {spec_ref}.set_physical_saturating(&mut self.raw, value as f64);\n        self\n    }}\n"
+             \x20   /// Sets `{name}`, saturating into its DBC range [{min}, {max}].\n    pub fn set_{fname}_saturating(&mut self, value: {ty}) -> &mut Self {{\n        {codec_ref}.set_physical_saturating(&mut self.raw, value as f64);\n        self\n    }}\n"
         ),
         Kind::Float { ty } => format!(
-            "{doc}    pub fn {fname}(&self) -> {ty} {{\n        {spec_ref}.get_physical(&self.raw) as {ty}\n    }}\n\
+            "{doc}    pub fn {fname}(&self) -> {ty} {{\n        {codec_ref}.get_physical(&self.raw) as {ty}\n    }}\n\
              \x20   /// Sets `{name}` (rounded to its resolution), refusing NaN and values outside its DBC range.\n    pub fn set_{fname}(&mut self, value: {ty}) -> Result<&mut Self, SignalError> {{\n        {spec_ref}.set_physical(&mut self.raw, value as f64)?;\n        Ok(self)\n    }}\n\
-             \x20   /// Sets `{name}`, saturating into its DBC range [{min}, {max}] (NaN: the value nearest 0).\n    pub fn set_{fname}_saturating(&mut self, value: {ty}) -> &mut Self {{\n        {spec_ref}.set_physical_saturating(&mut self.raw, value as f64);\n        self\n    }}\n\
+             \x20   /// Sets `{name}`, saturating into its DBC range [{min}, {max}] (NaN: the value nearest 0).\n    pub fn set_{fname}_saturating(&mut self, value: {ty}) -> &mut Self {{\n        {codec_ref}.set_physical_saturating(&mut self.raw, value as f64);\n        self\n    }}\n\
              \x20   /// The least value of `{name}` in the DBC.\n    pub const {upper}_MIN: {ty} = {min_lit};\n\
              \x20   /// The greatest value of `{name}` in the DBC.\n    pub const {upper}_MAX: {ty} = {max_lit};\n",
             upper = fname.to_uppercase(),
@@ -433,10 +440,21 @@ fn signals_name(m: &MsgInfo) -> String {
     format!("{}_SIGNALS", m.spec_name.trim_end_matches("_SPEC"))
 }
 
+/// The name of a message's array of signal codecs (the accessors' table).
+fn codecs_name(m: &MsgInfo) -> String {
+    format!("{}_CODECS", m.spec_name.trim_end_matches("_SPEC"))
+}
+
+/// The name of a message's generated range check.
+fn in_range_fn(m: &MsgInfo) -> String {
+    format!("{}_in_range", m.spec_name.trim_end_matches("_SPEC").to_lowercase())
+}
+
 fn message_spec(m: &MsgInfo, sig_specs: &str) -> String {
     let send = if m.send_type == 1 { "SendType::Event" } else { "SendType::Cyclic" };
     let signals = signals_name(m);
     let n = m.msg.signals.len();
+    let codec_list = (0..n).map(|i| format!("{signals}[{i}].codec()")).collect::<Vec<_>>().join(", ");
     // per signal: its limits as a constant, its field, two comparisons
     let checks: Vec<String> = m
         .msg
@@ -452,9 +470,11 @@ fn message_spec(m: &MsgInfo, sig_specs: &str) -> String {
         .collect();
     format!(
         "/// The signals of `{name}`, in DBC order.\nstatic {signals}: [SignalSpec; {n}] = [\n{sig_specs}];\n\
+         /// Their layouts and scalings alone, for the accessors.\nstatic {codecs}: [SignalCodec; {n}] = [{codec_list}];\n\
          /// Whether every signal of `{name}` is inside its range: `check_ranges`' loop with the layouts and limits as constants.\n#[inline]\nfn {in_range}(data: &[u8; 8]) -> bool {{\n    let w = u64::from_le_bytes(*data);\n    {checks}\n}}\n\
          /// Layout of `{name}` (ID {raw_id:#x}).\npub static {spec_name}: MessageSpec = MessageSpec {{\n    name: \"{name}\",\n    id: {raw_id:#x},\n    dlc: 8,\n    transmitter: \"{transmitter}\",\n    receivers: &[{receivers}],\n    cycle_time_ms: {cycle},\n    send_type: {send},\n    e2e: {e2e},\n    comment: if cfg!(feature = \"comments\") {{ \"{comment}\" }} else {{ \"\" }},\n    signals: &{signals},\n    in_range: {in_range},\n}};\n",
-        in_range = format!("{}_in_range", m.spec_name.trim_end_matches("_SPEC").to_lowercase()),
+        in_range = in_range_fn(m),
+        codecs = codecs_name(m),
         checks = if checks.is_empty() { "let _ = w;\n    true".to_string() } else { checks.join("\n        && ") },
         name = m.msg.name,
         raw_id = m.raw_id,
@@ -474,6 +494,9 @@ fn message_struct(m: &MsgInfo, accessors: &str) -> String {
          impl Default for {ty} {{\n    fn default() -> Self {{\n        Self {{ raw: [0; 8] }}\n    }}\n}}\n\
          impl core::fmt::Debug for {ty} {{\n    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {{\n        f.debug_tuple(\"{ty}\").field(&self.raw).finish()\n    }}\n}}\n\
          #[allow(clippy::unnecessary_cast, clippy::cast_lossless)]\nimpl {ty} {{\n    /// This message's table entry.\n    pub const SPEC: &'static MessageSpec = &{spec_name};\n    /// Its CAN ID (11 bit).\n    pub const ID: u16 = {raw_id:#x};\n\
+         \x20   /// Its cycle time, ms (0: sent on events).\n    pub const CYCLE_TIME_MS: u16 = {cycle};\n\
+         \x20   /// Its E2E Profile 11 parameters, where it is protected.\n    pub const E2E: Option<E2eConfig> = {e2e};\n\
+         \x20   /// Whether every signal of a payload is inside its range ([`MessageSpec::check_ranges`] without naming the signal).\n    #[inline]\n    pub fn in_range(data: &[u8; 8]) -> bool {{\n        {in_range}(data)\n    }}\n\
          \x20   /// All signals zero.\n    pub const fn new() -> Self {{\n        Self {{ raw: [0; 8] }}\n    }}\n\
          \x20   /// From a payload; refuses any length other than 8.\n    pub fn from_bytes(data: &[u8]) -> Result<Self, DecodeError> {{\n        match <[u8; 8]>::try_from(data) {{\n            Ok(raw) => Ok(Self {{ raw }}),\n            Err(_) => Err(DecodeError::Dlc {{ message: \"{name}\", expected: 8, got: data.len() }}),\n        }}\n    }}\n\
          \x20   /// The payload.\n    pub const fn as_bytes(&self) -> &[u8; 8] {{\n        &self.raw\n    }}\n\
@@ -485,6 +508,8 @@ fn message_struct(m: &MsgInfo, accessors: &str) -> String {
         comment = m.comment.replace('\n', " "),
         ty = m.ty,
         spec_name = m.spec_name,
+        e2e = m.e2e,
+        in_range = in_range_fn(m),
     )
 }
 
@@ -493,6 +518,8 @@ fn message_enum(variants: &[String], all_specs: &[String]) -> String {
     let mut v_defs = String::new();
     let mut decode_arms = String::new();
     let mut spec_arms = String::new();
+    let mut id_arms = String::new();
+    let mut e2e_arms = String::new();
     let mut bytes_arms = String::new();
     let mut bytes_mut_arms = String::new();
     let mut from_impls = String::new();
@@ -500,6 +527,8 @@ fn message_enum(variants: &[String], all_specs: &[String]) -> String {
         writeln!(v_defs, "    /// See [`{v}`].\n    {v}({v}),").unwrap();
         writeln!(decode_arms, "            {v}::ID => {v}::from_bytes(data).map(Message::{v}),").unwrap();
         writeln!(spec_arms, "            Message::{v}(_) => {v}::SPEC,").unwrap();
+        writeln!(id_arms, "            Message::{v}(_) => {v}::ID,").unwrap();
+        writeln!(e2e_arms, "            Message::{v}(_) => {v}::E2E,").unwrap();
         writeln!(bytes_arms, "            Message::{v}(m) => m.as_bytes(),").unwrap();
         writeln!(bytes_mut_arms, "        Message::{v}(m) => m.as_bytes_mut(),").unwrap();
         writeln!(
@@ -513,6 +542,8 @@ fn message_enum(variants: &[String], all_specs: &[String]) -> String {
          /// The payload of any message, mutably.\npub fn bytes_mut(m: &mut Message) -> &mut [u8; 8] {{\n    match m {{\n{bytes_mut_arms}    }}\n}}\n\
          impl Message {{\n    /// Decodes a data frame by its 11-bit ID; checks the length, nothing else.\n    pub fn decode_standard(id: u16, data: &[u8]) -> Result<Self, DecodeError> {{\n        match id {{\n{decode_arms}            other => Err(DecodeError::UnknownId(other as u32)),\n        }}\n    }}\n\
          \x20   /// This message's table entry.\n    pub fn spec(&self) -> &'static MessageSpec {{\n        match self {{\n{spec_arms}        }}\n    }}\n\
+         \x20   /// Its CAN ID (the table entry's, as a constant per message: code that needs only this does not link the tables).\n    pub fn id(&self) -> u16 {{\n        match self {{\n{id_arms}        }}\n    }}\n\
+         \x20   /// Its E2E parameters, where it is protected (a constant per message, as [`Message::id`]).\n    pub fn e2e(&self) -> Option<E2eConfig> {{\n        match self {{\n{e2e_arms}        }}\n    }}\n\
          \x20   /// The payload.\n    pub fn as_bytes(&self) -> &[u8; 8] {{\n        match self {{\n{bytes_arms}        }}\n    }}\n}}\n{from_impls}\n\
          /// Every message's table entry, in DBC order.\npub static MESSAGES: &[&MessageSpec] = &[{}];\n",
         all_specs.iter().map(|s| format!("&{s}")).collect::<Vec<_>>().join(", ")

@@ -188,6 +188,17 @@ def test_a_plant_that_falls_silent_gives_the_safe_state(restbus):
     r.wait_for(lambda d: mode(d) == "CHARGING", timeout=10)
 
 
+def static_ram_b(elf):
+    """RAM the image holds from boot: .data, .bss and .uninit (the records)."""
+    out = subprocess.run(["readelf", "-S", "-W", str(elf)], capture_output=True, text=True, check=True).stdout
+    size = {}
+    for line in out.splitlines():
+        f = line.split("]", 1)[-1].split()
+        if len(f) > 5 and f[0].startswith("."):
+            size[f[0]] = int(f[4], 16)
+    return sum(size.get(s, 0) for s in (".data", ".bss", ".uninit"))
+
+
 def sha256(path):
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -277,6 +288,17 @@ def test_a_reset_of_the_chip_keeps_its_fault_memory_and_it_rejoins_the_bus(image
     n = len(r.rx)
     r.wait_for(lambda d: len(r.rx) > n and mode(d) == "CHARGING", timeout=15)
     r.wait_for(lambda s: s["DtcCount"] >= dtcs, name="ECU_Status", timeout=5)
+    # #14's RAM budget, 4 KiB with the stack, over what this test made the
+    # image do: boot on stored records, DTCs set and stored, a reset. A
+    # discarded line makes it print its status (the high-water mark since
+    # the second boot); the first run's lines came with its DTCs.
+    r.bus.serialPortOrig.write(b"junk\r")
+    image.wait_line(r"slcan 1 lines discarded")
+    stacks = [int(m.group(1)) for m in (re.search(r"stack (\d+) B", s) for s in image.lines) if m]
+    assert len(stacks) >= 2, "\n".join(image.lines)
+    ram = static_ram_b(FW)
+    print(f"RAM: {ram} B static (the records' slots included) + {max(stacks)} B stack = {ram + max(stacks)} B")
+    assert ram + max(stacks) <= 4096, f"{ram} B static + {max(stacks)} B of stack is over 4 KiB"
 
 
 def test_hev_fil_stops_and_says_so_when_the_emulated_chip_dies_mid_run(hev, tmp_path):

@@ -1,9 +1,10 @@
 //! Calibration: every threshold of the control logic, as a record the
 //! firmware stores (postcard, with a version and a CRC).
+use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 /// How AUTO manages the energy.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum Strategy {
     /// Rules on SOC thresholds around `soc_target_pct` (the default).
     ChargeSustaining,
@@ -15,7 +16,7 @@ pub enum Strategy {
 
 /// Every threshold of the controller. Defaults are the values the rig's
 /// scenarios were calibrated with.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct Calibration {
     /// Length of the control task.
     pub task_period_ms: u16,

@@ -1,10 +1,11 @@
 //! Fault memory: DTCs with a freeze frame, stored like any other record.
+use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 use crate::Mode;
 
 /// Diagnostic trouble codes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum Dtc {
     /// DRIVER_Command timed out.
     DriverTimeout,
@@ -30,7 +31,7 @@ pub enum Dtc {
 }
 
 /// What the controller saw when a DTC was first set.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct FreezeFrame {
     /// ECU time.
     pub time_ms: u32,
@@ -49,7 +50,7 @@ pub struct FreezeFrame {
 }
 
 /// One stored DTC.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct DtcRecord {
     /// The code.
     pub dtc: Dtc,
@@ -67,7 +68,7 @@ pub struct DtcRecord {
 pub const FAULT_CAPACITY: usize = 16;
 
 /// The fault memory.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, MaxSize)]
 pub struct FaultMemory {
     /// Stored DTCs, oldest first.
     pub records: heapless::Vec<DtcRecord, FAULT_CAPACITY>,

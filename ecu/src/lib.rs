@@ -25,14 +25,15 @@ pub mod table1;
 #[cfg(any(test, feature = "testbench"))]
 pub mod testbench;
 
-use hev_protocol::e2e::{E2eReceiver, E2eSender};
+use hev_protocol::Message;
+use hev_protocol::e2e::{E2eConfig, E2eReceiver, E2eSender};
 use hev_protocol::messages::{
     DriverCommand, DriverCommandKeyOn, DriverCommandManualMgSwitch, DriverCommandModeRequest, EcuActuatorCommand,
     EcuActuatorCommandCmdActiveMode, EcuActuatorCommandEngineRunCmd, EcuActuatorCommandMgSwitchCmd, EcuMgCommand,
     EcuStatus, EcuStatusActiveMode, EcuSyncAck, PlantBattery, PlantBrakes, PlantDrive, PlantEngine,
     PlantMotorGenerator, PlantSync, PlantVehicle,
 };
-use hev_protocol::{Message, MessageSpec};
+use postcard::experimental::max_size::MaxSize;
 use serde::{Deserialize, Serialize};
 
 pub use calibration::{Calibration, Strategy};
@@ -40,7 +41,7 @@ use faults::{Dtc, FaultMemory, FreezeFrame};
 use mg_control::{MgGoal, MgInputs, MgRegulator};
 
 /// The controller's operating mode.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, MaxSize)]
 pub enum Mode {
     /// After reset, until every supervised input is good.
     Startup,
@@ -164,21 +165,64 @@ const INPUTS: usize = 7;
 const INPUT_LIST: [Input; INPUTS] =
     [Input::Driver, Input::Engine, Input::Vehicle, Input::Battery, Input::Brakes, Input::MotorGenerator, Input::Drive];
 
-impl Input {
-    fn spec(self) -> &'static MessageSpec {
-        match self {
-            Input::Driver => DriverCommand::SPEC,
-            Input::Engine => PlantEngine::SPEC,
-            Input::Vehicle => PlantVehicle::SPEC,
-            Input::Battery => PlantBattery::SPEC,
-            Input::Brakes => PlantBrakes::SPEC,
-            Input::MotorGenerator => PlantMotorGenerator::SPEC,
-            Input::Drive => PlantDrive::SPEC,
+/// What the ECU needs of each input's message, as the generated constants
+/// (not its `MessageSpec` table entry, whose names and signal tables an
+/// image would then link: #14).
+macro_rules! per_input {
+    ($input:expr, $m:ident => $e:expr) => {
+        match $input {
+            Input::Driver => {
+                type $m = DriverCommand;
+                $e
+            }
+            Input::Engine => {
+                type $m = PlantEngine;
+                $e
+            }
+            Input::Vehicle => {
+                type $m = PlantVehicle;
+                $e
+            }
+            Input::Battery => {
+                type $m = PlantBattery;
+                $e
+            }
+            Input::Brakes => {
+                type $m = PlantBrakes;
+                $e
+            }
+            Input::MotorGenerator => {
+                type $m = PlantMotorGenerator;
+                $e
+            }
+            Input::Drive => {
+                type $m = PlantDrive;
+                $e
+            }
         }
+    };
+}
+
+impl Input {
+    fn id(self) -> u16 {
+        per_input!(self, M => M::ID)
+    }
+
+    fn cycle_time_ms(self) -> u16 {
+        per_input!(self, M => M::CYCLE_TIME_MS)
+    }
+
+    fn e2e(self) -> Option<E2eConfig> {
+        per_input!(self, M => M::E2E)
+    }
+
+    /// Every signal inside its DBC range.
+    fn in_range(self, raw: &[u8; 8]) -> bool {
+        per_input!(self, M => M::in_range(raw))
     }
 
     fn from_id(id: u16) -> Option<Input> {
-        INPUT_LIST.into_iter().find(|i| i.spec().id == id)
+        INPUT_LIST.into_iter().find(|i| i.id() == id)
     }
 
     fn is_plant(self) -> bool {
@@ -197,6 +241,11 @@ pub enum InputStatus {
     TimedOut,
     /// The last frame failed its E2E or range check.
     Failed,
+}
+
+/// The input supervisors a calibration makes.
+fn supervisors(cal: &Calibration) -> [Supervisor; INPUTS] {
+    [Supervisor::new(cal.e2e_max_delta); INPUTS]
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -298,7 +347,7 @@ impl Ecu {
     /// storage.
     pub fn new(cal: Calibration, faults: FaultMemory) -> Self {
         let cal = if cal.is_plausible() { cal } else { Calibration::default() };
-        let sup = [Supervisor::new(cal.e2e_max_delta); INPUTS];
+        let sup = supervisors(&cal);
         Ecu {
             cal,
             faults,
@@ -348,28 +397,52 @@ impl Ecu {
     /// Loads calibration and fault memory from storage: a missing, corrupt
     /// or old-version block falls back to defaults and sets a DTC.
     pub fn from_storage<S: storage::Storage>(s: &mut S, now_ms: u32) -> Self {
-        let cal: Result<Calibration, _> = storage::load(s, storage::Block::Calibration, CALIBRATION_VERSION);
-        let faults: Result<FaultMemory, _> =
-            storage::load(s, storage::Block::FaultMemory, faults::FAULT_MEMORY_VERSION);
-        let (cal_ok, cal) = match cal {
-            Ok(c) if c.is_plausible() => (true, c),
-            Ok(_) => (false, Calibration::default()),
-            Err(storage::RecordError::Storage(storage::StorageError::Empty)) => (true, Calibration::default()),
-            Err(_) => (false, Calibration::default()),
+        let mut ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+        ecu.restore(s, now_ms);
+        ecu
+    }
+
+    /// [`Ecu::from_storage`] in place, on an ECU just made by [`Ecu::new`]
+    /// (as a driver's is at boot): its calibration (with what `new` derives
+    /// from it) and its fault memory become the stored ones. A small target
+    /// keeps one ECU on its stack this way, not a second one to move into
+    /// its driver (#14's 4 KiB of RAM).
+    pub fn restore<S: storage::Storage>(&mut self, s: &mut S, now_ms: u32) {
+        let cal_ok = match storage::load::<_, Calibration>(s, storage::Block::Calibration, CALIBRATION_VERSION) {
+            Ok(c) if c.is_plausible() => {
+                self.cal = c;
+                true
+            }
+            Ok(_) => false,
+            Err(storage::RecordError::Storage(storage::StorageError::Empty)) => true,
+            Err(_) => false,
         };
-        let (fm_ok, fm) = match faults {
-            Ok(f) => (true, f),
-            Err(storage::RecordError::Storage(storage::StorageError::Empty)) => (true, FaultMemory::default()),
-            Err(_) => (false, FaultMemory::default()),
-        };
-        let mut ecu = Ecu::new(cal, fm);
         if !cal_ok {
-            ecu.set_dtc(Dtc::CalibrationInvalid, now_ms, 0);
+            self.cal = Calibration::default();
+        }
+        // what `new` derives from the calibration
+        self.sup = supervisors(&self.cal);
+        let fm_ok = match storage::load::<_, FaultMemory>(s, storage::Block::FaultMemory, faults::FAULT_MEMORY_VERSION)
+        {
+            Ok(f) => {
+                self.faults = f;
+                true
+            }
+            Err(storage::RecordError::Storage(storage::StorageError::Empty)) => {
+                self.faults = FaultMemory::default();
+                true
+            }
+            Err(_) => {
+                self.faults = FaultMemory::default();
+                false
+            }
+        };
+        if !cal_ok {
+            self.set_dtc(Dtc::CalibrationInvalid, now_ms, 0);
         }
         if !fm_ok {
-            ecu.set_dtc(Dtc::FaultMemoryInvalid, now_ms, 0);
+            self.set_dtc(Dtc::FaultMemoryInvalid, now_ms, 0);
         }
-        ecu
     }
 
     /// The calibration in use.
@@ -470,13 +543,12 @@ impl Ecu {
             self.counters.ignored = self.counters.ignored.saturating_add(1);
             return;
         };
-        let spec = input.spec();
         let Ok(raw) = <[u8; 8]>::try_from(data) else {
             self.counters.dlc_rejected = self.counters.dlc_rejected.saturating_add(1);
             self.reject(input, now_ms);
             return;
         };
-        let e2e_ok = match (spec.e2e, self.sup.get_mut(input as usize)) {
+        let e2e_ok = match (input.e2e(), self.sup.get_mut(input as usize)) {
             (Some(cfg), Some(s)) => s.e2e.check(cfg.data_id, &raw).is_ok(),
             _ => false,
         };
@@ -485,7 +557,7 @@ impl Ecu {
             self.reject(input, now_ms);
             return;
         }
-        if spec.check_ranges(&raw).is_err() {
+        if !input.in_range(&raw) {
             self.counters.range_rejected = self.counters.range_rejected.saturating_add(1);
             self.reject(input, now_ms);
             return;
@@ -512,7 +584,7 @@ impl Ecu {
             s.good_since_ms = None;
         }
         let dtc = if input.is_plant() { Dtc::PlantE2e } else { Dtc::DriverE2e };
-        self.set_dtc(dtc, now_ms, input.spec().id);
+        self.set_dtc(dtc, now_ms, input.id());
     }
 
     fn take_values(&mut self, input: Input, raw: &[u8; 8]) {
@@ -626,8 +698,7 @@ impl Ecu {
         let cycles = self.cal.timeout_cycles as u32;
         let mut timed_out = [false; INPUTS];
         for (i, s) in self.sup.iter_mut().enumerate() {
-            let spec = INPUT_LIST.get(i).map(|x| x.spec());
-            let cycle = spec.map(|s| s.cycle_time_ms as u32).unwrap_or(10);
+            let cycle = INPUT_LIST.get(i).map(|x| x.cycle_time_ms() as u32).unwrap_or(10);
             let timeout = cycle * cycles;
             let stale = match s.last_ok_ms {
                 Some(t) => now_ms.wrapping_sub(t) > timeout,
@@ -647,7 +718,7 @@ impl Ecu {
             if *t {
                 let input = INPUT_LIST.get(i).copied().unwrap_or(Input::Driver);
                 let dtc = if input.is_plant() { Dtc::PlantTimeout } else { Dtc::DriverTimeout };
-                self.set_dtc(dtc, now_ms, input.spec().id);
+                self.set_dtc(dtc, now_ms, input.id());
             }
         }
         // Heal DTCs whose inputs are all good again.
@@ -1044,7 +1115,21 @@ impl Ecu {
 }
 
 fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
-    if x.is_nan() { lo } else { x.clamp(lo, hi) }
+    if x.is_nan() { lo } else { clamp_f32(x, lo, hi) }
+}
+
+/// `x` held to `lo..=hi` by `f32::clamp`'s two comparisons, without its
+/// panic when `lo > hi` (a calibration can be made so): that panic formats
+/// floats, which would link core's float formatting into the image (#14).
+pub(crate) fn clamp_f32(x: f32, lo: f32, hi: f32) -> f32 {
+    let mut x = x;
+    if x < lo {
+        x = lo;
+    }
+    if x > hi {
+        x = hi;
+    }
+    x
 }
 
 /// Layout version of the calibration record.

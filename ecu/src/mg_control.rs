@@ -138,7 +138,7 @@ pub fn synergy_throttle_share(cal: &Calibration, mg_rpm: f32) -> f32 {
 }
 
 fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
-    if x.is_nan() { 0.0 } else { x.clamp(lo, hi) }
+    if x.is_nan() { 0.0 } else { crate::clamp_f32(x, lo, hi) }
 }
 
 #[cfg(test)]

@@ -1,7 +1,11 @@
 //! Non-volatile records: postcard payloads framed with a magic, a version
 //! and a CRC-32, behind a small trait (a flash page on a chip, a file on
 //! Linux, RAM in tests).
+use postcard::experimental::max_size::MaxSize;
 use serde::{Serialize, de::DeserializeOwned};
+
+use crate::Calibration;
+use crate::faults::FaultMemory;
 
 /// Which record.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -29,6 +33,31 @@ pub trait Storage {
     fn read(&mut self, block: Block, buf: &mut [u8]) -> Result<usize, StorageError>;
     /// Replaces a block.
     fn write(&mut self, block: Block, data: &[u8]) -> Result<(), StorageError>;
+
+    /// Runs `f` on a block's bytes. This reads them into a buffer on the
+    /// stack ([`RECORD_CAPACITY`]); a store whose bytes are in memory (a
+    /// chip's flash) lends them instead, which keeps that kilobyte off a
+    /// small target's stack (#14).
+    fn read_with<R>(&mut self, block: Block, f: impl FnOnce(&[u8]) -> R) -> Result<R, StorageError> {
+        let mut buf = [0u8; RECORD_CAPACITY];
+        let n = self.read(block, &mut buf)?;
+        Ok(f(buf.get(..n).ok_or(StorageError::TooLarge)?))
+    }
+
+    /// Replaces a block with what `f` writes into the room it is given,
+    /// returning the length written (or why it could not). This fills a
+    /// buffer on the stack and [`Storage::write`]s it; a store in memory
+    /// lets `f` write in place, as a flash sector is erased and then
+    /// programmed, so a failed `f` leaves the block empty there.
+    fn write_with(
+        &mut self,
+        block: Block,
+        f: impl FnOnce(&mut [u8]) -> Result<usize, RecordError>,
+    ) -> Result<(), RecordError> {
+        let mut buf = [0u8; RECORD_CAPACITY];
+        let n = f(&mut buf)?;
+        self.write(block, buf.get(..n).ok_or(RecordError::Payload)?).map_err(RecordError::Storage)
+    }
 }
 
 /// Why a record could not be used.
@@ -103,20 +132,33 @@ pub fn decode_record<T: DeserializeOwned>(bytes: &[u8], version: u16) -> Result<
 
 /// Reads and decodes a block.
 pub fn load<S: Storage, T: DeserializeOwned>(s: &mut S, block: Block, version: u16) -> Result<T, RecordError> {
-    let mut buf = [0u8; RECORD_CAPACITY];
-    let n = s.read(block, &mut buf).map_err(RecordError::Storage)?;
-    decode_record(buf.get(..n).ok_or(RecordError::Format)?, version)
+    s.read_with(block, |bytes| decode_record(bytes, version)).map_err(RecordError::Storage)?
 }
 
 /// Encodes and writes a block.
 pub fn store<S: Storage, T: Serialize>(s: &mut S, block: Block, version: u16, value: &T) -> Result<(), RecordError> {
-    let mut buf = [0u8; RECORD_CAPACITY];
-    let bytes = encode_record(value, version, &mut buf)?;
-    s.write(block, bytes).map_err(RecordError::Storage)
+    s.write_with(block, |room| encode_record(value, version, room).map(|bytes| bytes.len()))
 }
 
 /// Largest record, bytes (a 1 KiB flash page).
 pub const RECORD_CAPACITY: usize = 1024;
+
+/// The largest calibration record, bytes: postcard's bound on its payload
+/// (`MaxSize`, derived on every type in it) and the framing.
+pub const CALIBRATION_RECORD_MAX: usize = HEADER + Calibration::POSTCARD_MAX_SIZE + TRAILER;
+
+/// The largest fault memory record (every DTC slot used), bytes.
+pub const FAULT_MEMORY_RECORD_MAX: usize = HEADER + FaultMemory::POSTCARD_MAX_SIZE + TRAILER;
+
+const _: () = assert!(CALIBRATION_RECORD_MAX <= RECORD_CAPACITY && FAULT_MEMORY_RECORD_MAX <= RECORD_CAPACITY);
+
+/// The largest record of a block: the room a store must give it.
+pub const fn record_max(block: Block) -> usize {
+    match block {
+        Block::Calibration => CALIBRATION_RECORD_MAX,
+        Block::FaultMemory => FAULT_MEMORY_RECORD_MAX,
+    }
+}
 
 /// A RAM store: for tests, and for a chip without flash emulation.
 #[derive(Clone, Debug, Default)]
@@ -152,7 +194,45 @@ impl Storage for RamStorage {
 
 #[cfg(test)]
 mod tests {
-    use super::crc32;
+    use super::*;
+    use crate::Mode;
+    use crate::faults::{Dtc, DtcRecord, FAULT_CAPACITY, FreezeFrame};
+
+    #[test]
+    fn the_largest_records_are_as_long_as_their_bounds() {
+        // every DTC slot used; every integer at its largest, so that each
+        // varint takes its most bytes
+        let freeze = FreezeFrame {
+            time_ms: u32::MAX,
+            mode: Mode::Synergy,
+            engine_speed_rpm: f32::MAX,
+            vehicle_speed_kph: f32::MAX,
+            soc_pct: f32::MAX,
+            throttle_pct: f32::MAX,
+            can_id: u16::MAX,
+        };
+        let rec = DtcRecord { dtc: Dtc::MgOverspeed, active: true, occurrences: u16::MAX, freeze, last_ms: u32::MAX };
+        let mut fm = FaultMemory::default();
+        for _ in 0..FAULT_CAPACITY {
+            assert!(fm.records.push(rec).is_ok());
+        }
+        let mut buf = [0u8; RECORD_CAPACITY];
+        assert_eq!(encode_record(&fm, u16::MAX, &mut buf).map(|b| b.len()), Ok(FAULT_MEMORY_RECORD_MAX));
+        let cal = Calibration {
+            task_period_ms: u16::MAX,
+            step_budget_us: u32::MAX,
+            min_dwell_ms: u32::MAX,
+            timeout_cycles: u8::MAX,
+            e2e_max_delta: u8::MAX,
+            recovery_debounce_ms: u32::MAX,
+            synergy_retry_ms: u32::MAX,
+            drive_limit_debounce_ms: u32::MAX,
+            ..Calibration::default()
+        };
+        assert_eq!(encode_record(&cal, u16::MAX, &mut buf).map(|b| b.len()), Ok(CALIBRATION_RECORD_MAX));
+        assert_eq!(record_max(Block::FaultMemory), FAULT_MEMORY_RECORD_MAX);
+        assert_eq!(record_max(Block::Calibration), CALIBRATION_RECORD_MAX);
+    }
 
     #[test]
     fn crc32_has_the_catalogue_check_value() {

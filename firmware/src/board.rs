@@ -3,14 +3,12 @@
 //! for SLCAN, the FPGA's LED register for the malfunction lamp, SysTick for
 //! the 1 ms time base, and a RAM region the loader leaves alone as the
 //! "flash" of the calibration and fault memory.
-use core::cell::RefCell;
 use core::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 
-use cortex_m::interrupt::Mutex;
 use cortex_m::peripheral::SYST;
 use cortex_m::peripheral::syst::SystClkSource;
 use hev_ecu::driver::Clock;
-use hev_ecu::storage::{Block, Storage, StorageError};
+use hev_ecu::storage::{Block, CALIBRATION_RECORD_MAX, FAULT_MEMORY_RECORD_MAX, RecordError, Storage, StorageError};
 
 /// The core clock (MPS2: 25 MHz).
 pub const SYSCLK_HZ: u32 = 25_000_000;
@@ -184,14 +182,15 @@ impl Clock for BoardClock {
     }
 }
 
-/// One record's room in the "flash": the fault memory's record (16 DTCs
-/// with freeze frames) is the larger, some 500 B.
-const SLOT_BYTES: usize = 640;
-
-/// One record's room.
-struct Slot {
+/// One record's room in the "flash": its length (0: empty) and its bytes,
+/// as many as the block's largest record (`storage::record_max`).
+struct Slot<const N: usize> {
     len: u32,
-    bytes: [u8; SLOT_BYTES],
+    bytes: [u8; N],
+}
+
+impl<const N: usize> Slot<N> {
+    const EMPTY: Self = Slot { len: 0, bytes: [0; N] };
 }
 
 /// The calibration and fault memory records, in RAM the loader does not
@@ -199,46 +198,88 @@ struct Slot {
 /// flash sector keeps them. Garbage at power-up fails the records' magic
 /// and CRC-32, and the ECU starts from its defaults.
 #[unsafe(link_section = ".uninit.hev_nv")]
-static mut NV: [Slot; 2] = [const { Slot { len: 0, bytes: [0; SLOT_BYTES] } }; 2];
+static mut NV_CALIBRATION: Slot<CALIBRATION_RECORD_MAX> = Slot::EMPTY;
+#[unsafe(link_section = ".uninit.hev_nv")]
+static mut NV_FAULT_MEMORY: Slot<FAULT_MEMORY_RECORD_MAX> = Slot::EMPTY;
 
-static NV_LOCK: Mutex<RefCell<()>> = Mutex::new(RefCell::new(()));
+/// A block's slot: its length and its bytes.
+///
+/// # Safety
+/// No other reference to the slot may be live: the callers hold a critical
+/// section (one core) and keep the references inside it.
+///
+/// The slots are reached through `black_box`: what the "flash" holds was
+/// written before this boot (or by a tool), not by this program, so the
+/// compiler must not take their initialisers for their contents (the
+/// calibration's slot, which the image itself never writes, would fold to
+/// empty).
+unsafe fn slot(block: Block) -> (&'static mut u32, &'static mut [u8]) {
+    // SAFETY: per the contract above.
+    unsafe {
+        match block {
+            Block::Calibration => {
+                let s = &mut *core::hint::black_box(core::ptr::addr_of_mut!(NV_CALIBRATION));
+                (&mut s.len, &mut s.bytes)
+            }
+            Block::FaultMemory => {
+                let s = &mut *core::hint::black_box(core::ptr::addr_of_mut!(NV_FAULT_MEMORY));
+                (&mut s.len, &mut s.bytes)
+            }
+        }
+    }
+}
 
 /// The records' storage.
 pub struct NvStorage;
 
-fn slot(block: Block) -> usize {
-    match block {
-        Block::Calibration => 0,
-        Block::FaultMemory => 1,
-    }
-}
-
 impl Storage for NvStorage {
     fn read(&mut self, block: Block, buf: &mut [u8]) -> Result<usize, StorageError> {
-        cortex_m::interrupt::free(|cs| {
-            let _g = NV_LOCK.borrow(cs).borrow_mut();
-            // SAFETY: the only access to NV, inside a critical section.
-            let s = unsafe { &(*core::ptr::addr_of!(NV))[slot(block)] };
-            let n = s.len as usize;
-            if n == 0 || n > SLOT_BYTES {
-                return Err(StorageError::Empty);
-            }
-            let out = buf.get_mut(..n).ok_or(StorageError::TooLarge)?;
-            out.copy_from_slice(&s.bytes[..n]);
-            Ok(n)
+        self.read_with(block, |bytes| {
+            let out = buf.get_mut(..bytes.len()).ok_or(StorageError::TooLarge)?;
+            out.copy_from_slice(bytes);
+            Ok(bytes.len())
+        })?
+    }
+
+    /// The slot's bytes themselves, as a memory-mapped flash lends them.
+    fn read_with<R>(&mut self, block: Block, f: impl FnOnce(&[u8]) -> R) -> Result<R, StorageError> {
+        cortex_m::interrupt::free(|_| {
+            // SAFETY: inside a critical section; the references end with it.
+            let (len, bytes) = unsafe { slot(block) };
+            let stored = bytes.get(..*len as usize).filter(|b| !b.is_empty()).ok_or(StorageError::Empty)?;
+            Ok(f(stored))
         })
     }
 
     fn write(&mut self, block: Block, data: &[u8]) -> Result<(), StorageError> {
-        if data.len() > SLOT_BYTES {
-            return Err(StorageError::TooLarge);
-        }
-        cortex_m::interrupt::free(|cs| {
-            let _g = NV_LOCK.borrow(cs).borrow_mut();
-            // SAFETY: as above.
-            let s = unsafe { &mut (*core::ptr::addr_of_mut!(NV))[slot(block)] };
-            s.bytes[..data.len()].copy_from_slice(data);
-            s.len = data.len() as u32;
+        self.write_with(block, |room| {
+            room.get_mut(..data.len()).ok_or(RecordError::Storage(StorageError::TooLarge))?.copy_from_slice(data);
+            Ok(data.len())
+        })
+        .map_err(|e| match e {
+            RecordError::Storage(e) => e,
+            _ => StorageError::Device,
+        })
+    }
+
+    /// Written in place, as a sector is erased and programmed: the slot
+    /// reads as empty until `f` has succeeded. Each slot holds its block's
+    /// largest record (`storage::record_max`, held to postcard's bound by
+    /// the ECU's tests), so a record that encodes always fits.
+    fn write_with(
+        &mut self,
+        block: Block,
+        f: impl FnOnce(&mut [u8]) -> Result<usize, RecordError>,
+    ) -> Result<(), RecordError> {
+        cortex_m::interrupt::free(|_| {
+            // SAFETY: as in `read_with`.
+            let (len, bytes) = unsafe { slot(block) };
+            *len = 0;
+            let n = f(bytes)?;
+            if n > bytes.len() {
+                return Err(RecordError::Storage(StorageError::TooLarge));
+            }
+            *len = n as u32;
             Ok(())
         })
     }

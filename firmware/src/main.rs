@@ -12,21 +12,23 @@
 //!   kept over a reset ([`board::NvStorage`]);
 //! - no heap; a panic prints its reason over semihosting and exits.
 //!
-//! Every 10 s (and when lines are discarded) it prints a status line over
-//! semihosting: steps, lateness, deadline misses, SLCAN lines discarded,
-//! the stack's high-water mark.
+//! Every 10 s, and when lines are discarded or the DTC count changes, it
+//! prints a status line over semihosting: steps, lateness, deadline misses,
+//! SLCAN lines discarded, the stack's high-water mark.
 #![no_std]
 #![no_main]
 
 mod board;
 mod slcan_can;
+mod vectors;
 
 use core::sync::atomic::Ordering;
 
 use cortex_m_rt::{entry, exception};
 use cortex_m_semihosting::debug;
-use hev_ecu::Ecu;
 use hev_ecu::driver::EcuDriver;
+use hev_ecu::faults::FaultMemory;
+use hev_ecu::{Calibration, Ecu};
 
 use board::{BoardClock, Led0, NvStorage, Uart0};
 use slcan_can::SlcanCan;
@@ -71,12 +73,21 @@ fn SysTick() {
     board::tick_1ms();
 }
 
-/// Every device interrupt; the only one unmasked is UART0's receive
-/// interrupt, which wakes the core from `wfi`: it is acknowledged here and
-/// the byte is read by the main loop.
-#[exception]
-unsafe fn DefaultHandler(_irqn: i16) {
+/// UART0's receive interrupt (IRQ 0), the only one unmasked: it wakes the
+/// core from `wfi`; it is acknowledged here and the byte is read by the
+/// main loop.
+#[unsafe(no_mangle)]
+extern "C" fn UART0RX() {
     board::Uart0::clear_rx_interrupt();
+}
+
+/// Any other exception (the faults have HardFault): halt, naming it.
+#[exception]
+unsafe fn DefaultHandler(irqn: i16) {
+    let mut l = Report::new();
+    l.s("hev-ecu-firmware: halted: unexpected exception ").n(irqn.unsigned_abs() as u64);
+    l.print();
+    debug::exit(debug::EXIT_FAILURE);
 }
 
 #[entry]
@@ -88,9 +99,11 @@ fn main() -> ! {
     let lockstep_boot = board::lockstep_requested();
     board::LOCKSTEP.store(lockstep_boot, Ordering::Release);
     let mut storage = NvStorage;
-    let ecu = Ecu::from_storage(&mut storage, 0);
-    let dtcs_kept = ecu.faults().records.len();
+    let ecu = Ecu::new(Calibration::default(), FaultMemory::default());
     let mut driver = EcuDriver::new(ecu, SlcanCan::new(Uart0::new()), BoardClock, Led0);
+    // the stored records, into the driver's ECU in place (one ECU on the stack)
+    driver.ecu.restore(&mut storage, 0);
+    let dtcs_kept = driver.ecu.faults().records.len();
     let mut l = Report::new();
     l.s("hev-ecu-firmware: mps2-an386, SLCAN on UART0, 10 ms task ");
     l.s(if lockstep_boot { "on each PLANT_Sync (lockstep)" } else { "on SysTick" });
@@ -99,7 +112,7 @@ fn main() -> ! {
     let (mut steps, mut misses, mut worst_late_us) = (0u32, 0u32, 0u64);
     // core cycles per step with its frames (an instruction count under -icount)
     let (mut step_cycles_max, mut step_cycles_sum) = (0u64, 0u64);
-    let mut reported_discards = 0u32;
+    let (mut reported_discards, mut reported_dtcs) = (0u32, dtcs_kept);
     loop {
         let lockstep = board::LOCKSTEP.load(Ordering::Relaxed);
         if !lockstep {
@@ -137,11 +150,15 @@ fn main() -> ! {
         }
         let _ = driver.persist(&mut storage);
         let discarded = driver.can().discarded();
-        if discarded != reported_discards || (steps > 0 && steps % 1000 == 0 && !driver.can().reported_at(steps)) {
-            reported_discards = discarded;
+        let dtcs = driver.ecu.faults().records.len();
+        if discarded != reported_discards
+            || dtcs != reported_dtcs
+            || (steps > 0 && steps % 1000 == 0 && !driver.can().reported_at(steps))
+        {
+            (reported_discards, reported_dtcs) = (discarded, dtcs);
             let mut l = Report::new();
             l.s("hev-ecu-firmware: ").n(u64::from(steps)).s(" steps, mode ").s(driver.ecu.mode().name());
-            l.s(", ").n(driver.ecu.faults().records.len() as u64).s(" DTC(s), lateness max ").n(worst_late_us);
+            l.s(", ").n(dtcs as u64).s(" DTC(s), lateness max ").n(worst_late_us);
             l.s(" us, ").n(u64::from(misses)).s(" over 10 ms, ").n(u64::from(driver.ecu.deadline_misses()));
             l.s(" deadline misses, slcan ").n(u64::from(discarded)).s(" lines discarded, ");
             l.n(u64::from(driver.can().tx_dropped())).s(" frames not sent, stack ").n(stack_used_b() as u64).s(" B");
@@ -158,10 +175,11 @@ fn main() -> ! {
 }
 
 /// A status line, written without `core::fmt` (which would double the
-/// image): text and decimal numbers into a fixed buffer, then one
-/// semihosting write.
+/// image): text and decimal numbers through a small buffer, which goes out
+/// over semihosting whenever it fills and at the end of the line (a line
+/// buffer of its own length would sit on the stack: #14's 4 KiB).
 struct Report {
-    buf: heapless::Vec<u8, 256>,
+    buf: heapless::Vec<u8, 64>,
 }
 
 impl Report {
@@ -169,9 +187,23 @@ impl Report {
         Report { buf: heapless::Vec::new() }
     }
 
+    fn push(&mut self, b: u8) {
+        if self.buf.is_full() {
+            self.flush();
+        }
+        let _ = self.buf.push(b);
+    }
+
+    fn flush(&mut self) {
+        if let Ok(mut out) = cortex_m_semihosting::hio::hstdout() {
+            let _ = out.write_all(&self.buf);
+        }
+        self.buf.clear();
+    }
+
     fn s(&mut self, text: &str) -> &mut Self {
         for b in text.bytes() {
-            let _ = self.buf.push(b);
+            self.push(b);
         }
         self
     }
@@ -179,25 +211,23 @@ impl Report {
     fn n(&mut self, mut v: u64) -> &mut Self {
         let mut digits = [0u8; 20];
         let mut k = digits.len();
-        loop {
+        while let Some(d) = k.checked_sub(1).and_then(|i| digits.get_mut(i)) {
             k -= 1;
-            digits[k] = b'0' + (v % 10) as u8;
+            *d = b'0' + (v % 10) as u8;
             v /= 10;
             if v == 0 {
                 break;
             }
         }
-        for d in &digits[k..] {
-            let _ = self.buf.push(*d);
+        for d in digits.get(k..).unwrap_or(&[]) {
+            self.push(*d);
         }
         self
     }
 
     fn print(&mut self) {
-        let _ = self.buf.push(b'\n');
-        if let Ok(mut out) = cortex_m_semihosting::hio::hstdout() {
-            let _ = out.write_all(&self.buf);
-        }
+        self.push(b'\n');
+        self.flush();
     }
 }
 

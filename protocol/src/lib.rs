@@ -23,7 +23,8 @@ pub use frame::CanFrame;
 #[allow(missing_docs, clippy::all)]
 pub mod messages {
     use crate::DecodeError;
-    use crate::signal::{MessageSpec, SendType, SignalError, SignalLimits, SignalSpec};
+    use crate::e2e::E2eConfig;
+    use crate::signal::{MessageSpec, SendType, SignalCodec, SignalError, SignalLimits, SignalSpec};
     include!(concat!(env!("OUT_DIR"), "/messages.rs"));
 }
 
@@ -93,7 +94,7 @@ pub fn decode_frame<F: Frame>(frame: &F) -> Result<Message, DecodeError> {
 /// The message as a frame of any `embedded_can` type (`None` only if that
 /// type refuses an 11-bit, 8-byte data frame).
 pub fn to_frame<F: Frame>(msg: &Message) -> Option<F> {
-    let id = embedded_can::StandardId::new(msg.spec().id)?;
+    let id = embedded_can::StandardId::new(msg.id())?;
     F::new(id, msg.as_bytes())
 }
 
@@ -101,7 +102,7 @@ impl Message {
     /// Writes the next alive counter and the CRC (no-op for a message
     /// without E2E).
     pub fn protect(&mut self, sender: &mut e2e::E2eSender) {
-        if let Some(cfg) = self.spec().e2e {
+        if let Some(cfg) = self.e2e() {
             sender.protect(cfg.data_id, self.as_bytes_mut());
         }
     }

@@ -209,7 +209,31 @@ impl core::fmt::Display for SignalError {
     }
 }
 
-impl SignalSpec {
+/// What a signal's accessors need of it, and nothing else: its layout, its
+/// scaling and the range a value saturates into. The generated accessors
+/// read and write through a table of these (`*_CODECS`, made from the
+/// [`SignalSpec`] table by [`SignalSpec::codec`]), so that an image that
+/// only encodes and decodes does not link the names, units and value
+/// tables (#14: about 10 KB of the Cortex-M image's flash).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SignalCodec {
+    /// Least significant bit, counted from bit 0 of byte 0.
+    pub start_bit: u8,
+    /// Width in bits.
+    pub size: u8,
+    /// Two's complement raw value.
+    pub signed: bool,
+    /// physical = raw × factor + offset.
+    pub factor: f64,
+    /// physical = raw × factor + offset.
+    pub offset: f64,
+    /// The bottom of [`SignalSpec::physical_range`].
+    pub phys_min: f64,
+    /// Its top.
+    pub phys_max: f64,
+}
+
+impl SignalCodec {
     #[inline]
     const fn mask(&self) -> u64 {
         if self.size >= 64 { u64::MAX } else { (1u64 << self.size) - 1 }
@@ -219,16 +243,6 @@ impl SignalSpec {
     #[inline]
     pub fn get_unsigned(&self, data: &[u8; 8]) -> u64 {
         (u64::from_le_bytes(*data) >> self.start_bit) & self.mask()
-    }
-
-    /// The raw value in a payload read as one little-endian word, signed or
-    /// not: [`SignalSpec::get_raw`] as a `const fn` of the layout, for the
-    /// generated checks.
-    #[inline(always)]
-    pub const fn raw_field(word: u64, start_bit: u8, size: u8, signed: bool) -> i64 {
-        let mask = if size >= 64 { u64::MAX } else { (1u64 << size) - 1 };
-        let u = (word >> start_bit) & mask;
-        if signed && size < 64 && (u >> (size - 1)) & 1 == 1 { (u | !mask) as i64 } else { u as i64 }
     }
 
     /// The raw bits, sign-extended where the signal is signed.
@@ -254,6 +268,79 @@ impl SignalSpec {
         self.get_raw(data) as f64 * self.factor + self.offset
     }
 
+    /// Writes raw bits without any check (bits beyond the width are dropped).
+    // inlined into each setter on a host (its constants fold: #15's ECU
+    // budget); a call on the target, whose build is for size (#14)
+    #[cfg_attr(target_os = "none", inline)]
+    #[cfg_attr(not(target_os = "none"), inline(always))]
+    pub fn set_raw_unchecked(&self, data: &mut [u8; 8], raw: i64) {
+        let mask = self.mask() << self.start_bit;
+        let word = u64::from_le_bytes(*data);
+        let bits = ((raw as u64) << self.start_bit) & mask;
+        *data = ((word & !mask) | bits).to_le_bytes();
+    }
+
+    /// [`SignalSpec::set_physical_saturating`].
+    #[cfg_attr(target_os = "none", inline)]
+    #[cfg_attr(not(target_os = "none"), inline(always))]
+    pub fn set_physical_saturating(&self, data: &mut [u8; 8], value: f64) -> bool {
+        let v = if value.is_nan() { 0.0 } else { value };
+        let clamped = clamp(v, self.phys_min, self.phys_max);
+        let (lo, hi) = bit_range(self.size, self.signed);
+        let raw = clamp(libm::rint((clamped - self.offset) / self.factor), lo as f64, hi as f64);
+        self.set_raw_unchecked(data, raw as i64);
+        value.is_nan() || clamped != v
+    }
+}
+
+impl SignalSpec {
+    /// What the accessors need: layout, scaling, saturation range.
+    pub const fn codec(&self) -> SignalCodec {
+        let (phys_min, phys_max) = self.physical_range();
+        SignalCodec {
+            start_bit: self.start_bit,
+            size: self.size,
+            signed: self.signed,
+            factor: self.factor,
+            offset: self.offset,
+            phys_min,
+            phys_max,
+        }
+    }
+
+    /// The raw bits, zero-extended.
+    #[inline]
+    pub fn get_unsigned(&self, data: &[u8; 8]) -> u64 {
+        self.codec().get_unsigned(data)
+    }
+    /// The raw value in a payload read as one little-endian word, signed or
+    /// not: [`SignalSpec::get_raw`] as a `const fn` of the layout, for the
+    /// generated checks.
+    #[inline(always)]
+    pub const fn raw_field(word: u64, start_bit: u8, size: u8, signed: bool) -> i64 {
+        let mask = if size >= 64 { u64::MAX } else { (1u64 << size) - 1 };
+        let u = (word >> start_bit) & mask;
+        if signed && size < 64 && (u >> (size - 1)) & 1 == 1 { (u | !mask) as i64 } else { u as i64 }
+    }
+
+    /// The raw bits, sign-extended where the signal is signed.
+    #[inline]
+    pub fn get_signed(&self, data: &[u8; 8]) -> i64 {
+        self.codec().get_signed(data)
+    }
+
+    /// The raw value as the DBC reads it (signed or not).
+    #[inline]
+    pub fn get_raw(&self, data: &[u8; 8]) -> i64 {
+        self.codec().get_raw(data)
+    }
+
+    /// The physical value: raw × factor + offset.
+    #[inline]
+    pub fn get_physical(&self, data: &[u8; 8]) -> f64 {
+        self.codec().get_physical(data)
+    }
+
     /// The name the value table gives the raw value, if any.
     pub fn choice(&self, raw: i64) -> Option<&'static str> {
         self.choices.iter().find(|(v, _)| *v == raw).map(|(_, n)| *n)
@@ -264,7 +351,7 @@ impl SignalSpec {
         bit_range(self.size, self.signed)
     }
 
-    fn has_range(&self) -> bool {
+    const fn has_range(&self) -> bool {
         !(self.min == 0.0 && self.max == 0.0)
     }
 
@@ -286,10 +373,7 @@ impl SignalSpec {
     #[cfg_attr(target_os = "none", inline)]
     #[cfg_attr(not(target_os = "none"), inline(always))]
     pub fn set_raw_unchecked(&self, data: &mut [u8; 8], raw: i64) {
-        let mask = self.mask() << self.start_bit;
-        let word = u64::from_le_bytes(*data);
-        let bits = ((raw as u64) << self.start_bit) & mask;
-        *data = ((word & !mask) | bits).to_le_bytes();
+        self.codec().set_raw_unchecked(data, raw)
     }
 
     /// Writes a raw value after checking it against the DBC range.
@@ -327,7 +411,7 @@ impl SignalSpec {
     // budget); a call on the target, whose build is for size (#14)
     #[cfg_attr(target_os = "none", inline)]
     #[cfg_attr(not(target_os = "none"), inline(always))]
-    pub fn physical_range(&self) -> (f64, f64) {
+    pub const fn physical_range(&self) -> (f64, f64) {
         if self.has_range() {
             (self.min, self.max)
         } else {
@@ -346,13 +430,7 @@ impl SignalSpec {
     #[cfg_attr(target_os = "none", inline)]
     #[cfg_attr(not(target_os = "none"), inline(always))]
     pub fn set_physical_saturating(&self, data: &mut [u8; 8], value: f64) -> bool {
-        let (min, max) = self.physical_range();
-        let v = if value.is_nan() { 0.0 } else { value };
-        let clamped = v.clamp(min, max);
-        let (lo, hi) = self.bit_range();
-        let raw = libm::rint((clamped - self.offset) / self.factor).clamp(lo as f64, hi as f64);
-        self.set_raw_unchecked(data, raw as i64);
-        value.is_nan() || clamped != v
+        self.codec().set_physical_saturating(data, value)
     }
 
     fn out_of_range(&self, value: f64) -> SignalError {
@@ -419,6 +497,23 @@ impl MessageSpec {
     pub fn range_violations<'a>(&'a self, data: &'a [u8; 8]) -> impl Iterator<Item = &'static SignalSpec> + 'a {
         self.signals.iter().filter(move |s| !s.raw_in_range(s.get_raw(data)))
     }
+}
+
+/// `x` held to `lo..=hi`, the two comparisons of `f64::clamp` (so the same
+/// value wherever that one does not panic; NaN stays NaN), without its
+/// panic when `lo > hi` (the result is then `hi`). That panic's message
+/// formats floats, which links core's float formatting (~9 KB) into the
+/// firmware image (#14), and an inverted DBC range must not panic anyway.
+#[inline]
+pub fn clamp(x: f64, lo: f64, hi: f64) -> f64 {
+    let mut x = x;
+    if x < lo {
+        x = lo;
+    }
+    if x > hi {
+        x = hi;
+    }
+    x
 }
 
 #[cfg(test)]

@@ -6,6 +6,9 @@
 #![no_std]
 #![no_main]
 
+#[path = "../vectors.rs"]
+mod vectors;
+
 use core::hint::black_box;
 
 use cortex_m_rt::entry;

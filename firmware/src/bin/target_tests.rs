@@ -10,6 +10,9 @@
 #![no_std]
 #![no_main]
 
+#[path = "../vectors.rs"]
+mod vectors;
+
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hio};
 use hev_ecu::testbench::TESTS;
