@@ -327,6 +327,55 @@ def test_hev_fil_stops_and_says_so_when_the_emulated_chip_dies_mid_run(hev, tmp_
     assert time.monotonic() - t < 10, "it waited for the dead chip"
 
 
+def test_hev_fil_runs_the_image_in_real_time_and_a_lost_link_leaves_the_plant_in_its_safe_defaults(hev, tmp_path):
+    """`hev fil --realtime`: the plant on the wall clock, the image on its
+    own SysTick, each reporting its lateness. The emulator is killed mid-run
+    (the link to the image gone, as a killed bridge takes it): the plant
+    runs on alone and its command timeout puts the safe defaults in force
+    within 100 ms; the run ends at its end, exit 1 naming the emulator's end."""
+    if not FW.exists():
+        Image.build()
+    pidfile = tmp_path / "qemu.pid"
+    wrapper = tmp_path / "qemu"
+    wrapper.write_text(f"#!/bin/sh\necho $$ > {pidfile}\nexec qemu-system-arm \"$@\"\n")
+    wrapper.chmod(0o755)
+    log, csv = tmp_path / "run.log", tmp_path / "run.csv"
+    p = subprocess.Popen([hev, "fil", "recharge", "--realtime", "--image", str(FW), "--qemu", str(wrapper),
+                          "--log", str(log), "--csv", str(csv)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # charging, as the image commands it: its ECU_ActuatorCommand frames
+    # (0x200) arrive; then the chip dies
+    end = time.monotonic() + 60
+    while not (log.exists() and log.read_text().count(" 200#") > 300):
+        assert p.poll() is None, p.communicate()
+        assert time.monotonic() < end, "the image never commanded the plant"
+        time.sleep(0.05)
+    os.kill(int(pidfile.read_text()), 9)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 1 and "the image's link was lost mid-run" in err and "signal: 9" in err, out + err
+    m = re.search(r"real time on the image's SLCAN link: .* tick lateness p50 (\d+) us p99 (\d+) us max (\d+) us, "
+                  r"(\d+) deadline misses", out)
+    assert m, out
+    print(m.group(0))
+    m = re.search(r"link lost at (\d+) ms \((.*)\); the ECU's last command at (\d+) ms; "
+                  r"the plant's safe defaults from (\d+) ms, (\d+) ms after the ECU's last command", out)
+    assert m, out
+    lost_ms, last_ms, safe_ms = int(m.group(1)), int(m.group(3)), int(m.group(4))
+    print(m.group(0))
+    # the command timeout (100 ms, strictly exceeded: the step after it)
+    assert safe_ms - last_ms <= 101 and safe_ms - lost_ms <= 100, (last_ms, lost_ms, safe_ms)
+    assert 1_000 < last_ms < 19_000, last_ms
+    # the run went on to its end without the ECU: 20 s of samples, the
+    # engine left at idle with the bands released from the safe defaults on
+    rows = csv.read_text().splitlines()
+    head = rows[0].split(",")
+    last = dict(zip(head, rows[-1].split(",")))
+    assert float(last["time_s"]) == 20.0, last["time_s"]
+    # the image's own account while it ran: its steps' lateness, none over 10 ms
+    status = [s for s in out.splitlines() if re.match(r"image: hev-ecu-firmware: \d+ steps", s)]
+    assert status and " 0 over 10 ms" in status[-1], status
+
+
 def test_the_controllers_tests_pass_on_the_target():
     """hev_ecu::testbench's tests (Table 1's modes, the band interlock, E2E,
     input timeouts, the stored records), built for the Cortex-M4 and run on

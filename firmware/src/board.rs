@@ -158,14 +158,22 @@ impl BoardClock {
     /// again if a SysTick came between the two. Under QEMU's `-icount
     /// shift=0` a cycle is 40 instructions, which makes this an
     /// instruction counter.
+    ///
+    /// A wrap of the counter whose exception has not run yet (pending: the
+    /// core was in a critical section, or the emulator has not delivered
+    /// it) counts its millisecond too; otherwise the count would go back by
+    /// one (a step measured as 2^64 − 1 ms long).
     pub fn cycles() -> u64 {
         const PER_MS: u32 = SYSCLK_HZ / 1000;
         loop {
             let ms = MS.load(Ordering::Acquire);
+            let pending_before = cortex_m::peripheral::SCB::is_pendst_pending();
             let cvr = SYST::get_current();
-            if MS.load(Ordering::Acquire) == ms {
+            let pending_after = cortex_m::peripheral::SCB::is_pendst_pending();
+            if MS.load(Ordering::Acquire) == ms && pending_before == pending_after {
                 let reload = PER_MS - 1;
-                return u64::from(ms) * u64::from(PER_MS) + u64::from(reload - cvr.min(reload));
+                let ms = u64::from(ms) + u64::from(pending_after);
+                return ms * u64::from(PER_MS) + u64::from(reload - cvr.min(reload));
             }
         }
     }

@@ -179,7 +179,7 @@ enum Cmd {
         #[command(flatten)]
         vehicle: VehicleArgs,
     },
-    /// Firmware in the loop: the ECU's own Cortex-M4 image on QEMU's emulated Arm MPS2 AN386 (its CAN an SLCAN link on UART0) against the plant, in lockstep, for a scenario. Starts the emulator, runs, stops it; the trace is the one `hev plant --lockstep` writes against `hev ecu --lockstep` on vcan0, byte for byte. Exits 1 naming the part that failed (emulator, image, link, unanswered ticks).
+    /// Firmware in the loop: the ECU's own Cortex-M4 image on QEMU's emulated Arm MPS2 AN386 (its CAN an SLCAN link on UART0) against the plant, for a scenario. Starts the emulator, runs, stops it. In lockstep (the default) the trace is the one `hev plant --lockstep` writes against `hev ecu --lockstep` on vcan0, byte for byte; with --realtime the plant keeps the wall clock and the image its SysTick, and a link lost mid-run leaves the plant running into its safe defaults (reported). Exits 1 naming the part that failed (emulator, image, link, unanswered ticks).
     Fil {
         /// Built-in scenario or a scenario file.
         scenario: String,
@@ -199,8 +199,11 @@ enum Cmd {
         #[arg(long, default_value = "vcan0")]
         channel: String,
         /// Counts instructions: the emulator's clock advances 1 ns per instruction (QEMU -icount shift=0), and the image's cycles per step become instructions per step (slower).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "realtime")]
         icount: bool,
+        /// Real time: the plant on the wall clock, the image on its own SysTick (its step lateness and deadline misses in its status lines), instead of lockstep.
+        #[arg(long)]
+        realtime: bool,
         #[command(flatten)]
         clock: ClockArgs,
         #[command(flatten)]
@@ -381,11 +384,12 @@ fn dispatch(cmd: Cmd) -> Result<(), CliError> {
         Cmd::Console { can, record_inputs, initial_soc_pct } => console(can, record_inputs, initial_soc_pct),
         Cmd::Report { out, from: Some(trace), .. } => report_trace(&trace, &out),
         Cmd::Report { out, from: None, vehicle } => report(&out, &vehicle.load()?),
-        Cmd::Fil { scenario, image, qemu, log, csv, channel, icount, clock, vehicle } => {
+        Cmd::Fil { scenario, image, qemu, log, csv, channel, icount, realtime, clock, vehicle } => {
             let params = vehicle.load()?;
             let t0_us = clock.t0_us()?;
             hev_host::stop_on_signals();
-            fil(&scenario, &image, (&qemu, icount), &channel, PlantFiles { log, csv, t0_us }, &params)
+            let timing = if realtime { Timing::RealTime } else { Timing::Lockstep };
+            fil(&scenario, &image, (&qemu, icount, timing), &channel, PlantFiles { log, csv, t0_us }, &params)
         }
         Cmd::Plant { scenario, can, lockstep, no_driver, log, csv, rt_priority, clock, vehicle } => {
             let params = vehicle.load()?;
@@ -726,7 +730,7 @@ fn plant(
 fn fil(
     scenario: &str,
     image: &Path,
-    (qemu, icount): (&str, bool),
+    (qemu, icount, timing): (&str, bool, Timing),
     channel: &str,
     files: PlantFiles,
     params: &VehicleParams,
@@ -738,7 +742,7 @@ fn fil(
         channel,
         scenario: &sc,
         drive: true,
-        timing: Timing::Lockstep,
+        timing,
         params,
         log: trace.as_mut().map(|w| w as &mut dyn Write),
         t0_us: files.t0_us,
@@ -747,10 +751,27 @@ fn fil(
     };
     let r = hev_host::fil::run(hev_host::fil::FilOptions { image, qemu, icount, plant })?;
     files.flush_trace(trace)?;
-    print_plant_run(&sc, &r.plant, files.csv.as_deref(), "the image's SLCAN link", true, params)?;
+    let lockstep = timing == Timing::Lockstep;
+    print_plant_run(&sc, &r.plant, files.csv.as_deref(), "the image's SLCAN link", lockstep, params)?;
     println!("SLCAN lines refused on the link: {}", r.refused);
     for line in &r.image_output {
         println!("image: {line}");
+    }
+    if let Some(loss) = &r.plant.link_lost {
+        let ms = |t: Option<u64>| t.map_or_else(|| "never".to_string(), |t| format!("{} ms", t));
+        let after = match (loss.last_command_ms, loss.safe_defaults_ms) {
+            (Some(c), Some(s)) => format!(", {} ms after the ECU's last command", s.saturating_sub(c)),
+            _ => String::new(),
+        };
+        println!(
+            "link lost at {} ms ({}); the ECU's last command at {}; the plant's safe defaults from {}{after}",
+            loss.at_ms,
+            loss.why,
+            ms(loss.last_command_ms),
+            ms(loss.safe_defaults_ms)
+        );
+        let end = r.emulator_end.clone().unwrap_or_else(|| "the emulator was still running".to_string());
+        return Err(hev_host::HostError::from(hev_host::fil::FilError::LostMidRun { at_ms: loss.at_ms, end }).into());
     }
     if icount {
         // the last status line's "step cycles mean M max X", 40 instructions a cycle

@@ -3,11 +3,17 @@
 //! UART0, and the plant process on the other end of that link.
 //!
 //! The plant drives the image directly through [`SlcanBus`] (what `slcand`
-//! would do for a kernel bus), in lockstep: each PLANT_Sync waits for the
-//! image's ECU_SyncAck, so the run is deterministic and its trace is, byte
-//! for byte, the one the host ECU gives on vcan0 and the in-process bus
-//! with `--handshake`. One call starts the emulator, opens the link, runs
-//! the scenario and stops the emulator, whatever happened.
+//! would do for a kernel bus), either
+//! - in lockstep: each PLANT_Sync waits for the image's ECU_SyncAck, so the
+//!   run is deterministic and its trace is, byte for byte, the one the host
+//!   ECU gives on vcan0 and the in-process bus with `--handshake`; or
+//! - in real time: the plant on the wall clock, the image on its own
+//!   SysTick; the image reports its step lateness and deadline misses, and
+//!   a link lost mid-run (the emulator or the link gone) leaves the plant
+//!   running alone into its safe defaults.
+//!
+//! One call starts the emulator, opens the link, runs the scenario and
+//! stops the emulator, whatever happened.
 use std::io::{BufRead, BufReader};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
@@ -54,6 +60,15 @@ pub enum FilError {
         /// What it printed.
         output: String,
     },
+    /// Real time: the link to the image was lost mid-run (the plant ran on
+    /// into its safe defaults; the run's report was printed).
+    #[error("the image's link was lost mid-run at {at_ms} ms: {end}")]
+    LostMidRun {
+        /// Simulated time the loss was seen, ms.
+        at_ms: u64,
+        /// The emulator's end, if it ended.
+        end: String,
+    },
     /// The image did not answer every tick.
     #[error("the image left {ticks} lockstep tick(s) unanswered; it printed:\n{output}")]
     Unanswered {
@@ -74,8 +89,8 @@ pub struct FilOptions<'a> {
     /// per instruction, so the image's cycle counts are instruction counts
     /// (40 per 25 MHz cycle). Slower.
     pub icount: bool,
-    /// The plant's run: its scenario, vehicle, trace, channel name. Its
-    /// `iface` names the link in errors; it always runs in lockstep.
+    /// The plant's run: its scenario, vehicle, trace, channel name, timing
+    /// (lockstep or real time). Its `iface` names the link in errors.
     pub plant: PlantHostOptions<'a>,
 }
 
@@ -89,6 +104,8 @@ pub struct FilRun {
     /// Lines refused on the link (the image's BEL answers, and lines from
     /// it this end could not parse).
     pub refused: u32,
+    /// Real time, link lost: how the emulator ended, if it had.
+    pub emulator_end: Option<String>,
 }
 
 /// The emulator, stopped when dropped.
@@ -123,11 +140,15 @@ fn start(o: &FilOptions<'_>, port: u16) -> Result<Emulator, HostError> {
     if !o.image.is_file() {
         return Err(FilError::ImageMissing { path: o.image.to_path_buf() }.into());
     }
+    // in lockstep its semihosting command line asks for lockstep from boot
+    let semihosting = match o.plant.timing {
+        plant_host::Timing::Lockstep => "enable=on,target=native,arg=hev-ecu-firmware,arg=lockstep",
+        plant_host::Timing::RealTime => "enable=on,target=native,arg=hev-ecu-firmware",
+    };
     let mut child = Command::new(o.qemu)
         .args(["-M", "mps2-an386", "-nographic", "-monitor", "none"])
         .args(if o.icount { &["-icount", "shift=0,align=off,sleep=off"][..] } else { &[][..] })
-        // its semihosting command line asks for lockstep from boot
-        .args(["-semihosting-config", "enable=on,target=native,arg=hev-ecu-firmware,arg=lockstep", "-kernel"])
+        .args(["-semihosting-config", semihosting, "-kernel"])
         .arg(o.image)
         .args(["-serial", &format!("tcp:127.0.0.1:{port},server=on,wait=on,nodelay=on")])
         .stdin(Stdio::null())
@@ -194,7 +215,11 @@ pub fn run(o: FilOptions<'_>) -> Result<FilRun, HostError> {
     let mut emu = start(&o, port)?;
     let stream = connect(&mut emu, port)?;
     let link = format!("{} (mps2-an386 UART0 on tcp:127.0.0.1:{port})", o.plant.iface);
-    let mut bus = match SlcanBus::open(stream, &link, Duration::from_millis(1)) {
+    let wait = match o.plant.timing {
+        plant_host::Timing::Lockstep => Some(Duration::from_millis(1)),
+        plant_host::Timing::RealTime => None,
+    };
+    let mut bus = match SlcanBus::open(stream, &link, wait) {
         Ok(bus) => bus,
         // the link broke because the emulator ended (e.g. an image it
         // could not load): say that, with what it printed
@@ -203,9 +228,7 @@ pub fn run(o: FilOptions<'_>) -> Result<FilRun, HostError> {
     // what the ECU reads, as a gateway's filter would pass it
     let ecu_reads: Vec<u16> = hev_protocol::received_by("ECU").map(|m| m.id).collect();
     bus.forward_only(&ecu_reads);
-    let mut plant = o.plant;
-    plant.timing = plant_host::Timing::Lockstep;
-    let r = match plant_host::run_on(plant, bus) {
+    let r = match plant_host::run_on(o.plant, bus) {
         Ok(r) => r,
         // the link closed: the emulator's end, if it ended, says why
         Err(e @ (HostError::LinkLost { .. } | HostError::BusStuck { .. })) => {
@@ -226,7 +249,12 @@ pub fn run(o: FilOptions<'_>) -> Result<FilRun, HostError> {
             std::thread::sleep(Duration::from_millis(10));
         }
     }
+    // a real-time run that lost its link: the emulator's end, if it ended
+    let emulator_end = match &r.link_lost {
+        Some(_) => exited(&mut emu).map(|e| e.to_string()),
+        None => None,
+    };
     let image_output = emu.lines();
     drop(emu);
-    Ok(FilRun { refused: r.link_errors, plant: r, image_output })
+    Ok(FilRun { refused: r.link_errors, plant: r, image_output, emulator_end })
 }

@@ -140,22 +140,44 @@ pub struct PlantRun {
     pub ticks: u64,
     /// Lines or frames the link refused or could not read (SLCAN).
     pub link_errors: u32,
+    /// Real time: the link lost mid-run (the far end gone), and what the
+    /// plant did then; the run goes on to its end without the ECU.
+    pub link_lost: Option<LinkLoss>,
+}
+
+/// A link lost in a real-time run: when, why, and when the plant's safe
+/// defaults took over (its command timeout after the ECU's last command).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinkLoss {
+    /// Simulated time the loss was seen, ms.
+    pub at_ms: u64,
+    /// Why (the stream's error).
+    pub why: String,
+    /// The last ECU_ActuatorCommand taken, ms (None: none ever came).
+    pub last_command_ms: Option<u64>,
+    /// The first solver step with the safe defaults in force after the
+    /// loss, ms (None: not by the end of the run).
+    pub safe_defaults_ms: Option<u64>,
 }
 
 /// The plant's state between frames: what it saw of the ECU.
 struct Seen {
     last_mode: String,
     ack_rx: E2eReceiver,
+    /// When the last ECU_ActuatorCommand came, ms.
+    last_command_ms: Option<u64>,
 }
 
 impl Seen {
-    /// Notes an ECU frame; true if it is the ECU_SyncAck for `tick`.
-    fn note(&mut self, id: u16, data: &[u8], tick: u32) -> bool {
+    /// Notes an ECU frame taken at `t_ms`; true if it is the ECU_SyncAck
+    /// for `tick`.
+    fn note(&mut self, t_ms: u64, id: u16, data: &[u8], tick: u32) -> bool {
         let Ok(raw) = <[u8; 8]>::try_from(data) else { return false };
         match id {
             EcuActuatorCommand::ID => {
                 if let Ok(m) = EcuActuatorCommand::from_bytes(&raw) {
                     self.last_mode = m.cmd_active_mode().name().unwrap_or("?").to_string();
+                    self.last_command_ms = Some(t_ms);
                 }
                 false
             }
@@ -251,7 +273,7 @@ impl<B: PlantBus> Host<'_, B> {
         self.received += 1;
         self.log(t_ms, |st, iface| candump::format_frame(st, iface, &f));
         let embedded_can::Id::Standard(id) = f.id() else { return Some(false) };
-        Some(self.seen.note(id.as_raw(), f.data(), tick))
+        Some(self.seen.note(t_ms, id.as_raw(), f.data(), tick))
     }
 
     /// Integrates one solver step to `t_ms`.
@@ -284,7 +306,7 @@ pub fn run_on<B: PlantBus>(o: PlantHostOptions<'_>, bus: B) -> Result<PlantRun, 
         plant,
         driver: DriverNode::new(),
         scenario_driver: ScenarioDriver::new(o.scenario, o.params),
-        seen: Seen { last_mode: String::from("-"), ack_rx: E2eReceiver::new(14) },
+        seen: Seen { last_mode: String::from("-"), ack_rx: E2eReceiver::new(14), last_command_ms: None },
         epoch_us: hev_sim::closed_loop::epoch_now_us(),
         last_stamp_us: None,
         start: Instant::now(),
@@ -302,11 +324,41 @@ pub fn run_on<B: PlantBus>(o: PlantHostOptions<'_>, bus: B) -> Result<PlantRun, 
     let mut pacer = Pacer::starting_at(h.start, Duration::from_millis(10));
     let mut t = 0u64;
     let mut tick: u32 = 0;
+    let mut lost: Option<LinkLoss> = None;
     while t < total_ms && !crate::stop_requested() {
         if h.o.timing == Timing::RealTime {
             pacer.wait_until(Duration::from_millis(t));
         }
-        h.send_tick(t, tick)?;
+        match (h.o.timing, &mut lost) {
+            // Real time without the link: the plant runs on alone, on
+            // whatever the ECU last commanded until its command timeout
+            // puts the safe defaults in force.
+            (Timing::RealTime, Some(loss)) => {
+                for _ in 0..(10 / step_ms) {
+                    t += step_ms;
+                    h.advance(t)?;
+                    if loss.safe_defaults_ms.is_none() && h.plant.node.safe_defaults {
+                        loss.safe_defaults_ms = Some(t);
+                    }
+                    if !t.is_multiple_of(10) {
+                        sleep_until(h.start, t);
+                    }
+                }
+                tick = tick.wrapping_add(1);
+                samples.push(h.plant.node.plant.sample());
+                modes.push(h.seen.last_mode.clone());
+                continue;
+            }
+            (Timing::RealTime, None) => match h.send_tick(t, tick) {
+                Ok(()) => {}
+                Err(e @ HostError::LinkLost { .. }) => {
+                    lost = Some(loss_from(&e, t, &h.seen));
+                    continue;
+                }
+                Err(e) => return Err(e),
+            },
+            (Timing::Lockstep, _) => h.send_tick(t, tick)?,
+        }
         match h.o.timing {
             Timing::Lockstep => {
                 match lockstep_wait(&mut h, t, tick) {
@@ -321,7 +373,13 @@ pub fn run_on<B: PlantBus>(o: PlantHostOptions<'_>, bus: B) -> Result<PlantRun, 
                     h.advance(t)?;
                 }
             }
-            Timing::RealTime => t = realtime_steps(&mut h, t, tick)?,
+            Timing::RealTime => {
+                t = realtime_steps(&mut h, t, tick)?;
+                if let Some(why) = h.plant.can().lost() {
+                    let e = HostError::LinkLost { iface: h.o.iface.to_string(), t_ms: t, why };
+                    lost = Some(loss_from(&e, t, &h.seen));
+                }
+            }
         }
         tick = tick.wrapping_add(1);
         samples.push(h.plant.node.plant.sample());
@@ -345,7 +403,17 @@ pub fn run_on<B: PlantBus>(o: PlantHostOptions<'_>, bus: B) -> Result<PlantRun, 
         wakeups: crate::socket::wakeups() - wakeups_at_start,
         ticks: tick as u64,
         link_errors,
+        link_lost: lost,
     })
+}
+
+/// What a lost link is noted as, at `t_ms`.
+fn loss_from(e: &HostError, t_ms: u64, seen: &Seen) -> LinkLoss {
+    let why = match e {
+        HostError::LinkLost { why, .. } => why.clone(),
+        other => other.to_string(),
+    };
+    LinkLoss { at_ms: t_ms, why, last_command_ms: seen.last_command_ms, safe_defaults_ms: None }
 }
 
 /// Sleeps until `t_ms` after `start` (the solver steps inside a tick).

@@ -68,8 +68,9 @@ pub struct SlcanBus {
 
 impl SlcanBus {
     /// Opens the adapter on a connected stream: close, 500 kbit/s, open;
-    /// then reads wait up to `wait` for a frame.
-    pub fn open(stream: TcpStream, link: &str, wait: Duration) -> Result<Self, SlcanBusError> {
+    /// then reads wait up to `wait` for a frame (`None`: not at all, for a
+    /// real-time loop that polls).
+    pub fn open(stream: TcpStream, link: &str, wait: Option<Duration>) -> Result<Self, SlcanBusError> {
         let io = |source| SlcanBusError::Io { link: link.to_string(), source };
         stream.set_nodelay(true).map_err(io)?;
         let mut bus = SlcanBus {
@@ -86,7 +87,10 @@ impl SlcanBus {
         for command in ["C", "S6", "O"] {
             bus.command(command)?;
         }
-        bus.stream.set_read_timeout(Some(wait)).map_err(io)?;
+        match wait {
+            Some(wait) => bus.stream.set_read_timeout(Some(wait)).map_err(io)?,
+            None => bus.stream.set_nonblocking(true).map_err(io)?,
+        }
         Ok(bus)
     }
 
