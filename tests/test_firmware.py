@@ -301,15 +301,21 @@ def test_a_reset_of_the_chip_keeps_its_fault_memory_and_it_rejoins_the_bus(image
     assert ram + max(stacks) <= 4096, f"{ram} B static + {max(stacks)} B of stack is over 4 KiB"
 
 
+def killable_qemu(tmp_path):
+    """An emulator that writes its PID where a test finds it, to kill it."""
+    pidfile = tmp_path / "qemu.pid"
+    wrapper = tmp_path / "qemu"
+    wrapper.write_text(f"#!/bin/sh\necho $$ > {pidfile}\nexec qemu-system-arm \"$@\"\n")
+    wrapper.chmod(0o755)
+    return wrapper, pidfile
+
+
 def test_hev_fil_stops_and_says_so_when_the_emulated_chip_dies_mid_run(hev, tmp_path):
     """The emulator killed mid-run: `hev fil` ends at once (not a tick
     timeout per remaining tick), exit 1, naming the emulator's end."""
     if not FW.exists():
         Image.build()
-    pidfile = tmp_path / "qemu.pid"
-    wrapper = tmp_path / "qemu"
-    wrapper.write_text(f"#!/bin/sh\necho $$ > {pidfile}\nexec qemu-system-arm \"$@\"\n")
-    wrapper.chmod(0o755)
+    wrapper, pidfile = killable_qemu(tmp_path)
     log = tmp_path / "run.log"
     p = subprocess.Popen([hev, "fil", "synergy", "--image", str(FW), "--qemu", str(wrapper), "--log", str(log)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -335,10 +341,7 @@ def test_hev_fil_runs_the_image_in_real_time_and_a_lost_link_leaves_the_plant_in
     within 100 ms; the run ends at its end, exit 1 naming the emulator's end."""
     if not FW.exists():
         Image.build()
-    pidfile = tmp_path / "qemu.pid"
-    wrapper = tmp_path / "qemu"
-    wrapper.write_text(f"#!/bin/sh\necho $$ > {pidfile}\nexec qemu-system-arm \"$@\"\n")
-    wrapper.chmod(0o755)
+    wrapper, pidfile = killable_qemu(tmp_path)
     log, csv = tmp_path / "run.log", tmp_path / "run.csv"
     p = subprocess.Popen([hev, "fil", "recharge", "--realtime", "--image", str(FW), "--qemu", str(wrapper),
                           "--log", str(log), "--csv", str(csv)],
