@@ -107,30 +107,29 @@ impl SignalLimits {
         let Some(seed) = seed else {
             return SignalLimits { bits, raw_min: 1, raw_max: 0, phys_min, phys_max };
         };
-        // the first inside in [lo, seed]: `a` outside, `b` inside
-        let raw_min = if inside!(lo) {
-            lo
-        } else {
-            let (mut a, mut b) = (lo, seed);
-            while b - a > 1 {
-                let m = a + (b - a) / 2;
-                if inside!(m) { b = m } else { a = m }
-            }
-            b
-        };
-        // the last inside in [seed, hi]: `a` inside, `b` outside
-        let raw_max = if inside!(hi) {
-            hi
-        } else {
-            let (mut a, mut b) = (seed, hi);
-            while b - a > 1 {
-                let m = a + (b - a) / 2;
-                if inside!(m) { a = m } else { b = m }
-            }
-            a
-        };
+        // the first inside in [lo, seed] and the last in [seed, hi]
+        let raw_min = if inside!(lo) { lo } else { edge(lo, seed, bits, factor, offset, min, max) };
+        let raw_max = if inside!(hi) { hi } else { edge(hi, seed, bits, factor, offset, min, max) };
         SignalLimits { bits, raw_min, raw_max, phys_min, phys_max }
     }
+}
+
+/// The raw value inside the DBC range nearest `outside`, by bisection
+/// between `outside` (not inside) and `inside` (inside), from either side.
+const fn edge(
+    mut outside: i64,
+    mut inside: i64,
+    bits: (i64, i64),
+    factor: f64,
+    offset: f64,
+    min: f64,
+    max: f64,
+) -> i64 {
+    while inside.abs_diff(outside) > 1 {
+        let m = outside + (inside - outside) / 2;
+        if raw_in_dbc_range(m, bits, factor, offset, min, max) { inside = m } else { outside = m }
+    }
+    inside
 }
 
 impl SignalLimits {
