@@ -108,6 +108,12 @@ class Restbus:
             delay = t0 + ms / 1000 - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
+            elif delay < -0.010:
+                # more than a tick behind (a loaded machine, a link slower
+                # than the frames): the cycles missed are not sent late in
+                # a burst, as a cyclic sender on a bus does not send a cycle
+                # twice; a burst would queue stale values ahead of new ones
+                k = int((time.monotonic() - t0) / 0.010)
 
     def _recv(self):
         while not self.stop.is_set():

@@ -69,7 +69,14 @@ class Image:
         end = time.monotonic() + 20
         while True:
             try:
-                return can.Bus(interface="slcan", channel=f"socket://127.0.0.1:{self.port}", sleep_after_open=0)
+                bus = can.Bus(interface="slcan", channel=f"socket://127.0.0.1:{self.port}", sleep_after_open=0)
+                # a short send queue: on a loaded machine the one-byte UART
+                # can take less than the restbus offers, and a deep TCP
+                # buffer would hold seconds of stale frames ahead of new
+                # values (the sender blocks instead, and skips the cycles
+                # it missed)
+                bus.serialPortOrig._socket.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)
+                return bus
             except can.CanInitializationError:
                 assert self.proc.poll() is None, "\n".join(self.lines)
                 assert time.monotonic() < end, "the emulated UART never listened"

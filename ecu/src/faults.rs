@@ -78,6 +78,33 @@ pub struct FaultMemory {
 pub const FAULT_MEMORY_VERSION: u16 = 1;
 
 impl FaultMemory {
+    /// Decodes a fault memory's postcard payload into this one, one DTC
+    /// record at a time: the outcome of `postcard::from_bytes::<FaultMemory>`
+    /// (the same records, or an error where it gives one), without a second
+    /// fault memory on the stack (the image's 4 KiB of RAM, #14). On an
+    /// error this one is left empty.
+    pub fn decode_in_place(&mut self, payload: &[u8]) -> Result<(), postcard::Error> {
+        self.records.clear();
+        // a heapless Vec is a postcard sequence: its length, then each element
+        let r = postcard::take_from_bytes::<u32>(payload).and_then(|(n, mut rest)| {
+            for _ in 0..n {
+                let (rec, tail) = postcard::take_from_bytes::<DtcRecord>(rest)?;
+                rest = tail;
+                self.records.push(rec).map_err(|_| postcard::Error::DeserializeBadEncoding)?;
+            }
+            Ok(())
+        });
+        if r.is_err() {
+            self.records.clear();
+        }
+        r
+    }
+
+    /// No DTCs.
+    pub fn clear(&mut self) {
+        self.records.clear();
+    }
+
     /// Sets a DTC (a new occurrence if it was not active). Returns whether
     /// the memory changed.
     pub fn set(&mut self, dtc: Dtc, freeze: FreezeFrame) -> bool {

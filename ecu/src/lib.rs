@@ -422,18 +422,21 @@ impl Ecu {
         }
         // what `new` derives from the calibration
         self.sup = supervisors(&self.cal);
-        let fm_ok = match storage::load::<_, FaultMemory>(s, storage::Block::FaultMemory, faults::FAULT_MEMORY_VERSION)
-        {
-            Ok(f) => {
-                self.faults = f;
+        // decoded into the ECU's own fault memory, record by record: no
+        // second one on the stack
+        let fm = &mut self.faults;
+        let read = s.read_with(storage::Block::FaultMemory, |bytes| {
+            let payload = storage::record_payload(bytes, faults::FAULT_MEMORY_VERSION)?;
+            fm.decode_in_place(payload).map_err(|_| storage::RecordError::Payload)
+        });
+        let fm_ok = match read {
+            Ok(Ok(())) => true,
+            Err(storage::StorageError::Empty) => {
+                self.faults.clear();
                 true
             }
-            Err(storage::RecordError::Storage(storage::StorageError::Empty)) => {
-                self.faults = FaultMemory::default();
-                true
-            }
-            Err(_) => {
-                self.faults = FaultMemory::default();
+            Ok(Err(_)) | Err(_) => {
+                self.faults.clear();
                 false
             }
         };

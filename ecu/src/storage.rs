@@ -111,6 +111,12 @@ pub fn encode_record<'b, T: Serialize>(value: &T, version: u16, buf: &'b mut [u8
 
 /// Checks and decodes a record written by [`encode_record`].
 pub fn decode_record<T: DeserializeOwned>(bytes: &[u8], version: u16) -> Result<T, RecordError> {
+    postcard::from_bytes(record_payload(bytes, version)?).map_err(|_| RecordError::Payload)
+}
+
+/// Checks a record's framing (magic, CRC, version) and returns its postcard
+/// payload, for a decoder of its own ([`FaultMemory::decode_in_place`]).
+pub fn record_payload(bytes: &[u8], version: u16) -> Result<&[u8], RecordError> {
     let split = bytes.len().checked_sub(TRAILER).filter(|n| *n >= HEADER).ok_or(RecordError::Format)?;
     let (framed, crc_bytes) = bytes.split_at(split);
     let (Some(magic), Some(v), Some(payload)) = (framed.get(..2), framed.get(2..HEADER), framed.get(HEADER..)) else {
@@ -127,7 +133,7 @@ pub fn decode_record<T: DeserializeOwned>(bytes: &[u8], version: u16) -> Result<
     if found != version {
         return Err(RecordError::Version { found, expected: version });
     }
-    postcard::from_bytes(payload).map_err(|_| RecordError::Payload)
+    Ok(payload)
 }
 
 /// Reads and decodes a block.
