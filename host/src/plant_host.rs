@@ -329,32 +329,14 @@ pub fn run_on<B: PlantBus>(o: PlantHostOptions<'_>, bus: B) -> Result<PlantRun, 
         if h.o.timing == Timing::RealTime {
             pacer.wait_until(Duration::from_millis(t));
         }
-        match (h.o.timing, &mut lost) {
+        match (h.o.timing, lost.is_some()) {
             // Real time without the link: the plant runs on alone, on
             // whatever the ECU last commanded until its command timeout
             // puts the safe defaults in force.
-            (Timing::RealTime, Some(loss)) => {
-                for _ in 0..(10 / step_ms) {
-                    t += step_ms;
-                    h.advance(t)?;
-                    if loss.safe_defaults_ms.is_none() && h.plant.node.safe_defaults {
-                        loss.safe_defaults_ms = Some(t);
-                    }
-                    if !t.is_multiple_of(10) {
-                        sleep_until(h.start, t);
-                    }
-                }
-                tick = tick.wrapping_add(1);
-                samples.push(h.plant.node.plant.sample());
-                modes.push(h.seen.last_mode.clone());
-                continue;
-            }
-            (Timing::RealTime, None) => match h.send_tick(t, tick) {
+            (Timing::RealTime, true) => {}
+            (Timing::RealTime, false) => match h.send_tick(t, tick) {
                 Ok(()) => {}
-                Err(e @ HostError::LinkLost { .. }) => {
-                    lost = Some(loss_from(&e, t, &h.seen));
-                    continue;
-                }
+                Err(HostError::LinkLost { why, .. }) => lost = Some(LinkLoss::new(t, why, &h.seen)),
                 Err(e) => return Err(e),
             },
             (Timing::Lockstep, _) => h.send_tick(t, tick)?,
@@ -374,10 +356,11 @@ pub fn run_on<B: PlantBus>(o: PlantHostOptions<'_>, bus: B) -> Result<PlantRun, 
                 }
             }
             Timing::RealTime => {
-                t = realtime_steps(&mut h, t, tick)?;
-                if let Some(why) = h.plant.can().lost() {
-                    let e = HostError::LinkLost { iface: h.o.iface.to_string(), t_ms: t, why };
-                    lost = Some(loss_from(&e, t, &h.seen));
+                t = realtime_steps(&mut h, t, tick, lost.as_mut())?;
+                if lost.is_none()
+                    && let Some(why) = h.plant.can().lost()
+                {
+                    lost = Some(LinkLoss::new(t, why, &h.seen));
                 }
             }
         }
@@ -407,13 +390,11 @@ pub fn run_on<B: PlantBus>(o: PlantHostOptions<'_>, bus: B) -> Result<PlantRun, 
     })
 }
 
-/// What a lost link is noted as, at `t_ms`.
-fn loss_from(e: &HostError, t_ms: u64, seen: &Seen) -> LinkLoss {
-    let why = match e {
-        HostError::LinkLost { why, .. } => why.clone(),
-        other => other.to_string(),
-    };
-    LinkLoss { at_ms: t_ms, why, last_command_ms: seen.last_command_ms, safe_defaults_ms: None }
+impl LinkLoss {
+    /// The link seen lost at `t_ms`, for `why`.
+    fn new(t_ms: u64, why: String, seen: &Seen) -> LinkLoss {
+        LinkLoss { at_ms: t_ms, why, last_command_ms: seen.last_command_ms, safe_defaults_ms: None }
+    }
 }
 
 /// Sleeps until `t_ms` after `start` (the solver steps inside a tick).
@@ -437,12 +418,27 @@ fn lockstep_wait<B: PlantBus>(h: &mut Host<'_, B>, t_ms: u64, tick: u32) -> Opti
 }
 
 /// Real time: the tick's solver steps, each on its own deadline, taking
-/// what arrived before each; returns the new simulated time.
-fn realtime_steps<B: PlantBus>(h: &mut Host<'_, B>, mut t: u64, tick: u32) -> Result<u64, HostError> {
+/// what arrived before each (nothing once the link is `lost`, where the
+/// first step with the safe defaults in force is noted); returns the new
+/// simulated time.
+fn realtime_steps<B: PlantBus>(
+    h: &mut Host<'_, B>,
+    mut t: u64,
+    tick: u32,
+    mut lost: Option<&mut LinkLoss>,
+) -> Result<u64, HostError> {
     for _ in 0..(10 / h.step_ms) {
-        while h.take(t, tick).is_some() {}
+        if lost.is_none() {
+            while h.take(t, tick).is_some() {}
+        }
         t += h.step_ms;
         h.advance(t)?;
+        if let Some(l) = lost.as_deref_mut()
+            && l.safe_defaults_ms.is_none()
+            && h.plant.node.safe_defaults
+        {
+            l.safe_defaults_ms = Some(t);
+        }
         if !t.is_multiple_of(10) {
             sleep_until(h.start, t);
         }
