@@ -14,6 +14,34 @@ pub trait Clock {
     fn now_us(&mut self) -> u64;
 }
 
+/// A SysTick-style timer's reading as a count of its clocks since it
+/// started: `wraps` (the count its exception has kept), whether a wrap is
+/// pending (its exception not yet taken: masked, or not yet delivered), and
+/// the down-counter `current`, which runs `reload` → 0, pends its exception
+/// on the step from 1 to 0 and reloads on the next clock (Armv7-M ARM,
+/// B3.3).
+///
+/// `None` while the counter reads 0: that clock is the old period's last,
+/// but its wrap may be pending, counted by an exception already taken
+/// within the clock (QEMU holds 0 for one SysTick clock, 40 instructions
+/// under `-icount shift=0`), or not pended yet (QEMU's timer expired but
+/// its callback not run). No reading of the three can tell which: read
+/// again. Counting it as pending put a reading one period ahead and the
+/// next one a period back (a step measured as 2^64 − 24,496 cycles).
+///
+/// Once the counter has reloaded, a pending wrap counts. The reading is
+/// monotone as long as the exception is not held off for a whole period
+/// (one pending bit cannot count two wraps). It wraps after 2^64 clocks.
+pub const fn systick_clocks(wraps: u32, wrap_pending: bool, current: u32, reload: u32) -> Option<u64> {
+    if current == 0 {
+        return None;
+    }
+    let period = reload as u64 + 1;
+    let current = if current > reload { reload } else { current };
+    let wraps = wraps as u64 + wrap_pending as u64;
+    Some(wraps.wrapping_mul(period).wrapping_add((reload - current) as u64))
+}
+
 /// What a pass of the loop did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Poll {
@@ -150,5 +178,61 @@ where
         }
         storage::store(s, Block::FaultMemory, faults::FAULT_MEMORY_VERSION, self.ecu.faults())?;
         Ok(true)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::systick_clocks;
+
+    /// A SysTick of `reload` + 1 clocks a period, read every clock while its
+    /// exception is taken `delay` clocks after it pends: every reading it
+    /// gives is the true count (so none goes back), and it gives one in
+    /// every clock but the one the counter reads 0.
+    fn read_through(reload: u32, delay: u64, clocks: u64) {
+        let (mut current, mut wraps, mut pending_since) = (reload, 0u32, None::<u64>);
+        let mut readings = 0u64;
+        for t in 0..clocks {
+            if let Some(since) = pending_since
+                && t >= since + delay
+            {
+                wraps += 1;
+                pending_since = None;
+            }
+            if let Some(read) = systick_clocks(wraps, pending_since.is_some(), current, reload) {
+                assert_eq!(read, t, "reload {reload}, exception {delay} clocks late: clock {t}");
+                readings += 1;
+            }
+            // the next clock: 1 -> 0 pends the exception, 0 reloads
+            current = match current {
+                0 => reload,
+                1 => {
+                    pending_since = Some(t + 1);
+                    0
+                }
+                c => c - 1,
+            };
+        }
+        assert_eq!(readings, clocks - clocks / (u64::from(reload) + 1), "reload {reload}: one clock a period unread");
+    }
+
+    #[test]
+    fn the_reading_counts_every_clock_with_the_exception_late_or_on_time() {
+        for reload in [1, 2, 3, 9, 24_999] {
+            // up to a period less one clock: the limit the doc states
+            for delay in
+                [0, 1, 2, 5, u64::from(reload) / 2, u64::from(reload)].into_iter().filter(|d| *d <= u64::from(reload))
+            {
+                read_through(reload, delay, 4 * (u64::from(reload) + 1) + 7);
+            }
+        }
+    }
+
+    #[test]
+    fn a_counter_out_of_range_reads_as_the_start_of_its_period() {
+        assert_eq!(systick_clocks(3, false, u32::MAX, 99), Some(300));
+        // the 24-bit counter's largest period, 2^32 wraps into it: no overflow
+        assert_eq!(systick_clocks(u32::MAX, true, 5, 0xFF_FFFF), Some((1u64 << 32) * (1 << 24) + 0xFF_FFFA));
+        assert_eq!(systick_clocks(7, true, 0, 99), None);
     }
 }

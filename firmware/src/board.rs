@@ -7,7 +7,7 @@ use core::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 
 use cortex_m::peripheral::SYST;
 use cortex_m::peripheral::syst::SystClkSource;
-use hev_ecu::driver::Clock;
+use hev_ecu::driver::{Clock, systick_clocks};
 use hev_ecu::storage::{Block, CALIBRATION_RECORD_MAX, FAULT_MEMORY_RECORD_MAX, RecordError, Storage, StorageError};
 
 /// The core clock (MPS2: 25 MHz).
@@ -155,25 +155,21 @@ pub struct BoardClock;
 impl BoardClock {
     /// Core clock cycles since boot: SysTick's milliseconds and its count
     /// within the current one (25 MHz; wraps after some 49 days), read
-    /// again if a SysTick came between the two. Under QEMU's `-icount
-    /// shift=0` a cycle is 40 instructions, which makes this an
-    /// instruction counter.
-    ///
-    /// A wrap of the counter whose exception has not run yet (pending: the
-    /// core was in a critical section, or the emulator has not delivered
-    /// it) counts its millisecond too; otherwise the count would go back by
-    /// one (a step measured as 2^64 − 1 ms long).
+    /// again if a SysTick came between the two or the counter read 0 (see
+    /// `hev_ecu::driver::systick_clocks`: a pending wrap then cannot be
+    /// placed). Under QEMU's `-icount shift=0` a cycle is 40 instructions,
+    /// which makes this an instruction counter.
     pub fn cycles() -> u64 {
-        const PER_MS: u32 = SYSCLK_HZ / 1000;
         loop {
             let ms = MS.load(Ordering::Acquire);
             let pending_before = cortex_m::peripheral::SCB::is_pendst_pending();
             let cvr = SYST::get_current();
             let pending_after = cortex_m::peripheral::SCB::is_pendst_pending();
-            if MS.load(Ordering::Acquire) == ms && pending_before == pending_after {
-                let reload = PER_MS - 1;
-                let ms = u64::from(ms) + u64::from(pending_after);
-                return ms * u64::from(PER_MS) + u64::from(reload - cvr.min(reload));
+            if MS.load(Ordering::Acquire) == ms
+                && pending_before == pending_after
+                && let Some(cycles) = systick_clocks(ms, pending_after, cvr, SYSCLK_HZ / 1000 - 1)
+            {
+                return cycles;
             }
         }
     }
