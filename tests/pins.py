@@ -16,14 +16,14 @@ T0 = 1765000000  # 2025-12-06 05:46:40 UTC
 
 PAPER = {
     "engine-drive": {
-        "csv": "1b3e6e5f6c340d973c1baf4a267114d945c259e815269f390e9eeb4c601b077d",
-        "log": "826bf397ac3a330aaa5831238106bcdeb81cca27e32488ae01b81d2fbed4c698",
-        "lockstep_log": "bc1329bc817a064e0bc155896c7533ecada843c9430b0a781bfc0be55b912b7a",
+        "csv": "42ab0b90eea36bcba691cb8ad76a7c5f2226440481c87feb0dd3bc4f4ff4ea82",
+        "log": "bd4c16127ec8b26cfe226713e01f1b90991c065f4eeeb255b3ba0f4b0bbd20c9",
+        "lockstep_log": "6e4b6bca61af2bacf55693d5284fb627a1b04d8815f8f41c6290e9012c623619",
     },
     "recharge": {
-        "csv": "3102d60f8f9bccbab1085c0dc76e7cb63bf0b4956e00a02fd049c04728d293ba",
-        "log": "3b8a39e233d0260330b65869ab72db44351f7ce552029c831fe5e905a2cdfe6a",
-        "lockstep_log": "395e752d7032d71043c7d860a99748380a6f4222a5becef502d3678924bf5919",
+        "csv": "dbe15c01c84f94b1475d58a96e6311e8830ba0412b656f0cca62fcfa779a727c",
+        "log": "83d57d2095c517cc90172f97c11d87ce8dce20e23b9f6aae83653d93ffb8eabe",
+        "lockstep_log": "f053fdc008d4fb7550c7c32cb3415b44afbe2f00469f7a86b5b081cc01440913",
     },
     "synergy": {
         "csv": "b44bab72d825e0bb4e6ad762b44e51a6e02a00e2a7468aac1cbd38873bd8a9dd",
@@ -34,6 +34,6 @@ PAPER = {
 
 # The whole EPA UDDS (1369 s, 136,900 ticks, 1.57 M frames with the handshake).
 UDDS = {
-    "csv": "77ea49a6980f59519c10d5e9a1c34aeef0aed2568dae3a25a8601a2c3b3ac330",
-    "lockstep_log": "a0fb1cf9b601ce9be742791974cedb315fc8cbdae63b54b8c664880503a9fd3c",
+    "csv": "7b40c31479b7ca4c46c58cc70d08fe8695ea7c1b40e50c29ae5b3eb5e9250a65",
+    "lockstep_log": "ee3b5396597874f41b5cbde6bc09f29e54cbffc9aaaf3f53008e5ea66d1236ea",
 }

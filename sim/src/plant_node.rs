@@ -170,13 +170,22 @@ impl PlantNode {
             self.mg_cmd = (0.0, 0.0);
             self.rx_mg.reset();
         }
+        let (act, env) = self.applied();
+        self.plant.advance(&act, &env)
+    }
+
+    /// What the next step applies: the ECU's last command (or the safe
+    /// defaults), its MG command, the driver's brake pedal, and the
+    /// environment. With them a run can be replayed open loop (e.g. at
+    /// another step length).
+    pub fn applied(&self) -> (Actuators, Environment) {
         let act = Actuators {
             mg_current_cmd_a: self.mg_cmd.0,
             regen_brake_torque_nm: self.mg_cmd.1,
             brake_pedal_pct: self.brake_pedal_pct,
             ..self.act
         };
-        self.plant.advance(&act, &self.env)
+        (act, self.env)
     }
 
     /// The frames due at `now_ms` (a multiple of 10), each at its own DBC cycle time.

@@ -44,7 +44,15 @@ fn recharge_holds_the_car_and_charges() {
     assert!(r.samples.iter().skip(100).all(|x| x.ring_speed_rpm.abs() < 1.0));
     assert!((s.settled_mg_speed_rpm - 3300.0).abs() < 0.05 * 3300.0, "{s:?}");
     assert!(s.soc_end_pct > s.soc_start_pct + 0.05, "SOC rises: {s:?}");
-    assert!(r.samples.iter().all(|x| x.vehicle_speed_kph.abs() < 0.01), "vehicle held");
+    // Held: the driveline rocks the car as the band closes, a peak of
+    // 0.0114 km/h (3 mm/s) at 0.125 ms steps, 0.0100 km/h at the 1 ms
+    // step; then it creeps under 1 mm/s (the tyres' slip floor), 4.7 mm
+    // in the 20 s. (The bound was 0.01 km/h, under the converged peak: the
+    // 1 ms step's error of 0.0018 km/h kept the old step at 0.0099.)
+    let peak = r.samples.iter().map(|x| x.vehicle_speed_kph.abs()).fold(0.0, f64::max);
+    assert!(peak < 0.02, "vehicle held: peak {peak} km/h");
+    let moved_m = r.samples.last().map_or(0.0, |x| x.distance_m.abs());
+    assert!(moved_m < 0.01, "vehicle held: moved {moved_m} m");
 }
 
 #[test]

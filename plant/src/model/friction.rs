@@ -13,11 +13,33 @@ pub(super) fn band_gain_m(b: &BrakeBandParams) -> f64 {
     (libm::exp(b.friction_coefficient * phi) - 1.0) * b.drum_radius_m
 }
 
-/// Friction torque opposing slip `w`, and its slope: `−T_max · tanh(k w / w_th)`.
+/// Friction torque opposing slip `w`, and the slope the step takes for it:
+/// `−T_max · tanh(k w / w_th)`, with the secant slope
+/// `−T_max · tanh(x) / w` (x = k w / w_th), not the tangent.
+///
+/// The step is linearly implicit: on a band this stiff (k T_max / w_th
+/// is thousands of N·m·s/rad on a few hundredths of kg·m²) it is one Newton
+/// step on the friction law, and Newton's step on tanh overshoots beyond
+/// |x| ≈ 1.09: the slip flips sign every step, a period-2 chatter the true
+/// motion does not have (UDDS at 1 ms, the sun band engaging with the
+/// carrier through zero: ±0.3 rad/s from step to step, where 0.5 and
+/// 0.25 ms agree on a smooth 0.1 rad/s). The secant through the origin
+/// scales the force with the new slip, `f0 · w₁ / w₀`, so the slip goes to
+/// zero without changing sign however stiff the band. It is the tangent at
+/// zero slip and never smaller in size (tanh is concave for x > 0), and a
+/// linearly implicit Euler step stays first order with any bounded slope
+/// (a W-method), so only the chatter goes.
 fn friction(force_n: f64, gain_m: f64, w: f64, w_th: f64, k: f64) -> (f64, f64) {
-    let th = libm::tanh(k * w / w_th);
+    let x = k * w / w_th;
+    let th = libm::tanh(x);
     let tmax = force_n * gain_m;
-    (-tmax * th, -tmax * k / w_th * (1.0 - th * th))
+    (-tmax * th, -tmax * k / w_th * tanh_over_x(x, th))
+}
+
+/// tanh(x) / x, given th = tanh(x): 1 − x²/3 near zero, where the quotient
+/// loses its digits (|x| < 1e-4: the series' next term is under 1e-17).
+pub(super) fn tanh_over_x(x: f64, th: f64) -> f64 {
+    if libm::fabs(x) < 1e-4 { 1.0 - x * x / 3.0 } else { th / x }
 }
 
 /// The friction elements' contributions to a step.
