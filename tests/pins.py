@@ -16,17 +16,17 @@ T0 = 1765000000  # 2025-12-06 05:46:40 UTC
 
 PAPER = {
     "engine-drive": {
-        "csv": "42ab0b90eea36bcba691cb8ad76a7c5f2226440481c87feb0dd3bc4f4ff4ea82",
+        "csv": "f0b5ab6d9367654953a7266928254465b4a299dc2b4f76acf591c9ed21f0da64",
         "log": "bd4c16127ec8b26cfe226713e01f1b90991c065f4eeeb255b3ba0f4b0bbd20c9",
         "lockstep_log": "6e4b6bca61af2bacf55693d5284fb627a1b04d8815f8f41c6290e9012c623619",
     },
     "recharge": {
-        "csv": "dbe15c01c84f94b1475d58a96e6311e8830ba0412b656f0cca62fcfa779a727c",
+        "csv": "20ad175b601df7a2ac3bd358987ec5a7f17fdb3106bbad97a6468ebeae3890b6",
         "log": "83d57d2095c517cc90172f97c11d87ce8dce20e23b9f6aae83653d93ffb8eabe",
         "lockstep_log": "f053fdc008d4fb7550c7c32cb3415b44afbe2f00469f7a86b5b081cc01440913",
     },
     "synergy": {
-        "csv": "b44bab72d825e0bb4e6ad762b44e51a6e02a00e2a7468aac1cbd38873bd8a9dd",
+        "csv": "7d68df9e5c0f131003b0e5d1b27b96e6936bc6495d968964a337c78b2322a8e9",
         "log": "159b4cb5ea1878f883465414f9d28ecba6044f59add0d69d4b83841c5296223e",
         "lockstep_log": "8d0516abe3a1abe66a1dc3466ffb95c4ad4fb84c8d5e45cc88bb110843f5beec",
     },
@@ -34,6 +34,6 @@ PAPER = {
 
 # The whole EPA UDDS (1369 s, 136,900 ticks, 1.57 M frames with the handshake).
 UDDS = {
-    "csv": "7b40c31479b7ca4c46c58cc70d08fe8695ea7c1b40e50c29ae5b3eb5e9250a65",
+    "csv": "a97663f3a66f77f9f9cbd315f115930d6eb0eaeee9d1047c5c55eaf815ad825b",
     "lockstep_log": "ee3b5396597874f41b5cbde6bc09f29e54cbffc9aaaf3f53008e5ea66d1236ea",
 }

@@ -67,7 +67,7 @@ pub use state::{EnergyAccounts, Outputs, Sample, State};
 use crate::params::VehicleParams;
 use crate::units::{RAD_S_PER_RPM, rad_s_to_rpm};
 use friction::band_gain_m;
-use system::{Dir, Mat6, System, Vec6};
+use system::{Band, Dir, Mat6, System, Vec6};
 
 /// Engine (converter pump) index in the velocity vector.
 pub const ENGINE: usize = 0;
@@ -92,6 +92,8 @@ struct Derived {
     sun_a: f64,
     sun_b: f64,
     mass: Mat6,
+    /// `mass` on its band (the solve's form; see `system::CHAIN`).
+    mass_band: Band,
     sun_band_gain_m: f64,
     ring_band_gain_m: f64,
     lockup_gain_m: f64,
@@ -247,6 +249,9 @@ impl Plant {
             sun_a: a,
             sun_b: b,
             mass: m,
+            // the entries above are all in the band; a zero band would be
+            // refused as singular at the first step, not solved wrong
+            mass_band: Band::of(&m.transpose().into()).unwrap_or_default(),
             sun_band_gain_m: band_gain_m(&p.sun_band),
             ring_band_gain_m: band_gain_m(&p.ring_band),
             lockup_gain_m: p.lockup_clutch.friction_coefficient
@@ -392,7 +397,7 @@ impl Plant {
             tyres: self.tyre_terms(&v),
             body: self.body_terms(&v, env),
         };
-        let dv = t.assemble().solve(&self.d.mass, dt_s)?;
+        let dv = t.assemble().solve(&self.d.mass_band, dt_s)?;
         let v1 = v + dv;
         let vm = (v + v1) * 0.5;
         if !dv.iter().all(|x| x.is_finite()) {
