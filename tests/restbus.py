@@ -75,7 +75,6 @@ class Restbus:
         self.plant_on = True
         self.last_plant_tx = 0.0  # time.time() just after the last plant frame went out
         self.ticks_done = 0  # the sender's completed 10 ms ticks
-        self.ticks_skipped = 0  # ticks the sender fell too far behind to send
         self.driver_on = True
         self.corrupt = set()  # message names sent with a bad CRC
         self.counters = {}
@@ -148,9 +147,7 @@ class Restbus:
                 # than the frames): the cycles missed are not sent late in
                 # a burst, as a cyclic sender on a bus does not send a cycle
                 # twice; a burst would queue stale values ahead of new ones
-                behind = int((time.monotonic() - t0) / 0.010)
-                self.ticks_skipped += max(behind - k, 0)
-                k = behind
+                k = int((time.monotonic() - t0) / 0.010)
 
     def _recv(self):
         while not self.stop.is_set():
@@ -175,9 +172,7 @@ class Restbus:
             if d is not None and pred(d):
                 return d
             time.sleep(0.01)
-        # the ECU's fault flags say why it is where it is (SAFE: which input)
-        status = "" if name == "ECU_Status" else f"; last ECU_Status: {self.last('ECU_Status')}"
-        raise AssertionError(f"timed out; last {name}: {self.last(name)}{status}; sender ticks {self.ticks_done}, {self.ticks_skipped} skipped")
+        raise AssertionError(f"timed out; last {name}: {self.last(name)}")
 
     def first_after(self, t0, pred, timeout=1.0, name="ECU_ActuatorCommand"):
         """The first `name` frame stamped by the kernel after `t0` (time.time()'s
