@@ -17,34 +17,6 @@ import p11  # noqa: E402
 DB = cantools.database.load_file(str(pathlib.Path(__file__).resolve().parent.parent / "dbc" / "hev.dbc"), strict=True)
 
 
-FRAME_ID = {m.name: m.frame_id for m in DB.messages}
-CYCLE_MS = {m.name: m.cycle_time for m in DB.messages}
-
-
-class Decoded:
-    """A received frame's signals, decoded with cantools when first read
-    (then kept): the receiving thread only stores the bytes. Decoding every
-    frame as it came in held Python's lock in the receiver for most of a
-    tick under emulation, and the sender, which needs that lock, then
-    missed the ECU's 30 ms timeouts on a loaded machine."""
-
-    __slots__ = ("_m", "_data", "_d")
-
-    def __init__(self, m, data):
-        self._m, self._data, self._d = m, data, None
-
-    def signals(self):
-        if self._d is None:
-            self._d = self._m.decode(self._data, decode_choices=True)
-        return self._d
-
-    def __getitem__(self, key):
-        return self.signals()[key]
-
-    def __repr__(self):
-        return repr(self.signals())
-
-
 class Restbus:
     """Plays the plant and the driver for the ECU: every frame the ECU acts on,
     at its DBC cycle time, with a real Profile 11 counter and CRC. Records
@@ -79,41 +51,36 @@ class Restbus:
         self.corrupt = set()  # message names sent with a bad CRC
         self.counters = {}
         self.encoded = {}
-        self.rx = []  # (the kernel's receive stamp, time.time()'s epoch; name; Decoded)
+        self.rx = []  # (the kernel's receive stamp, time.time()'s epoch; name; decoded)
         self.lock = threading.Lock()
         self.stop = threading.Event()
         self.threads = [threading.Thread(target=self._send, daemon=True), threading.Thread(target=self._recv, daemon=True)]
         for t in self.threads:
             t.start()
 
-    def frame(self, name, values=None):
-        """`name` with the current values (or `values`, a snapshot of
-        them), its next counter and its CRC (a bad one if it is in
-        `corrupt`)."""
-        values = tuple(self.values.items()) if values is None else values
-        c = self.counters.get(name, 0)
-        self.counters[name] = (c + 1) % 15
-        # Encoding and protecting are the costly part of a tick under
-        # emulation (cantools, then the CRC in Python): each finished frame is
-        # kept per set of values and counter, so a tick with nothing changed
-        # is dictionary look-ups and sends.
-        key = (name, values, c)
+    def frame(self, name):
+        m = DB.get_message_by_name(name)
+        sig = {}
+        for s in m.signals:
+            if s.name in self.values:
+                sig[s.name] = self.values[s.name]
+            elif s.choices:
+                sig[s.name] = list(s.choices.values())[0]
+            else:
+                sig[s.name] = 0
+        # cantools' encoding is the costly part of a tick under emulation:
+        # each payload is encoded once per set of values (the counter and
+        # CRC are filled per frame below)
+        key = (name, tuple(sorted((k, str(v)) for k, v in sig.items())))
         data = self.encoded.get(key)
         if data is None:
-            m = DB.get_message_by_name(name)
-            given = dict(values)
-            sig = {}
-            for s in m.signals:
-                if s.name in given:
-                    sig[s.name] = given[s.name]
-                elif s.choices:
-                    sig[s.name] = list(s.choices.values())[0]
-                else:
-                    sig[s.name] = 0
-            data = self.encoded[key] = p11.protect(m.dbc.attributes["E2EDataId"].value, c, m.encode(sig, strict=True))
+            data = self.encoded[key] = m.encode(sig, strict=True)
+        c = self.counters.get(name, 0)
+        self.counters[name] = (c + 1) % 15
+        data = p11.protect(m.dbc.attributes["E2EDataId"].value, c, data)
         if name in self.corrupt:
             data = bytes([data[0] ^ 0x5A]) + data[1:]
-        return can.Message(arbitration_id=FRAME_ID[name], is_extended_id=False, data=data)
+        return can.Message(arbitration_id=m.frame_id, is_extended_id=False, data=data)
 
     def _send(self):
         # This thread plays the plant's 10 ms frames for a 30 ms timeout:
@@ -130,12 +97,11 @@ class Restbus:
             ms = k * 10
             names = []
             if self.plant_on:
-                names += [n for n in self.PLANT if ms % CYCLE_MS[n] == 0]
+                names += [n for n in self.PLANT if ms % DB.get_message_by_name(n).cycle_time == 0]
             if self.driver_on and ms % 20 == 0:
                 names.append("DRIVER_Command")
-            values = tuple(self.values.items())  # one snapshot for the tick's frames
             for n in names:
-                self.bus.send(self.frame(n, values))
+                self.bus.send(self.frame(n))
                 if n in self.PLANT:
                     self.last_plant_tx = time.time()
             self.ticks_done = k
@@ -156,7 +122,7 @@ class Restbus:
                 continue
             m = DB.get_message_by_frame_id(msg.arbitration_id)
             with self.lock:
-                self.rx.append((msg.timestamp, m.name, Decoded(m, bytes(msg.data))))
+                self.rx.append((msg.timestamp, m.name, m.decode(msg.data, decode_choices=True)))
 
     def last(self, name="ECU_ActuatorCommand"):
         with self.lock:

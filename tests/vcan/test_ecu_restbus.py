@@ -34,11 +34,9 @@ def test_bad_crc_is_rejected_and_leads_to_the_safe_state(restbus):
     r.values.update(ThrottlePedal=30.0, BatterySoc=65.0, VehicleSpeed=80.0)
     r.wait_for(lambda d: mode(d) == "SYNERGY")
     r.corrupt.add("PLANT_Engine")
-    # states, not reaction times (those are timed below, with stalls told
-    # apart): the waits allow for a loaded, emulated machine
-    d = r.wait_for(lambda d: mode(d) == "SAFE", timeout=3.0)
+    d = r.wait_for(lambda d: mode(d) == "SAFE", timeout=1.0)
     assert str(d["MgSwitchCmd"]) == "GROUNDED" and d["EngineThrottleCmd"] == 0
-    st = r.wait_for(lambda s: s["FaultPlantE2e"] == 1, name="ECU_Status", timeout=3.0)
+    st = r.wait_for(lambda s: s["FaultPlantE2e"] == 1, name="ECU_Status", timeout=1.0)
     assert st["MilOn"] == 1 and st["DtcCount"] >= 1
     r.corrupt.clear()
     r.wait_for(lambda d: mode(d) == "SYNERGY", timeout=3.0)
@@ -56,7 +54,7 @@ def test_wrong_counters_are_rejected(restbus, bus):
     for _ in range(20):
         bus.send(m)
         time.sleep(0.01)
-    d = r.wait_for(lambda d: mode(d) == "SAFE", timeout=3.0)
+    d = r.wait_for(lambda d: mode(d) == "SAFE", timeout=1.0)
     assert d["EngineThrottleCmd"] == 0
 
 
