@@ -3,7 +3,7 @@
 //! shape: T = T_applied · tanh(k ω / ω_th), opposing the wheel's rotation.
 //! The ECU may take part of the pedal's demand by regeneration: the brake
 //! system then applies only the rest (`Actuators::regen_brake_torque_nm`).
-use super::friction::tanh_over_x;
+use super::friction::friction;
 use super::system::{Dir, Lin, Vec6};
 use super::{FRONT, Plant, REAR, State};
 use crate::model::Actuators;
@@ -36,11 +36,9 @@ impl Plant {
         let b = &self.params.service_brakes;
         let k = self.params.solver.friction_sharpness;
         let axle = |i: usize, share: f64| {
-            let tmax = next.service_brake_torque_nm * share;
-            let x = k * v[i] / b.threshold_speed_rad_s;
-            let th = libm::tanh(x);
-            // the secant slope, as the bands take it (friction.rs: no chatter through zero)
-            Lin { g: Dir::unit(i), f0: -tmax * th, df: -tmax * k / b.threshold_speed_rad_s * tanh_over_x(x, th) }
+            // the bands' friction law and its secant slope (gain 1: the torque is given)
+            let (f0, df) = friction(next.service_brake_torque_nm * share, 1.0, v[i], b.threshold_speed_rad_s, k);
+            Lin { g: Dir::unit(i), f0, df }
         };
         BrakeTerms { rear: axle(REAR, 1.0 - b.front_share), front: axle(FRONT, b.front_share) }
     }

@@ -29,7 +29,7 @@ pub(super) fn band_gain_m(b: &BrakeBandParams) -> f64 {
 /// zero slip and never smaller in size (tanh is concave for x > 0), and a
 /// linearly implicit Euler step stays first order with any bounded slope
 /// (a W-method), so only the chatter goes.
-fn friction(force_n: f64, gain_m: f64, w: f64, w_th: f64, k: f64) -> (f64, f64) {
+pub(super) fn friction(force_n: f64, gain_m: f64, w: f64, w_th: f64, k: f64) -> (f64, f64) {
     let x = k * w / w_th;
     let th = libm::tanh(x);
     let tmax = force_n * gain_m;
@@ -38,7 +38,7 @@ fn friction(force_n: f64, gain_m: f64, w: f64, w_th: f64, k: f64) -> (f64, f64) 
 
 /// tanh(x) / x, given th = tanh(x): 1 − x²/3 near zero, where the quotient
 /// loses its digits (|x| < 1e-4: the series' next term is under 1e-17).
-pub(super) fn tanh_over_x(x: f64, th: f64) -> f64 {
+fn tanh_over_x(x: f64, th: f64) -> f64 {
     if libm::fabs(x) < 1e-4 { 1.0 - x * x / 3.0 } else { th / x }
 }
 
