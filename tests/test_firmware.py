@@ -2,7 +2,15 @@
 (firmware/, thumbv7em-none-eabihf) on QEMU's emulated Arm MPS2 AN386, its
 CAN controller an SLCAN link over the emulated UART0, on a TCP socket.
 python-can's own `slcan` interface is the adapter on the host side; the
-python restbus plays the plant and the driver through it, with E2E."""
+python restbus plays the plant and the driver through it, with E2E.
+
+The restbus tests here run in lockstep (the image booted with its
+`lockstep` argument, each tick's PLANT_Sync answered by ECU_SyncAck): in
+real time a python sender on a loaded two-core machine, beside a TCG
+emulator moving the one-byte UART, missed the image's 30 ms timeouts and
+the image was rightly in SAFE (CI, 2026-12-17). What the image does in real
+time on its SysTick is checked with the plant in Rust:
+`test_hev_fil_runs_the_image_in_real_time_...`."""
 import hashlib
 import os
 import pathlib
@@ -38,7 +46,7 @@ def free_port():
 class Image:
     """qemu-system-arm running the image; its semihosting output in `lines`."""
 
-    def __init__(self, tmp=None):
+    def __init__(self, tmp=None, lockstep=False):
         if shutil.which("qemu-system-arm") is None:
             pytest.fail("qemu-system-arm is missing: ci/setup installs it (apt qemu-system-arm)")
         if not FW.exists():
@@ -49,7 +57,9 @@ class Image:
         self.proc = subprocess.Popen(
             ["qemu-system-arm", "-M", "mps2-an386", "-nographic",
              "-monitor", f"unix:{self.monitor_path},server=on,wait=off" if self.monitor_path else "none",
-             "-semihosting-config", "enable=on,target=native", "-kernel", str(FW),
+             # the image's command line: `lockstep` steps it on PLANT_Sync from boot
+             "-semihosting-config", "enable=on,target=native,arg=hev-ecu-firmware" + (",arg=lockstep" if lockstep else ""),
+             "-kernel", str(FW),
              "-serial", f"tcp:127.0.0.1:{self.port},server=on,wait=on,nodelay=on"],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         self.lines = []
@@ -75,7 +85,12 @@ class Image:
                 # buffer would hold seconds of stale frames ahead of new
                 # values (the sender blocks instead, and skips the cycles
                 # it missed)
-                bus.serialPortOrig._socket.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)
+                sock = bus.serialPortOrig._socket
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)
+                # a line goes out when written, as on a serial line: with
+                # Nagle's algorithm a tick's small writes wait for QEMU's
+                # delayed ACK (40 ms), four ticks' worth of time
+                sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
                 return bus
             except can.CanInitializationError:
                 assert self.proc.poll() is None, "\n".join(self.lines)
@@ -124,7 +139,7 @@ class Image:
 
 @pytest.fixture
 def image(tmp_path):
-    im = Image(tmp_path)
+    im = Image(tmp_path, lockstep=True)
     yield im
     im.stop()
 
@@ -132,10 +147,14 @@ def image(tmp_path):
 @pytest.fixture
 def restbus(image):
     bus = image.connect()
-    r = Restbus(bus)
+    r = Restbus(bus, lockstep=True)
     yield r
     r.close()
     bus.shutdown()
+    assert r.error is None, r.error
+    # every tick answered, unless the test took the link down on purpose
+    assert r.unanswered == 0 or r.tolerate_unanswered, r.account()
+    print(r.account(), r.ack_stats())
 
 
 def test_the_image_boots_and_answers_as_an_slcan_adapter(image):
@@ -150,15 +169,18 @@ def test_the_image_boots_and_answers_as_an_slcan_adapter(image):
 
 
 def test_the_image_runs_table_1_on_the_bus(restbus):
+    """Timeouts in simulated seconds (lockstep): about three times what the
+    image takes (0.36, 0.60 and 0.35 s, its start-up debounce, the minimum
+    dwell and the band ramps)."""
     r = restbus
     r.values.update(ThrottlePedal=5.0, VehicleSpeed=0.0, BatterySoc=50.0)
-    d = r.wait_for(lambda d: mode(d) == "CHARGING" and d["RingBandForceCmd"] == 3000, timeout=15)
+    d = r.wait_for(lambda d: mode(d) == "CHARGING" and d["RingBandForceCmd"] == 3000, timeout=1.0)
     assert d["SunBandForceCmd"] == 0 and str(d["MgSwitchCmd"]) == "FORWARD"
     r.values.update(ThrottlePedal=30.0, BatterySoc=20.0)
-    d = r.wait_for(lambda d: mode(d) == "ICE_ONLY" and d["SunBandForceCmd"] == 2000, timeout=15)
+    d = r.wait_for(lambda d: mode(d) == "ICE_ONLY" and d["SunBandForceCmd"] == 2000, timeout=1.5)
     assert d["RingBandForceCmd"] == 0 and str(d["MgSwitchCmd"]) == "GROUNDED"
     r.values.update(BatterySoc=65.0, VehicleSpeed=80.0)
-    d = r.wait_for(lambda d: mode(d) == "SYNERGY" and d["SunBandForceCmd"] == 0, timeout=15)
+    d = r.wait_for(lambda d: mode(d) == "SYNERGY" and d["SunBandForceCmd"] == 0, timeout=1.0)
     assert str(d["MgSwitchCmd"]) == "REVERSE"
     for _, n, x in r.rx:
         if n == "ECU_ActuatorCommand":
@@ -168,31 +190,33 @@ def test_the_image_runs_table_1_on_the_bus(restbus):
 def test_garbage_and_truncated_lines_are_discarded_and_counted(image, restbus):
     r = restbus
     r.values.update(ThrottlePedal=5.0, BatterySoc=50.0)
-    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=15)
-    raw = r.bus.serialPortOrig
+    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=1.0)
     # garbage, a frame line cut short, one too long, an ID over 11 bits
     for junk in [b"\x00\xffgarbage\r", b"t2003DE\r", b"t1008" + b"00" * 12 + b"\r", b"t8001AA\r"]:
-        raw.write(junk)
+        r.write_raw(junk)
     # the image prints its count each time it changes: 1, 2, 3, then 4
     image.wait_line(r"slcan 4 lines discarded")
     # the link and the ECU go on: still charging, the next frames accepted
-    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=5)
+    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=0.1)
     n = len(r.rx)
-    r.wait_for(lambda d: len(r.rx) > n + 20, timeout=5)
+    r.wait_for(lambda d: len(r.rx) > n + 20, timeout=0.5)
     print("\n".join(image.lines))  # the status lines: lateness, stack high-water mark
 
 
 def test_a_plant_that_falls_silent_gives_the_safe_state(restbus):
     r = restbus
     r.values.update(ThrottlePedal=5.0, BatterySoc=50.0)
-    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=15)
+    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=1.0)
     r.plant_on = False
-    d = r.wait_for(lambda d: mode(d) == "SAFE", timeout=5)
+    # the 30 ms timeout and a step: within the requirement's 100 ms of
+    # simulated time (it takes 50 ms; the flag is read at the next tick)
+    d = r.wait_for(lambda d: mode(d) == "SAFE", timeout=0.1)
     assert str(d["MgSwitchCmd"]) == "GROUNDED" and d["EngineThrottleCmd"] == 0
-    st = r.wait_for(lambda s: s["FaultPlantTimeout"] == 1, name="ECU_Status", timeout=5)
+    st = r.wait_for(lambda s: s["FaultPlantTimeout"] == 1, name="ECU_Status", timeout=0.2)
     assert st["MilOn"] == 1
     r.plant_on = True
-    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=10)
+    # the recovery debounce (200 ms) and a step: 0.23 s
+    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=1.0)
 
 
 def static_ram_b(elf):
@@ -270,11 +294,11 @@ def test_a_reset_of_the_chip_keeps_its_fault_memory_and_it_rejoins_the_bus(image
     the image opens its SLCAN channel again and runs on."""
     r = restbus
     r.values.update(ThrottlePedal=5.0, BatterySoc=50.0)
-    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=15)
+    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=1.0)
     r.plant_on = False
-    r.wait_for(lambda s: s["FaultPlantTimeout"] == 1, name="ECU_Status", timeout=5)
+    r.wait_for(lambda s: s["FaultPlantTimeout"] == 1, name="ECU_Status", timeout=0.2)
     r.plant_on = True
-    st = r.wait_for(lambda s: s["FaultPlantTimeout"] == 0 and s["DtcCount"] >= 1, name="ECU_Status", timeout=10)
+    st = r.wait_for(lambda s: s["FaultPlantTimeout"] == 0 and s["DtcCount"] >= 1, name="ECU_Status", timeout=1.0)
     dtcs = st["DtcCount"]
     boots = sum("SLCAN on UART0" in s for s in image.lines)
     image.monitor("system_reset")
@@ -289,17 +313,20 @@ def test_a_reset_of_the_chip_keeps_its_fault_memory_and_it_rejoins_the_bus(image
     assert m, "no second boot:\n" + "\n".join(image.lines)
     assert int(m.group(1)) == dtcs, (m.group(0), dtcs)
     # an adapter starts closed after a reset: the host opens it again. Until
-    # then the ECU ran without inputs, which may add DTCs (a timeout, a cold
-    # start's deadline miss): the kept ones stay, the mode comes back.
-    r.bus.serialPortOrig.write(b"O\r")
+    # then the image hears no PLANT_Sync and the restbus's ticks go
+    # unanswered; its first step comes at a tick far from its clock's zero,
+    # with inputs stamped at zero, which may add DTCs (a timeout): the kept
+    # ones stay, the mode comes back.
+    r.tolerate_unanswered = True
+    r.write_raw(b"O\r")
     n = len(r.rx)
-    r.wait_for(lambda d: len(r.rx) > n and mode(d) == "CHARGING", timeout=15)
-    r.wait_for(lambda s: s["DtcCount"] >= dtcs, name="ECU_Status", timeout=5)
+    r.wait_for(lambda d: len(r.rx) > n and mode(d) == "CHARGING", timeout=1.0)
+    r.wait_for(lambda s: s["DtcCount"] >= dtcs, name="ECU_Status", timeout=0.5)
     # #14's RAM budget, 4 KiB with the stack, over what this test made the
     # image do: boot on stored records, DTCs set and stored, a reset. A
     # discarded line makes it print its status (the high-water mark since
     # the second boot); the first run's lines came with its DTCs.
-    r.bus.serialPortOrig.write(b"junk\r")
+    r.write_raw(b"junk\r")
     image.wait_line(r"slcan 1 lines discarded")
     stacks = [int(m.group(1)) for m in (re.search(r"stack (\d+) B", s) for s in image.lines) if m]
     assert len(stacks) >= 2, "\n".join(image.lines)

@@ -257,3 +257,20 @@ def test_the_python_e2e_helper_protects_frames_hev_decode_accepts(hev, db, tmp_p
     assert "CRC mismatch" in json.loads(out.stdout)["e2e_error"]
     with pytest.raises(KeyError, match="0x7FF is not a message"):
         e2e.protect(can.Message(arbitration_id=0x7FF, is_extended_id=False, data=bytes(8)))
+
+
+def test_the_restbus_table_crc_is_profile_11s():
+    """tests/restbus.py protects its frames with a table-driven CRC (a
+    real-time sender's budget); it must equal p11's (crccheck) on every
+    counter and on random data IDs and payloads, and a corrupted byte must
+    change it."""
+    import restbus  # noqa: PLC0415
+
+    rng = random.Random(11)
+    for _ in range(2000):
+        data_id, counter = rng.randrange(1 << 16), rng.randrange(15)
+        payload = bytes(rng.randrange(256) for _ in range(8))
+        got = restbus.protect(data_id, counter, payload)
+        assert got == p11.protect(data_id, counter, payload), (hex(data_id), counter, payload.hex())
+        flipped = bytes([got[0], got[1], got[2] ^ 0x01]) + got[3:]
+        assert restbus.protect(data_id, counter, flipped)[0] != got[0]

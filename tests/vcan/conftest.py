@@ -52,16 +52,21 @@ def bus():
     b.shutdown()
 
 
-@pytest.fixture
-def ecu(tmp_path):
+def start_ecu(tmp_path, *args):
     if not HEV.exists():
         pytest.fail(f"{HEV} is not built: cargo build --release -p hev")
     # The firmware runs on its own chip: here a real-time process, so that
     # the rest of the (emulated, loaded) machine does not stall its 10 ms task.
     rt = ["--rt-priority", "20"] if os.geteuid() == 0 else []
-    p = subprocess.Popen([str(HEV), "ecu", "--can", CHANNEL, "--storage", str(tmp_path / "nvm"), *rt],
+    p = subprocess.Popen([str(HEV), "ecu", "--can", CHANNEL, "--storage", str(tmp_path / "nvm"), *rt, *args],
                          stderr=subprocess.PIPE, text=True)
     wait_ready(p)
+    return p
+
+
+@pytest.fixture
+def ecu(tmp_path):
+    p = start_ecu(tmp_path)
     yield p
     p.terminate()
     p.wait(5)
@@ -69,7 +74,29 @@ def ecu(tmp_path):
 
 @pytest.fixture
 def restbus(bus, ecu):
+    """The restbus in real time against the ECU on the wall clock: for the
+    checks of reaction times."""
     r = Restbus(bus)
     yield r
     r.close()
+    assert r.error is None, r.error
     assert ecu.poll() is None, "the ECU died"
+
+
+@pytest.fixture
+def lockstep_restbus(bus, tmp_path):
+    """The restbus in lockstep against `hev ecu --lockstep`: each tick's
+    frames, PLANT_Sync, then the ECU's answer. For the checks of states: a
+    loaded machine (the TCG guest beside stress-ng, where the python sender
+    was starved past the ECU's 30 ms timeouts) slows them but cannot change
+    what the ECU sees; timeouts are simulated seconds."""
+    ecu = start_ecu(tmp_path, "--lockstep")
+    r = Restbus(bus, lockstep=True)
+    yield r
+    r.close()
+    assert ecu.poll() is None, "the ECU died"
+    ecu.terminate()
+    ecu.wait(5)
+    assert r.error is None, r.error
+    assert r.unanswered == 0, r.account()
+    print(r.account(), r.ack_stats())

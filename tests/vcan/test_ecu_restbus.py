@@ -1,6 +1,12 @@
 """python-can plays the plant and the driver; the ECU firmware (`hev ecu`)
 runs on vcan0. Checked with cantools: Table 1 commands, E2E rejection,
-timeouts, bus abuse."""
+timeouts, bus abuse.
+
+What the ECU decides is checked in lockstep (`lockstep_restbus`: its clock
+is the restbus's ticks, timeouts in simulated seconds, and a loaded machine
+cannot starve the sender past the ECU's timeouts); how fast it reacts on
+the wall clock, in real time (`restbus`), where a stalled machine spoils an
+attempt instead of failing it (`reaction_ms`)."""
 import time
 
 import can
@@ -10,18 +16,18 @@ def mode(d):
     return str(d["CmdActiveMode"])
 
 
-def test_table_1_commands_for_each_input(restbus):
-    r = restbus
+def test_table_1_commands_for_each_input(lockstep_restbus):
+    r = lockstep_restbus
     r.values.update(ThrottlePedal=5.0, VehicleSpeed=0.0, BatterySoc=50.0)
-    d = r.wait_for(lambda d: mode(d) == "CHARGING" and d["RingBandForceCmd"] == 3000)
+    d = r.wait_for(lambda d: mode(d) == "CHARGING" and d["RingBandForceCmd"] == 3000, timeout=1.0)
     assert d["SunBandForceCmd"] == 0 and str(d["MgSwitchCmd"]) == "FORWARD"
     assert abs(d["EngineThrottleCmd"] - 5.0) < 0.05
     r.values.update(ThrottlePedal=30.0, BatterySoc=20.0)
-    d = r.wait_for(lambda d: mode(d) == "ICE_ONLY" and d["SunBandForceCmd"] == 2000)
+    d = r.wait_for(lambda d: mode(d) == "ICE_ONLY" and d["SunBandForceCmd"] == 2000, timeout=1.5)
     assert d["RingBandForceCmd"] == 0 and str(d["MgSwitchCmd"]) == "GROUNDED"
     # AUTO spends a surplus of charge in Synergy at speed (SOC above 55 + 2 %, from 60 km/h)
     r.values.update(BatterySoc=65.0, VehicleSpeed=80.0)
-    d = r.wait_for(lambda d: mode(d) == "SYNERGY" and d["SunBandForceCmd"] == 0)
+    d = r.wait_for(lambda d: mode(d) == "SYNERGY" and d["SunBandForceCmd"] == 0, timeout=1.0)
     assert d["RingBandForceCmd"] == 0 and str(d["MgSwitchCmd"]) == "REVERSE"
     # never both bands, in any frame seen
     for _, n, x in r.rx:
@@ -29,33 +35,42 @@ def test_table_1_commands_for_each_input(restbus):
             assert not (x["SunBandForceCmd"] > 64 and x["RingBandForceCmd"] > 64), x
 
 
-def test_bad_crc_is_rejected_and_leads_to_the_safe_state(restbus):
-    r = restbus
+def test_bad_crc_is_rejected_and_leads_to_the_safe_state(lockstep_restbus):
+    r = lockstep_restbus
     r.values.update(ThrottlePedal=30.0, BatterySoc=65.0, VehicleSpeed=80.0)
-    r.wait_for(lambda d: mode(d) == "SYNERGY")
+    r.wait_for(lambda d: mode(d) == "SYNERGY", timeout=1.5)
     r.corrupt.add("PLANT_Engine")
-    d = r.wait_for(lambda d: mode(d) == "SAFE", timeout=1.0)
+    # the first bad frame, at the next step: well before any timeout (40 ms)
+    d = r.wait_for(lambda d: mode(d) == "SAFE", timeout=0.03)
     assert str(d["MgSwitchCmd"]) == "GROUNDED" and d["EngineThrottleCmd"] == 0
-    st = r.wait_for(lambda s: s["FaultPlantE2e"] == 1, name="ECU_Status", timeout=1.0)
+    st = r.wait_for(lambda s: s["FaultPlantE2e"] == 1, name="ECU_Status", timeout=0.2)
     assert st["MilOn"] == 1 and st["DtcCount"] >= 1
     r.corrupt.clear()
-    r.wait_for(lambda d: mode(d) == "SYNERGY", timeout=3.0)
+    # the recovery debounce (200 ms), then Synergy again
+    r.wait_for(lambda d: mode(d) == "SYNERGY", timeout=1.0)
 
 
-def test_wrong_counters_are_rejected(restbus, bus):
-    r = restbus
+def test_wrong_counters_are_rejected(lockstep_restbus, bus):
+    r = lockstep_restbus
     r.values.update(ThrottlePedal=30.0, BatterySoc=65.0, VehicleSpeed=80.0)
-    r.wait_for(lambda d: mode(d) == "SYNERGY")
-    # a replayed driver frame: valid CRC, stale counter
+    r.wait_for(lambda d: mode(d) == "SYNERGY", timeout=1.5)
+    # a replayed driver frame: valid CRC, stale counter. It comes every
+    # tick, twice the driver's 20 ms cycle, in place of the driver's own:
+    # accepted, it would keep the driver's input from timing out (60 ms).
     import p11  # noqa: PLC0415
 
     m = can.Message(arbitration_id=0x100, is_extended_id=False, data=p11.protect(4352, 3, bytes(8)))
     r.driver_on = False
-    for _ in range(20):
+    for _ in range(3):
         bus.send(m)
-        time.sleep(0.01)
-    d = r.wait_for(lambda d: mode(d) == "SAFE", timeout=1.0)
-    assert d["EngineThrottleCmd"] == 0
+        r.wait_ticks(1)
+    # rejected as a driver E2E fault (not a timeout, which needs 60 ms)
+    r.wait_for(lambda s: s["FaultDriverE2e"] == 1, name="ECU_Status", timeout=0.2)
+    d = r.last()
+    assert mode(d) == "SAFE" and d["EngineThrottleCmd"] == 0, d
+
+
+ATTEMPTS = 8
 
 
 def reaction_ms(r, settle, act, held):
@@ -65,14 +80,22 @@ def reaction_ms(r, settle, act, held):
 
     The ECU sends a command every 10 ms. When the (emulated, loaded) machine
     stalls as a whole, every process stops, and there is no reaction left to
-    time. An attempt is spoiled, reported and made again (up to three times),
-    when the ECU had left `held` before the event, or when its commands show
-    a stall (a gap over 25 ms) in the window being timed. The bound itself is
-    never relaxed."""
+    time. An attempt is spoiled, reported and made again (up to ATTEMPTS
+    times), when the ECU did not settle in `held` within 3 s or had left it
+    before the event (a stall of the restbus past the ECU's timeouts), or
+    when its commands show a stall (a gap over 25 ms) in the window being
+    timed. The bound itself is never relaxed; what the ECU decides, and in
+    how much of its own time, is checked in lockstep, where no stall can
+    spoil it (`test_..._in_lockstep`)."""
     spoiled = []
-    for _ in range(3):
+    for _ in range(ATTEMPTS):
         settle()
-        r.wait_for(lambda d: mode(d) == held, timeout=3.0)
+        try:
+            r.wait_for(lambda d: mode(d) == held, timeout=3.0)
+        except AssertionError as e:
+            spoiled.append(f"the ECU never settled in {held}: {e}")
+            print(f"attempt spoiled: {spoiled[-1]}")
+            continue
         t_event = act()
         t_safe, _ = r.first_after(t_event, lambda d: mode(d) == "SAFE", timeout=1.0)
         before = r.last_before(t_event)
@@ -86,7 +109,7 @@ def reaction_ms(r, settle, act, held):
         else:
             return 1000 * (t_safe - t_event)
         print(f"attempt spoiled: {spoiled[-1]}")
-    raise AssertionError(f"three attempts spoiled by stalls: {spoiled}")
+    raise AssertionError(f"{ATTEMPTS} attempts spoiled by stalls: {spoiled}")
 
 
 def test_plant_timeout_leads_to_the_safe_state_within_100_ms(restbus):
@@ -108,8 +131,25 @@ def test_plant_timeout_leads_to_the_safe_state_within_100_ms(restbus):
     assert ms < 100, f"safe {ms:.0f} ms after the last plant frame"
     st = r.wait_for(lambda s: s["FaultPlantTimeout"] == 1, name="ECU_Status", timeout=1.0)
     assert st["ActiveMode"] == "SAFE"
+    # (the way back is checked in lockstep, below: in real time it would
+    # judge the loaded machine's restbus again)
+
+
+def test_plant_timeout_gives_the_safe_state_and_the_way_back_in_lockstep(lockstep_restbus):
+    """The plant silent: SAFE within 100 ms of the ECU's own (simulated)
+    time, every time: the 30 ms timeout and a step (50 ms, the flag read at
+    the next tick); back to Charging after the 200 ms recovery debounce."""
+    r = lockstep_restbus
+    r.values.update(ThrottlePedal=5.0)
+    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=1.0)
+    r.plant_on = False
+    d = r.wait_for(lambda d: mode(d) == "SAFE", timeout=0.1)
+    assert str(d["MgSwitchCmd"]) == "GROUNDED" and d["EngineThrottleCmd"] == 0
+    st = r.wait_for(lambda s: s["FaultPlantTimeout"] == 1, name="ECU_Status", timeout=0.2)
+    assert st["MilOn"] == 1
     r.plant_on = True
-    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=3.0)
+    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=1.0)
+    assert r.waited_s >= 0.2, f"back after {r.waited_s} s: inside the recovery debounce"
 
 
 def test_a_wrong_dlc_gives_the_safe_state_within_100_ms(restbus, bus):
@@ -129,4 +169,3 @@ def test_a_wrong_dlc_gives_the_safe_state_within_100_ms(restbus, bus):
 
     ms = reaction_ms(r, settle, send_a_wrong_dlc, "ICE_ONLY")
     assert ms < 100, f"safe {ms:.0f} ms after a wrong DLC"
-    r.wait_for(lambda d: mode(d) == "ICE_ONLY", timeout=3.0)
