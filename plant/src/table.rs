@@ -1,5 +1,6 @@
 //! Look-up tables with linear interpolation, clamped at the ends (as the
 //! paper's Simulink look-up blocks are set up).
+use core::cell::Cell;
 use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
@@ -30,6 +31,44 @@ fn locate(axis: &[f64], x: f64) -> (usize, f64) {
     (i, w)
 }
 
+/// Where the last look-up on an axis landed: the next one starts its
+/// search there. A step's look-ups move little from one step to the next,
+/// so the segment is nearly always the same or a neighbour.
+///
+/// A hint changes where the search starts, never what it finds: x lies in
+/// exactly one segment `axis[i] < x <= axis[i + 1]`, so [`locate_near`]
+/// returns the index and weight (the same bits) that [`locate`]'s scan
+/// from the start does.
+#[derive(Clone, Debug, Default)]
+pub struct Hint(Cell<u8>);
+
+/// As [`locate`], starting from `hint` and leaving the found index there.
+#[inline]
+fn locate_near(axis: &[f64], x: f64, hint: &Hint) -> (usize, f64) {
+    let n = axis.len();
+    if n < 2 || x <= axis[0] {
+        return (0, 0.0);
+    }
+    if x >= axis[n - 1] {
+        return (n - 2, 1.0);
+    }
+    // axis[0] < x < axis[n - 1] (or x is NaN, and so is the weight)
+    let mut i = usize::from(hint.0.get()).min(n - 2);
+    if x <= axis[i + 1] {
+        while i > 0 && x <= axis[i] {
+            i -= 1;
+        }
+    } else {
+        while i + 2 < n && x > axis[i + 1] {
+            i += 1;
+        }
+    }
+    // AXIS_CAPACITY (32) fits in a u8
+    hint.0.set(i as u8);
+    let w = (x - axis[i]) / (axis[i + 1] - axis[i]);
+    (i, w)
+}
+
 /// y(x) over a strictly increasing axis.
 pub fn interp1(xs: &[f64], ys: &[f64], x: f64) -> f64 {
     Located::on(xs, x).value(ys)
@@ -55,6 +94,17 @@ impl Located {
         Located { i, w, single: false }
     }
 
+    /// Locates `x` on `xs`, starting from `hint` (the same result as
+    /// [`Located::on`]).
+    #[inline]
+    pub fn near(xs: &[f64], x: f64, hint: &Hint) -> Located {
+        if xs.len() == 1 {
+            return Located { i: 0, w: 0.0, single: true };
+        }
+        let (i, w) = locate_near(xs, x, hint);
+        Located { i, w, single: false }
+    }
+
     /// The value of the table `ys` (over the located axis) at x.
     #[inline]
     pub fn value(&self, ys: &[f64]) -> f64 {
@@ -70,11 +120,23 @@ impl Located {
 pub fn interp2(xs: &[f64], ys: &[f64], rows: &[Axis], x: f64, y: f64) -> f64 {
     let (j, wy) = locate(ys, y);
     // x located once for both rows (interp1's arithmetic, the same bits)
-    let single = xs.len() == 1;
-    let (i, w) = if single { (0, 0.0) } else { locate(xs, x) };
-    let along = |r: &[f64]| if single { r[0] } else { r[i] + w * (r[i + 1] - r[i]) };
+    let (i, w) = if xs.len() == 1 { (0, 0.0) } else { locate(xs, x) };
+    bilinear(xs.len() == 1, ys.len() == 1, rows, (i, w), (j, wy))
+}
+
+/// As [`interp2`], each axis searched from its hint (the same bits).
+pub fn interp2_near(xs: &[f64], ys: &[f64], rows: &[Axis], x: f64, y: f64, hint: (&Hint, &Hint)) -> f64 {
+    let (j, wy) = locate_near(ys, y, hint.1);
+    let (i, w) = if xs.len() == 1 { (0, 0.0) } else { locate_near(xs, x, hint.0) };
+    bilinear(xs.len() == 1, ys.len() == 1, rows, (i, w), (j, wy))
+}
+
+/// The value between four located entries (x along a row, then y).
+#[inline]
+fn bilinear(single_x: bool, single_y: bool, rows: &[Axis], (i, w): (usize, f64), (j, wy): (usize, f64)) -> f64 {
+    let along = |r: &[f64]| if single_x { r[0] } else { r[i] + w * (r[i + 1] - r[i]) };
     let a = along(&rows[j]);
-    if ys.len() == 1 {
+    if single_y {
         return a;
     }
     let b = along(&rows[j + 1]);
@@ -183,6 +245,46 @@ mod tests {
         rows.push(Axis::from_slice(&[0.0, 10.0]).unwrap()).unwrap();
         rows.push(Axis::from_slice(&[100.0, 110.0]).unwrap()).unwrap();
         assert_eq!(interp2(&xs, &ys, &rows, 5.0, 0.5), 55.0);
+    }
+
+    /// A hint changes where the search starts, never what it finds: every
+    /// x (between, on and beyond the breakpoints) from every hint gives
+    /// the bits of the scan from the start, and the next search from the
+    /// hint it left does too.
+    #[test]
+    fn a_hint_finds_what_the_scan_finds() {
+        let axis = [-3.0, -1.0, 0.0, 0.5, 2.0, 7.0, 7.25, 100.0];
+        let mut xs: std::vec::Vec<f64> = axis.to_vec();
+        for w in axis.windows(2) {
+            xs.extend([w[0] + 0.25 * (w[1] - w[0]), 0.5 * (w[0] + w[1]), w[1] - 1e-12]);
+        }
+        xs.extend([-1e9, 1e9, f64::MIN_POSITIVE, -0.0]);
+        for &x in &xs {
+            for start in 0..40u8 {
+                let hint = Hint(Cell::new(start));
+                let (i, w) = locate(&axis, x);
+                let (hi, hw) = locate_near(&axis, x, &hint);
+                assert_eq!((i, w.to_bits()), (hi, hw.to_bits()), "x = {x}, hint {start}");
+                for &y in &xs {
+                    let (j, wy) = locate(&axis, y);
+                    let (hj, hwy) = locate_near(&axis, y, &hint);
+                    assert_eq!((j, wy.to_bits()), (hj, hwy.to_bits()), "x = {y} after {x}, hint {start}");
+                }
+            }
+        }
+        let mut rows = Rows::new();
+        for j in 0..3 {
+            rows.push(Axis::from_iter(axis.iter().map(|a| a * a + f64::from(j)))).unwrap();
+        }
+        let ys = [0.0, 1.0, 4.0];
+        let hints = (Hint::default(), Hint::default());
+        for &x in &xs {
+            for y in [-1.0, 0.0, 0.3, 1.0, 2.5, 9.0] {
+                let plain = interp2(&axis, &ys, &rows, x, y);
+                let near = interp2_near(&axis, &ys, &rows, x, y, (&hints.0, &hints.1));
+                assert_eq!(plain.to_bits(), near.to_bits(), "({x}, {y})");
+            }
+        }
     }
 
     #[test]

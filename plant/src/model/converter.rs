@@ -42,7 +42,7 @@ impl Plant {
         let t = &self.params.torque_converter;
         let floor = t.pump_speed_floor_rad_s;
         let sr = turbine_rad_s / pump_rad_s.max(floor);
-        let at = Located::on(&t.speed_ratio, sr);
+        let at = Located::near(&t.speed_ratio, sr, &self.hints.converter_ratio);
         let c = at.value(&t.capacity_nm_s2_per_rad2);
         let tr = at.value(&t.torque_ratio);
         let pump = c * pump_rad_s * libm::fabs(pump_rad_s);

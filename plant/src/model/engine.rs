@@ -2,7 +2,7 @@
 //! limiter, fuel flow from the BSFC map, the ignition and the starter.
 use super::system::{Dir, Lin, Vec6};
 use super::{Actuators, ENGINE, Plant, State};
-use crate::table::interp2;
+use crate::table::interp2_near;
 use crate::units::rad_s_to_rpm;
 
 /// The engine's contribution to a step.
@@ -68,11 +68,13 @@ impl Plant {
         };
         let gov = (e.governor_gain_pct_per_rpm * (set_rpm - rpm)).clamp(0.0, e.governor_max_throttle_pct * authority);
         let throttle = pedal.max(gov).min(100.0);
-        let mut torque = interp2(&e.speed_axis_rpm, &e.throttle_axis_pct, &e.torque_map_nm, rpm.max(0.0), throttle);
+        let hint = (&self.hints.engine_speed, &self.hints.engine_throttle);
+        let mut torque =
+            interp2_near(&e.speed_axis_rpm, &e.throttle_axis_pct, &e.torque_map_nm, rpm.max(0.0), throttle, hint);
         // Fuel-cut limiter: ramp to the closed-throttle curve above max speed.
         let over = ((rpm - e.max_speed_rpm) / e.fuel_cut_band_rpm).clamp(0.0, 1.0);
         if over > 0.0 {
-            let closed = interp2(&e.speed_axis_rpm, &e.throttle_axis_pct, &e.torque_map_nm, rpm, 0.0);
+            let closed = interp2_near(&e.speed_axis_rpm, &e.throttle_axis_pct, &e.torque_map_nm, rpm, 0.0, hint);
             torque += over * (closed - torque);
         }
         if cranking && rpm < e.starter_cutout_rpm {
@@ -100,14 +102,18 @@ impl Plant {
         }
         let t_min = e.bsfc_torque_axis_nm[0];
         let flow = |t: f64| {
-            interp2(&e.bsfc_speed_axis_rpm, &e.bsfc_torque_axis_nm, &e.bsfc_map_g_per_kwh, rpm, t) * t * speed_rad_s
+            let hint = (&self.hints.bsfc_speed, &self.hints.bsfc_torque);
+            interp2_near(&e.bsfc_speed_axis_rpm, &e.bsfc_torque_axis_nm, &e.bsfc_map_g_per_kwh, rpm, t, hint)
+                * t
+                * speed_rad_s
                 / 3.6e6
         };
         if torque_nm >= t_min {
             flow(torque_nm)
         } else {
             // Friction torque at this speed: where the closed-throttle map is.
-            let friction = -interp2(&e.speed_axis_rpm, &e.throttle_axis_pct, &e.torque_map_nm, rpm, 0.0);
+            let hint = (&self.hints.engine_speed, &self.hints.engine_throttle);
+            let friction = -interp2_near(&e.speed_axis_rpm, &e.throttle_axis_pct, &e.torque_map_nm, rpm, 0.0, hint);
             let friction = friction.max(0.1);
             flow(t_min) * ((torque_nm + friction) / (t_min + friction)).max(0.0)
         }

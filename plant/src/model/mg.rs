@@ -119,7 +119,7 @@ impl Plant {
         let b = &self.params.battery;
         let soc_pct = soc * 100.0;
         let v_oc = self.open_circuit_voltage_v(soc).max(1.0);
-        let soc_at = Located::on(&b.limit_soc_axis_pct, soc_pct);
+        let soc_at = Located::near(&b.limit_soc_axis_pct, soc_pct, &self.hints.battery_soc);
         let at = |t: &[f64]| soc_at.value(t).max(0.0);
         let mut dis = at(&b.discharge_current_limit_a).min(at(&b.discharge_power_limit_kw) * 1000.0 / v_oc);
         let mut chg = at(&b.charge_current_limit_a).min(at(&b.charge_power_limit_kw) * 1000.0 / v_oc);

@@ -65,6 +65,7 @@ pub use mg::DriveLimits;
 pub use state::{EnergyAccounts, Outputs, Sample, State};
 
 use crate::params::VehicleParams;
+use crate::table::Hint;
 use crate::units::{RAD_S_PER_RPM, rad_s_to_rpm};
 use friction::band_gain_m;
 use system::{Band, Dir, Mat6, System, Vec6};
@@ -121,12 +122,29 @@ impl StepCache {
         StepCache { dt_bits: f64::NAN.to_bits(), lag: [0.0; 4], grade_bits: f64::NAN.to_bits(), grade_force_n: 0.0 };
 }
 
+/// Where each table's last look-up landed ([`crate::table::Hint`]): where
+/// the next search starts, never what it finds.
+#[derive(Clone, Debug, Default)]
+struct Hints {
+    /// The engine map's speed and throttle axes (Fig. 3).
+    engine_speed: Hint,
+    engine_throttle: Hint,
+    /// The BSFC map's speed and torque axes.
+    bsfc_speed: Hint,
+    bsfc_torque: Hint,
+    /// The converter's speed ratio (Fig. 4).
+    converter_ratio: Hint,
+    /// The battery limits' SOC axis.
+    battery_soc: Hint,
+}
+
 /// The plant: parameters, state, energy accounts.
 #[derive(Clone, Debug)]
 pub struct Plant {
     params: VehicleParams,
     d: Derived,
     cache: StepCache,
+    hints: Hints,
     state: State,
     initial: State,
     energy: EnergyAccounts,
@@ -221,6 +239,7 @@ impl Plant {
             params,
             d,
             cache: StepCache::EMPTY,
+            hints: Hints::default(),
             state,
             initial: state,
             energy: EnergyAccounts::default(),
