@@ -63,6 +63,29 @@ def protect(data_id, counter, payload):
 CYCLE_MS = {m.name: m.cycle_time for m in DB.messages}
 
 
+def mode(d):
+    """The mode an ECU_ActuatorCommand commands."""
+    return str(d["CmdActiveMode"])
+
+
+def check_plant_timeout(r):
+    """The plant falls silent on a lockstep restbus `r`: SAFE within the
+    requirement's 100 ms of simulated time (the 30 ms timeout and a step:
+    50 ms, the flag read at the next tick), the bridge grounded, no
+    throttle, the lamp on; the plant back, Charging again only after the
+    200 ms recovery debounce (0.23 s with its step), within 1 s."""
+    r.values.update(ThrottlePedal=5.0, BatterySoc=50.0)
+    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=1.0)
+    r.plant_on = False
+    d = r.wait_for(lambda d: mode(d) == "SAFE", timeout=0.1)
+    assert str(d["MgSwitchCmd"]) == "GROUNDED" and d["EngineThrottleCmd"] == 0
+    st = r.wait_for(lambda s: s["FaultPlantTimeout"] == 1, name="ECU_Status", timeout=0.2)
+    assert st["MilOn"] == 1
+    r.plant_on = True
+    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=1.0)
+    assert r.waited_s >= 0.2, f"back after {r.waited_s} s: inside the recovery debounce"
+
+
 class Decoded:
     """A received frame's signals, decoded with cantools when first read
     (then kept): the receiving thread only stores the bytes. Decoding every
@@ -125,6 +148,7 @@ class Restbus:
         }
         self.plant_on = True
         self.last_plant_tx = 0.0  # time.time() just after the last plant frame went out
+        self.tick_tx = []  # time.time() as each tick's frames had gone out
         self.ticks_done = 0  # the sender's completed 10 ms ticks
         self.waited_s = 0.0  # lockstep: how long the last wait_for took, simulated s
         self.acked = -1  # lockstep: the last tick the ECU answered
@@ -214,17 +238,22 @@ class Restbus:
         self.sync_counter = (self.sync_counter + 1) % 15
         return can.Message(arbitration_id=m.frame_id, is_extended_id=False, data=data)
 
+    def _send_tick(self, ms):
+        """The frames due at `ms`, from one snapshot of the values."""
+        values = tuple(self.values.items())
+        for n in self.tick_frames(ms):
+            self.send(self.frame(n, values))
+            if n in self.PLANT:
+                self.last_plant_tx = time.time()
+        self.tick_tx.append(time.time())
+
     def _send_lockstep(self):
         t0 = time.monotonic()
         k = 0
         while not self.stop.is_set():
             k += 1
             ms = k * 10
-            values = tuple(self.values.items())  # one snapshot for the tick's frames
-            for n in self.tick_frames(ms):
-                self.send(self.frame(n, values))
-                if n in self.PLANT:
-                    self.last_plant_tx = time.time()
+            self._send_tick(ms)
             t_sync = time.monotonic()
             self.send(self.sync(k))
             with self.ack_seen:
@@ -255,11 +284,7 @@ class Restbus:
         while not self.stop.is_set():
             k += 1
             ms = k * 10
-            values = tuple(self.values.items())  # one snapshot for the tick's frames
-            for n in self.tick_frames(ms):
-                self.send(self.frame(n, values))
-                if n in self.PLANT:
-                    self.last_plant_tx = time.time()
+            self._send_tick(ms)
             self.ticks_done = k
             delay = t0 + ms / 1000 - time.monotonic()
             if delay > 0:
@@ -349,6 +374,15 @@ class Restbus:
             if time.monotonic() > end:
                 raise AssertionError(f"the restbus sender stopped ticking ({self.account()})")
             time.sleep(0.005)
+
+    def tx_gap_ms(self, t0, t1):
+        """The longest time between two ticks' frames going out within
+        [t0, t1] (time.time()'s clock), the edges included: how long this
+        sender stalled there."""
+        with self.lock:
+            ts = [t for t in self.tick_tx if t0 <= t <= t1]
+        ts = [t0] + ts + [t1]
+        return max(1000 * (b - a) for a, b in zip(ts, ts[1:]))
 
     def last_before(self, t0, name="ECU_ActuatorCommand"):
         """The last `name` frame stamped before `t0`, decoded (None if none)."""

@@ -27,14 +27,10 @@ import pytest
 
 sys.path.insert(0, os.path.dirname(__file__))
 from pins import PAPER, T0  # noqa: E402
-from restbus import Restbus  # noqa: E402
+from restbus import Restbus, check_plant_timeout, mode  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 FW = ROOT / "firmware" / "target" / "thumbv7em-none-eabihf" / "release" / "hev-ecu-firmware"
-
-
-def mode(d):
-    return str(d["CmdActiveMode"])
 
 
 def free_port():
@@ -204,19 +200,7 @@ def test_garbage_and_truncated_lines_are_discarded_and_counted(image, restbus):
 
 
 def test_a_plant_that_falls_silent_gives_the_safe_state(restbus):
-    r = restbus
-    r.values.update(ThrottlePedal=5.0, BatterySoc=50.0)
-    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=1.0)
-    r.plant_on = False
-    # the 30 ms timeout and a step: within the requirement's 100 ms of
-    # simulated time (it takes 50 ms; the flag is read at the next tick)
-    d = r.wait_for(lambda d: mode(d) == "SAFE", timeout=0.1)
-    assert str(d["MgSwitchCmd"]) == "GROUNDED" and d["EngineThrottleCmd"] == 0
-    st = r.wait_for(lambda s: s["FaultPlantTimeout"] == 1, name="ECU_Status", timeout=0.2)
-    assert st["MilOn"] == 1
-    r.plant_on = True
-    # the recovery debounce (200 ms) and a step: 0.23 s
-    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=1.0)
+    check_plant_timeout(restbus)
 
 
 def static_ram_b(elf):

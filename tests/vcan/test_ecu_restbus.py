@@ -10,10 +10,7 @@ attempt instead of failing it (`reaction_ms`)."""
 import time
 
 import can
-
-
-def mode(d):
-    return str(d["CmdActiveMode"])
+from restbus import check_plant_timeout, mode
 
 
 def test_table_1_commands_for_each_input(lockstep_restbus):
@@ -73,18 +70,43 @@ def test_wrong_counters_are_rejected(lockstep_restbus, bus):
 ATTEMPTS = 8
 
 
-def reaction_ms(r, settle, act, held):
+INPUT_FAULTS = ("FaultDriverTimeout", "FaultDriverE2e", "FaultPlantTimeout", "FaultPlantE2e")
+
+
+def safe_for(r, t_safe, cause):
+    """None when the first ECU_Status after `t_safe` says SAFE for `cause`
+    alone; else why the attempt is spoiled (a timeout of the ECU's own
+    stall as well, or no status in time). SAFE without its cause fails."""
+    try:
+        _, st = r.first_after(t_safe, lambda s: True, timeout=1.0, name="ECU_Status")
+    except AssertionError:
+        return "no ECU_Status within 1 s of SAFE"
+    if st["ActiveMode"] != "SAFE":
+        return f"the ECU_Status after SAFE came late, in {st['ActiveMode']}"
+    others = [f for f in INPUT_FAULTS if f != cause and st[f] == 1]
+    if others:
+        return f"SAFE with {', '.join(others)} as well: a stall's own timeout"
+    assert st[cause] == 1, f"SAFE without {cause}: {st}"
+    return None
+
+
+def reaction_ms(r, settle, act, held, cause):
     """From an event to the first SAFE command after it, in ms of the kernel's
     stamps. `settle` brings the ECU to the mode `held`; `act` causes the event
-    and returns its time.
+    and returns its time; `cause` is the ECU_Status flag the event sets.
 
     The ECU sends a command every 10 ms. When the (emulated, loaded) machine
     stalls as a whole, every process stops, and there is no reaction left to
     time. An attempt is spoiled, reported and made again (up to ATTEMPTS
     times), when the ECU did not settle in `held` within 3 s or had left it
-    before the event (a stall of the restbus past the ECU's timeouts), or
-    when its commands show a stall (a gap over 25 ms) in the window being
-    timed. The bound itself is never relaxed; what the ECU decides, and in
+    before the event (a stall of the restbus past the ECU's timeouts), when
+    no command at all came in the second after the event, or when its
+    commands or the restbus's ticks show a stall (a gap over 25 ms) in the
+    window being timed (a restbus stalled past the ECU's timeouts would give
+    SAFE for a cause of its own, which is not the reaction), or when the
+    status after SAFE shows an input fault besides `cause`. An
+    ECU that goes on commanding `held` for a second after the event fails
+    at once. The bound itself is never relaxed; what the ECU decides, and in
     how much of its own time, is checked in lockstep, where no stall can
     spoil it (`test_..._in_lockstep`)."""
     spoiled = []
@@ -97,17 +119,36 @@ def reaction_ms(r, settle, act, held):
             print(f"attempt spoiled: {spoiled[-1]}")
             continue
         t_event = act()
-        t_safe, _ = r.first_after(t_event, lambda d: mode(d) == "SAFE", timeout=1.0)
+        try:
+            t_safe, _ = r.first_after(t_event, lambda d: mode(d) == "SAFE", timeout=1.0)
+        except AssertionError:
+            before = r.last_before(t_event)
+            with r.lock:
+                after = sum(1 for t, n, _ in r.rx if n == "ECU_ActuatorCommand" and t > t_event)
+            if before is not None and mode(before) == held and after:
+                raise  # the ECU ran on after the event and did not go to SAFE: its failure
+            # the ECU (or this receiver) silent for a second: the machine stalled
+            spoiled.append(f"no SAFE within 1 s: the ECU {mode(before) if before else 'silent'} before "
+                           f"the event, {after} commands after it")
+            print(f"attempt spoiled: {spoiled[-1]}")
+            continue
         before = r.last_before(t_event)
         with r.lock:
             stamps = [t for t, n, _ in r.rx if n == "ECU_ActuatorCommand" and t_event - 0.03 <= t <= t_safe]
         gap_ms = max((1000 * (b - a) for a, b in zip(stamps, stamps[1:])), default=0.0)
+        # a restbus stalled past the ECU's timeouts gives SAFE for its own cause
+        tx_gap_ms = r.tx_gap_ms(t_event - 0.03, t_safe)
         if before is None or mode(before) != held:
             spoiled.append(f"the ECU was {mode(before) if before else 'silent'} before the event")
         elif gap_ms > 25:
             spoiled.append(f"the machine stalled {gap_ms:.0f} ms while the reaction was timed")
+        elif tx_gap_ms > 25:
+            spoiled.append(f"the restbus stalled {tx_gap_ms:.0f} ms while the reaction was timed")
         else:
-            return 1000 * (t_safe - t_event)
+            why = safe_for(r, t_safe, cause)
+            if why is None:
+                return 1000 * (t_safe - t_event)
+            spoiled.append(why)
         print(f"attempt spoiled: {spoiled[-1]}")
     raise AssertionError(f"{ATTEMPTS} attempts spoiled by stalls: {spoiled}")
 
@@ -126,7 +167,7 @@ def test_plant_timeout_leads_to_the_safe_state_within_100_ms(restbus):
         r.wait_ticks(2)
         return r.last_plant_tx
 
-    ms = reaction_ms(r, settle, stop_the_plant, "CHARGING")
+    ms = reaction_ms(r, settle, stop_the_plant, "CHARGING", "FaultPlantTimeout")
     # 30 ms of timeout plus one 10 ms task: 100 ms is the requirement's bound
     assert ms < 100, f"safe {ms:.0f} ms after the last plant frame"
     st = r.wait_for(lambda s: s["FaultPlantTimeout"] == 1, name="ECU_Status", timeout=1.0)
@@ -136,20 +177,7 @@ def test_plant_timeout_leads_to_the_safe_state_within_100_ms(restbus):
 
 
 def test_plant_timeout_gives_the_safe_state_and_the_way_back_in_lockstep(lockstep_restbus):
-    """The plant silent: SAFE within 100 ms of the ECU's own (simulated)
-    time, every time: the 30 ms timeout and a step (50 ms, the flag read at
-    the next tick); back to Charging after the 200 ms recovery debounce."""
-    r = lockstep_restbus
-    r.values.update(ThrottlePedal=5.0)
-    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=1.0)
-    r.plant_on = False
-    d = r.wait_for(lambda d: mode(d) == "SAFE", timeout=0.1)
-    assert str(d["MgSwitchCmd"]) == "GROUNDED" and d["EngineThrottleCmd"] == 0
-    st = r.wait_for(lambda s: s["FaultPlantTimeout"] == 1, name="ECU_Status", timeout=0.2)
-    assert st["MilOn"] == 1
-    r.plant_on = True
-    r.wait_for(lambda d: mode(d) == "CHARGING", timeout=1.0)
-    assert r.waited_s >= 0.2, f"back after {r.waited_s} s: inside the recovery debounce"
+    check_plant_timeout(lockstep_restbus)
 
 
 def test_a_wrong_dlc_gives_the_safe_state_within_100_ms(restbus, bus):
@@ -167,5 +195,5 @@ def test_a_wrong_dlc_gives_the_safe_state_within_100_ms(restbus, bus):
         bus.send(can.Message(arbitration_id=0x302, is_extended_id=False, data=bytes(5)))
         return t_bad
 
-    ms = reaction_ms(r, settle, send_a_wrong_dlc, "ICE_ONLY")
+    ms = reaction_ms(r, settle, send_a_wrong_dlc, "ICE_ONLY", "FaultPlantE2e")
     assert ms < 100, f"safe {ms:.0f} ms after a wrong DLC"
