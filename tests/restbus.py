@@ -30,6 +30,7 @@ DB = cantools.database.load_file(str(pathlib.Path(__file__).resolve().parent.par
 
 FRAME_ID = {m.name: m.frame_id for m in DB.messages}
 DATA_ID = {m.name: m.dbc.attributes["E2EDataId"].value for m in DB.messages}
+CYCLE_MS = {m.name: m.cycle_time for m in DB.messages}
 
 
 def _crc_table():
@@ -60,7 +61,6 @@ def protect(data_id, counter, payload):
         reg = CRC_TABLE[reg ^ x]
     b[0] = reg
     return bytes(b)
-CYCLE_MS = {m.name: m.cycle_time for m in DB.messages}
 
 
 def mode(d):
