@@ -94,3 +94,53 @@ fn a_step_after_a_change_of_length_or_grade_is_a_fresh_plants_step() {
         assert_eq!(bits(&running), bits(&fresh), "dt {dt_s} s, grade {grade_pct} %");
     }
 }
+
+/// The drive keeps the battery within the BMS's limits when the command
+/// asks for more: the armature current is cut to where the battery current
+/// meets the limit at the step's start (the closed form in `mg.rs`), so at
+/// the step's midpoint it is there to within what the sun's speed change
+/// over one step moves it (under 0.5 A while the MG spins up, as
+/// `sim/tests/energy.rs` allows), and the drive says it was limited.
+/// Motoring from 20 % SOC (the discharge limit fades: 48 A there; the
+/// limit acts from 0.05 s, when the sun is fast enough) until the
+/// back-EMF saturates the bridge (0.87 s), then generating at 95 % (the
+/// charge limit: 15 A) as the sun slows.
+#[test]
+fn the_drive_holds_the_battery_at_its_limits() {
+    let params = VehicleParams::paper();
+    let env = Environment::default();
+    let mut plant = Plant::new(params);
+    plant.set_soc(0.20);
+    // the ring held: the MG spins the sun, 200 A forward
+    let motoring = Actuators {
+        ring_band_force_n: 3000.0,
+        mg_switch: MgSwitch::Forward,
+        mg_current_cmd_a: 200.0,
+        ..Actuators::default()
+    };
+    let mut limited = 0;
+    for _ in 0..800 {
+        plant.step(1e-3, &motoring, &env).expect("steps");
+        let o = plant.outputs();
+        assert!(o.battery_current_a <= o.battery_discharge_limit_a + 0.5, "{o:?}");
+        if o.drive_limits.battery {
+            assert!((o.battery_current_a - o.battery_discharge_limit_a).abs() < 0.5, "held below the limit: {o:?}");
+            limited += 1;
+        }
+    }
+    assert!(limited > 700, "the discharge limit acted in {limited} of 800 steps");
+    assert!(plant.sun_speed_rad_s() > 300.0, "the MG spun the sun up: {} rad/s", plant.sun_speed_rad_s());
+    plant.set_soc(0.95);
+    let generating = Actuators { mg_current_cmd_a: -200.0, ..motoring };
+    let mut limited = 0;
+    for _ in 0..300 {
+        plant.step(1e-3, &generating, &env).expect("steps");
+        let o = plant.outputs();
+        assert!(o.battery_current_a >= -o.battery_charge_limit_a - 0.5, "{o:?}");
+        if o.drive_limits.battery {
+            assert!((o.battery_current_a + o.battery_charge_limit_a).abs() < 0.5, "held below the limit: {o:?}");
+            limited += 1;
+        }
+    }
+    assert!(limited > 290, "the charge limit acted in {limited} of 300 steps");
+}

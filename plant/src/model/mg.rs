@@ -106,6 +106,44 @@ impl Circuit {
         2.0 * p / (self.v_oc + libm::sqrt(disc))
     }
 
+    /// The armature current between 0 and `i_max_a` (either sign) at which
+    /// the battery current first reaches `i_b_a`, going out from zero: the
+    /// root of the bridge's power balance in closed form. With u = σ·I_a ≥ 0
+    /// (σ the sign of `i_max_a`), the power the bridge must take for battery
+    /// current I_b is P = V_oc·I_b − R_b·I_b² (V_oc·I_b / 2 past the pack's
+    /// largest power, as [`Circuit::battery_current`] has it), and
+    /// P(u) = (R + R_on)·u² + (σkω + s·V_oc)·u, so u solves
+    /// (R + R_on)·u² + b·u − P = 0, b = σkω + s·V_oc:
+    /// - P ≥ 0 (a discharge limit): the positive root (with b < 0 the power
+    ///   dips below zero first, and the crossing is still the larger root);
+    /// - P < 0 (a charge limit, generating, b < 0): the smaller positive
+    ///   root, where the power first falls to P.
+    ///
+    /// Each root in the form that subtracts nothing of like sign (no
+    /// cancellation), clamped to [0, |i_max_a|]. The bisection this replaces
+    /// (48 halvings of [0, i_max_a]) found the same crossing to 2⁻⁴⁸·|i_max_a|;
+    /// the tests hold the two together.
+    fn armature_current_for(&self, i_b_a: f64, w: f64, i_max_a: f64) -> f64 {
+        let sigma = if i_max_a < 0.0 { -1.0 } else { 1.0 };
+        // the inverse of `battery_current`, on its branch past the pack's
+        // largest power too (where it gives 2P / V_oc)
+        let p = if 2.0 * self.r_b * i_b_a > self.v_oc {
+            0.5 * self.v_oc * i_b_a
+        } else {
+            (self.v_oc - self.r_b * i_b_a) * i_b_a
+        };
+        let r = self.r_arm + self.r_on;
+        let b = sigma * self.k * w + self.s_sw * self.v_oc;
+        let sq = libm::sqrt((b * b + 4.0 * r * p).max(0.0));
+        let u = if i_b_a >= 0.0 {
+            if b > 0.0 { 2.0 * p / (b + sq) } else { (sq - b) / (2.0 * r) }
+        } else {
+            -2.0 * p / (sq - b)
+        };
+        let u = if u.is_nan() { 0.0 } else { u.clamp(0.0, libm::fabs(i_max_a)) };
+        sigma * u
+    }
+
     fn terminal_v(&self, i_b: f64) -> f64 {
         self.v_oc - self.r_b * i_b
     }
@@ -175,9 +213,8 @@ impl Plant {
     }
 
     /// The command after the drive's limits: machine current, top speed,
-    /// battery current (found by bisection on the armature current, as the
-    /// battery current is monotone in it between 0 and the command on the
-    /// physical branch).
+    /// battery current (the armature current at which the battery's current
+    /// is at its limit, [`Circuit::armature_current_for`]).
     fn limited_current(&self, cmd_a: f64, w: f64, c: &Circuit, (dis, chg): (f64, f64), l: &mut DriveLimits) -> f64 {
         let mg = &self.params.motor_generator;
         let cmd = if cmd_a.is_finite() { cmd_a } else { 0.0 };
@@ -198,18 +235,7 @@ impl Plant {
         };
         if let Some(target) = bound {
             l.battery = true;
-            let (mut lo, mut hi) = (0.0, i);
-            for _ in 0..48 {
-                let mid = 0.5 * (lo + hi);
-                let over =
-                    if target >= 0.0 { c.battery_current(mid, w) > target } else { c.battery_current(mid, w) < target };
-                if over {
-                    hi = mid;
-                } else {
-                    lo = mid;
-                }
-            }
-            i = lo;
+            i = c.armature_current_for(target, w, i);
         }
         i
     }
@@ -263,6 +289,84 @@ impl MgTerm {
             duty: if v_t > 0.0 { v_a / v_t } else { 0.0 },
             conduction_w: i_a * i_a * c.r_on,
             switching_w: c.s_sw * c.v_oc * i_a.abs(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Circuit;
+    use proptest::prelude::*;
+
+    /// The search the closed form replaced: 48 halvings of [0, i_max]
+    /// keeping the side where the battery current is not yet past the
+    /// target (an independent reference, not the formula again).
+    fn bisection(c: &Circuit, target: f64, w: f64, i_max: f64) -> f64 {
+        let over =
+            |i: f64| if target >= 0.0 { c.battery_current(i, w) > target } else { c.battery_current(i, w) < target };
+        let (mut lo, mut hi) = (0.0, i_max);
+        for _ in 0..48 {
+            let mid = 0.5 * (lo + hi);
+            if over(mid) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        lo
+    }
+
+    /// The paper's drive (vehicles/paper.toml) at a pack voltage.
+    fn paper(v_oc: f64) -> Circuit {
+        Circuit { k: 0.40, r_arm: 0.05, r_on: 0.01, r_b: 0.10, s_sw: 0.002, v_oc }
+    }
+
+    fn check(c: &Circuit, target: f64, w: f64, i_max: f64) -> Result<(), TestCaseError> {
+        let i_b = c.battery_current(i_max, w);
+        // only where the limit acts: the command goes past the target
+        prop_assume!(if target >= 0.0 { i_b > target } else { i_b < target });
+        let closed = c.armature_current_for(target, w, i_max);
+        let reference = bisection(c, target, w, i_max);
+        prop_assert!(
+            (closed - reference).abs() <= 1e-9 * i_max.abs().max(1.0),
+            "closed form {closed} A, bisection {reference} A (target {target} A, w {w} rad/s, command {i_max} A)"
+        );
+        let at = c.battery_current(closed, w);
+        prop_assert!(
+            (at - target).abs() <= 1e-9 * target.abs().max(1.0),
+            "battery current {at} A at the root, target {target} A"
+        );
+        Ok(())
+    }
+
+    proptest! {
+        /// Discharge limits: motoring either way, from standstill to past
+        /// base speed, commands up to the drive's 200 A.
+        #[test]
+        fn the_closed_form_is_the_bisections_crossing_discharging(
+            v_oc in 150.0..230.0f64, w in -900.0..900.0f64, i_max in -200.0..200.0f64, target in 0.0..80.0f64,
+        ) {
+            check(&paper(v_oc), target, w, i_max)?;
+        }
+
+        /// Charge limits: generating (the current against the speed).
+        #[test]
+        fn the_closed_form_is_the_bisections_crossing_charging(
+            v_oc in 150.0..230.0f64, w in 0.0..900.0f64, i_max in 0.0..200.0f64, target in -80.0..0.0f64, back in any::<bool>(),
+        ) {
+            let (w, i_max) = if back { (-w, i_max) } else { (w, -i_max) };
+            check(&paper(v_oc), target, w, i_max)?;
+        }
+
+        /// Other circuits: no pack resistance, large switching losses,
+        /// a stiff or a soft machine.
+        #[test]
+        fn the_closed_form_is_the_bisections_crossing_on_any_circuit(
+            k in 0.05..2.0f64, r in 0.001..0.5f64, r_b in 0.0..0.5f64, s_sw in 0.0..0.05f64, v_oc in 50.0..600.0f64,
+            w in -900.0..900.0f64, i_max in -400.0..400.0f64, target in -100.0..100.0f64,
+        ) {
+            let c = Circuit { k, r_arm: r * 0.8, r_on: r * 0.2, r_b, s_sw, v_oc };
+            check(&c, target, w, i_max)?;
         }
     }
 }
