@@ -29,10 +29,19 @@ pub(super) fn band_gain_m(b: &BrakeBandParams) -> f64 {
 /// zero slip and never smaller in size (tanh is concave for x > 0), and a
 /// linearly implicit Euler step stays first order with any bounded slope
 /// (a W-method), so only the chatter goes.
+///
+/// A released element (T_max = 0: no force, the usual state of two of the
+/// three) skips the tanh: its torque is a zero with the sign −T_max·tanh(x)
+/// has (tanh keeps x's sign, −0 included), and its slope −T_max·k/w_th
+/// times a positive factor, a zero of the same sign as without it: the
+/// same bits either way (tests below).
 pub(super) fn friction(force_n: f64, gain_m: f64, w: f64, w_th: f64, k: f64) -> (f64, f64) {
     let x = k * w / w_th;
-    let th = libm::tanh(x);
     let tmax = force_n * gain_m;
+    if tmax == 0.0 {
+        return (-tmax * libm::copysign(1.0, x), -tmax * k / w_th);
+    }
+    let th = libm::tanh(x);
     (-tmax * th, -tmax * k / w_th * tanh_over_x(x, th))
 }
 
@@ -80,6 +89,41 @@ impl Plant {
             lockup: Lin { g: g_lu, f0: f_lu, df: df_lu },
             sun_band: Lin { g: g_sun, f0: f_sb, df: df_sb },
             ring_band: Lin { g: Dir::unit(RING), f0: f_rb, df: df_rb },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{friction, tanh_over_x};
+
+    /// The law in full, tanh and all: what a released element would give
+    /// without the shortcut.
+    fn full(force_n: f64, gain_m: f64, w: f64, w_th: f64, k: f64) -> (f64, f64) {
+        let x = k * w / w_th;
+        let th = libm::tanh(x);
+        let tmax = force_n * gain_m;
+        (-tmax * th, -tmax * k / w_th * tanh_over_x(x, th))
+    }
+
+    /// A released element's torque and slope are the full law's, bit for
+    /// bit (the sign of every zero too), at every slip: either sign, zero,
+    /// tiny, huge; and an applied element takes the full law.
+    #[test]
+    fn a_released_element_gives_the_full_laws_bits() {
+        let slips = [0.0, -0.0, 1e-300, -1e-300, 1e-5, -1e-5, 0.3, -0.3, 7.0, -7.0, 1e6, -1e6, 1e300, -1e300];
+        for force_n in [0.0, -0.0, 1e-320, 250.0] {
+            for gain_m in [0.0, 0.0417, 1.0] {
+                for &w in &slips {
+                    let (a, b) = (friction(force_n, gain_m, w, 0.5, 4.0), full(force_n, gain_m, w, 0.5, 4.0));
+                    let bits = |(t, s): (f64, f64)| (t.to_bits(), s.to_bits());
+                    assert_eq!(
+                        bits(a),
+                        bits(b),
+                        "force {force_n} N, gain {gain_m} m, slip {w} rad/s: {a:?} against {b:?}"
+                    );
+                }
+            }
         }
     }
 }
