@@ -15,6 +15,16 @@ pub(super) struct EngineTerm {
     pub throttle_pct: f64,
 }
 
+/// The idle governor at one pedal position.
+struct Governor {
+    /// The pedal, clamped to 0..100 %.
+    pedal_pct: f64,
+    /// The speed it holds the engine at.
+    set_rpm: f64,
+    /// The most throttle it may open.
+    max_throttle_pct: f64,
+}
+
 impl Plant {
     /// The ignition and the starter: switched on with the engine below the
     /// starter's cut-out speed, the starter cranks until it gets there;
@@ -55,8 +65,15 @@ impl Plant {
             };
             return (t, 0.0);
         }
+        self.fired_torque_nm(&self.governor(pedal_pct), speed_rad_s, cranking)
+    }
+
+    /// The idle governor's set point and authority at a pedal (over the idle
+    /// range of the pedal): they depend on the pedal alone, so a step works
+    /// them out once for its three evaluations of the engine.
+    fn governor(&self, pedal_pct: f64) -> Governor {
+        let e = &self.params.engine;
         let pedal = pedal_pct.clamp(0.0, 100.0);
-        // Idle governor over the idle range of the pedal.
         let range = e.idle_range_throttle_pct;
         let (set_rpm, authority) = if range > 0.0 {
             let frac = (pedal / range).min(1.0);
@@ -66,8 +83,17 @@ impl Plant {
         } else {
             (e.idle_speed_rpm, 1.0)
         };
-        let gov = (e.governor_gain_pct_per_rpm * (set_rpm - rpm)).clamp(0.0, e.governor_max_throttle_pct * authority);
-        let throttle = pedal.max(gov).min(100.0);
+        Governor { pedal_pct: pedal, set_rpm, max_throttle_pct: e.governor_max_throttle_pct * authority }
+    }
+
+    /// Torque with the ignition on, at a speed, under a pedal's governor:
+    /// map (Fig. 3), fuel-cut limiter, starter. Returns (torque, effective
+    /// throttle).
+    fn fired_torque_nm(&self, g: &Governor, speed_rad_s: f64, cranking: bool) -> (f64, f64) {
+        let e = &self.params.engine;
+        let rpm = rad_s_to_rpm(speed_rad_s);
+        let gov = (e.governor_gain_pct_per_rpm * (g.set_rpm - rpm)).clamp(0.0, g.max_throttle_pct);
+        let throttle = g.pedal_pct.max(gov).min(100.0);
         let hint = (&self.hints.engine_speed, &self.hints.engine_throttle);
         let mut torque =
             interp2_near(&e.speed_axis_rpm, &e.throttle_axis_pct, &e.torque_map_nm, rpm.max(0.0), throttle, hint);
@@ -124,7 +150,14 @@ impl Plant {
     /// engine never adds stiffness that would destabilise the step).
     pub(super) fn engine_term(&self, v: &Vec6, pedal_pct: f64, ignition: bool, cranking: bool) -> EngineTerm {
         let h = self.params.solver.engine_slope_step_rad_s;
-        let at = |w: f64| self.engine_torque_with_nm(w, pedal_pct, ignition, cranking);
+        let governor = self.governor(pedal_pct);
+        let at = |w: f64| {
+            if ignition {
+                self.fired_torque_nm(&governor, w, cranking)
+            } else {
+                self.engine_torque_with_nm(w, pedal_pct, false, cranking)
+            }
+        };
         let (t_e, throttle_eff) = at(v[ENGINE]);
         let slope_e = (at(v[ENGINE] + h).0 - at(v[ENGINE] - h).0) / (2.0 * h);
         EngineTerm {

@@ -66,11 +66,12 @@ impl Plant {
         let x = ty.stiffness_factor_b * s;
         let phi = x - ty.curvature_factor_e * (x - libm::atan(x));
         let ang = ty.shape_factor_c * libm::atan(phi);
-        let f = ty.peak_factor_d * fz * libm::sin(ang);
+        // sin and cos from one argument reduction: the same bits as each alone
+        let (sin_ang, cos_ang) = libm::sincos(ang);
+        let f = ty.peak_factor_d * fz * sin_ang;
         let dphi_dx = 1.0 - ty.curvature_factor_e * (1.0 - 1.0 / (1.0 + x * x));
-        let df_ds = ty.peak_factor_d * fz * libm::cos(ang) * ty.shape_factor_c / (1.0 + phi * phi)
-            * dphi_dx
-            * ty.stiffness_factor_b;
+        let df_ds =
+            ty.peak_factor_d * fz * cos_ang * ty.shape_factor_c / (1.0 + phi * phi) * dphi_dx * ty.stiffness_factor_b;
         (f, df_ds * ds_dw, df_ds * ds_dv, s)
     }
 
@@ -94,6 +95,40 @@ impl Plant {
             slip_rear,
             slip_front,
             radius_m: r,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    /// `sincos` gives `sin`'s and `cos`'s bits (one argument reduction for
+    /// both), over the tyre angle's range (|C·atan(φ)| < C·π/2, C up to 2)
+    /// and beyond: signed zeros, the small-angle shortcuts, every octant.
+    #[test]
+    fn sincos_is_sin_and_cos_bit_for_bit() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            1e-300,
+            1e-9,
+            1.4e-8,
+            1.5e-8,
+            0.785,
+            0.786,
+            2.356,
+            2.357,
+            core::f64::consts::PI,
+            3.15,
+            1e3,
+            1e9,
+        ];
+        let n = 200_000;
+        xs.extend((0..=n).map(|k| -3.5 + 7.0 * k as f64 / n as f64));
+        for x in xs {
+            for x in [x, -x] {
+                let (s, c) = libm::sincos(x);
+                assert_eq!((s.to_bits(), c.to_bits()), (libm::sin(x).to_bits(), libm::cos(x).to_bits()), "x = {x:e}");
+            }
         }
     }
 }
