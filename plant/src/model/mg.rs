@@ -341,10 +341,12 @@ mod tests {
 
     proptest! {
         /// Discharge limits: motoring either way, from standstill to past
-        /// base speed, commands up to the drive's 200 A.
+        /// base speed, commands up to the drive's 200 A; a zero limit (the
+        /// pack below its cut-off) too.
         #[test]
         fn the_closed_form_is_the_bisections_crossing_discharging(
-            v_oc in 150.0..230.0f64, w in -900.0..900.0f64, i_max in -200.0..200.0f64, target in 0.0..80.0f64,
+            v_oc in 150.0..230.0f64, w in -900.0..900.0f64, i_max in -200.0..200.0f64,
+            target in prop_oneof![1 => Just(0.0), 3 => 0.0..80.0f64],
         ) {
             check(&paper(v_oc), target, w, i_max)?;
         }
