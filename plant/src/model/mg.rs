@@ -321,9 +321,13 @@ mod tests {
         Circuit { k: 0.40, r_arm: 0.05, r_on: 0.01, r_b: 0.10, s_sw: 0.002, v_oc }
     }
 
-    fn check(c: &Circuit, target: f64, w: f64, i_max: f64) -> Result<(), TestCaseError> {
+    /// The limit at `share` (0..1) of the battery current the command
+    /// `i_max` would draw at `w`: the limit acts, whatever the case drawn.
+    fn check(c: &Circuit, share: f64, w: f64, i_max: f64) -> Result<(), TestCaseError> {
         let i_b = c.battery_current(i_max, w);
-        // only where the limit acts: the command goes past the target
+        let target = share * i_b;
+        // where the command goes past the limit (all but a zero share of a
+        // charging current)
         prop_assume!(if target >= 0.0 { i_b > target } else { i_b < target });
         let closed = c.armature_current_for(target, w, i_max);
         let reference = bisection(c, target, w, i_max);
@@ -339,36 +343,44 @@ mod tests {
         Ok(())
     }
 
+    /// A limit's share of the command's battery current: a zero limit (the
+    /// pack past its cut-off) one case in four.
+    fn share() -> impl Strategy<Value = f64> {
+        prop_oneof![1 => Just(0.0), 3 => 0.0..1.0f64]
+    }
+
     proptest! {
-        /// Discharge limits: motoring either way, from standstill to past
-        /// base speed, commands up to the drive's 200 A; a zero limit (the
-        /// pack below its cut-off) too.
+        /// Motoring either way (the current with the speed), from
+        /// standstill to past base speed, commands up to the drive's 200 A:
+        /// discharge limits.
         #[test]
-        fn the_closed_form_is_the_bisections_crossing_discharging(
-            v_oc in 150.0..230.0f64, w in -900.0..900.0f64, i_max in -200.0..200.0f64,
-            target in prop_oneof![1 => Just(0.0), 3 => 0.0..80.0f64],
+        fn the_closed_form_is_the_bisections_crossing_motoring(
+            v_oc in 150.0..230.0f64, w in 0.0..900.0f64, i_max in 0.0..200.0f64, share in share(), back in any::<bool>(),
         ) {
-            check(&paper(v_oc), target, w, i_max)?;
+            let (w, i_max) = if back { (-w, -i_max) } else { (w, i_max) };
+            check(&paper(v_oc), share, w, i_max)?;
         }
 
-        /// Charge limits: generating (the current against the speed).
+        /// Generating (the current against the speed): charge limits, and
+        /// discharge limits where the armature's loss outweighs the power
+        /// generated (low speed, high current).
         #[test]
-        fn the_closed_form_is_the_bisections_crossing_charging(
-            v_oc in 150.0..230.0f64, w in 0.0..900.0f64, i_max in 0.0..200.0f64, target in -80.0..0.0f64, back in any::<bool>(),
+        fn the_closed_form_is_the_bisections_crossing_generating(
+            v_oc in 150.0..230.0f64, w in 0.0..900.0f64, i_max in 0.0..200.0f64, share in share(), back in any::<bool>(),
         ) {
             let (w, i_max) = if back { (-w, i_max) } else { (w, -i_max) };
-            check(&paper(v_oc), target, w, i_max)?;
+            check(&paper(v_oc), share, w, i_max)?;
         }
 
         /// Other circuits: no pack resistance, large switching losses,
-        /// a stiff or a soft machine.
+        /// a stiff or a soft machine, a weak pack run past its largest power.
         #[test]
         fn the_closed_form_is_the_bisections_crossing_on_any_circuit(
             k in 0.05..2.0f64, r in 0.001..0.5f64, r_b in 0.0..0.5f64, s_sw in 0.0..0.05f64, v_oc in 50.0..600.0f64,
-            w in -900.0..900.0f64, i_max in -400.0..400.0f64, target in -100.0..100.0f64,
+            w in -900.0..900.0f64, i_max in -400.0..400.0f64, share in share(),
         ) {
             let c = Circuit { k, r_arm: r * 0.8, r_on: r * 0.2, r_b, s_sw, v_oc };
-            check(&c, target, w, i_max)?;
+            check(&c, share, w, i_max)?;
         }
     }
 }
