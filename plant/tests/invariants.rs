@@ -58,6 +58,40 @@ proptest! {
     }
 }
 
+/// Each input that is not a finite number is refused by its name, and the
+/// state is kept; so is a step length that is not positive.
+#[test]
+fn a_step_refuses_each_non_finite_input_by_name() {
+    type Set = fn(&mut Actuators, &mut Environment, &mut f64, f64);
+    let inputs: [(&str, Set); 10] = [
+        ("sun_band_force_n", |a, _, _, x| a.sun_band_force_n = x),
+        ("ring_band_force_n", |a, _, _, x| a.ring_band_force_n = x),
+        ("throttle_pct", |a, _, _, x| a.throttle_pct = x),
+        ("lockup_force_n", |a, _, _, x| a.lockup_force_n = x),
+        ("mg_current_cmd_a", |a, _, _, x| a.mg_current_cmd_a = x),
+        ("brake_pedal_pct", |a, _, _, x| a.brake_pedal_pct = x),
+        ("regen_brake_torque_nm", |a, _, _, x| a.regen_brake_torque_nm = x),
+        ("grade_pct", |_, e, _, x| e.grade_pct = x),
+        ("wind_speed_mps", |_, e, _, x| e.wind_speed_mps = x),
+        ("dt_s", |_, _, dt, x| *dt = x),
+    ];
+    let mut plant = Plant::new(VehicleParams::paper());
+    for (name, set) in inputs {
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -f64::NAN] {
+            let (mut act, mut env, mut dt_s) = (Actuators::SAFE, Environment::default(), 1e-3);
+            set(&mut act, &mut env, &mut dt_s, bad);
+            let before = *plant.state();
+            assert_eq!(plant.step(dt_s, &act, &env), Err(StepError::BadInput(name)), "{name} = {bad}");
+            assert_eq!(&before, plant.state());
+        }
+    }
+    for dt_s in [0.0, -0.0, -1e-3, f64::MIN_POSITIVE - f64::MIN_POSITIVE] {
+        let err = plant.step(dt_s, &Actuators::SAFE, &Environment::default());
+        assert_eq!(err, Err(StepError::BadInput("dt_s")), "dt_s = {dt_s}");
+    }
+    assert!(plant.step(1e-3, &Actuators::SAFE, &Environment::default()).is_ok());
+}
+
 /// A step depends only on the state, the inputs and its length: what the
 /// plant keeps from one step to the next (the actuators' lag factors, the
 /// grade's force) follows a change of step length or of grade. A plant that

@@ -192,6 +192,22 @@ impl Terms {
 
 /// Refuses a non-finite input or step, naming it.
 fn check_inputs(dt_s: f64, act: &Actuators, env: &Environment) -> Result<(), StepError> {
+    let inputs = [
+        act.sun_band_force_n,
+        act.ring_band_force_n,
+        act.throttle_pct,
+        act.lockup_force_n,
+        act.mg_current_cmd_a,
+        act.brake_pedal_pct,
+        act.regen_brake_torque_nm,
+        env.grade_pct,
+        env.wind_speed_mps,
+        dt_s,
+    ];
+    if state::all_finite(&inputs) && dt_s > 0.0 {
+        return Ok(());
+    }
+    // Something is wrong: name the first input that is.
     for (name, v) in [
         ("sun_band_force_n", act.sun_band_force_n),
         ("ring_band_force_n", act.ring_band_force_n),
@@ -424,7 +440,8 @@ impl Plant {
         }
         let w_sun_mid = self.g_sun().dot(&vm);
         let currents = t.mg.currents(self, w_sun_mid);
-        let energy = self.book(&t, &dv, &vm, currents, w_sun_mid, dt_s);
+        let shaft_torque_nm = t.driveline.shaft_torque_nm(&dv);
+        let energy = self.book(&t, &dv, &vm, currents, w_sun_mid, shaft_torque_nm, dt_s);
         let p = &self.params;
         next.v = [v1[0], v1[1], v1[2], v1[3], v1[4], v1[5]];
         next.shaft_twist_rad = s0.shaft_twist_rad + dt_s * t.driveline.shaft_direction().dot(&vm);
@@ -436,7 +453,7 @@ impl Plant {
         if !next.is_finite() {
             return Err(StepError::NotFinite);
         }
-        self.outputs = self.step_outputs(&t, &dv, currents, fuel_rate);
+        self.outputs = self.step_outputs(&t, &dv, currents, fuel_rate, shaft_torque_nm);
         self.state = next;
         self.energy = energy;
         Ok(())
@@ -444,7 +461,17 @@ impl Plant {
 
     /// Every element's applied force times the midpoint velocity of the
     /// point it acts on, booked to its account: the energy balance.
-    fn book(&self, t: &Terms, dv: &Vec6, vm: &Vec6, i: mg::MgCurrents, w_sun_mid: f64, dt_s: f64) -> EnergyAccounts {
+    #[allow(clippy::too_many_arguments)]
+    fn book(
+        &self,
+        t: &Terms,
+        dv: &Vec6,
+        vm: &Vec6,
+        i: mg::MgCurrents,
+        w_sun_mid: f64,
+        shaft_torque_nm: f64,
+        dt_s: f64,
+    ) -> EnergyAccounts {
         let pw = |l: &system::Lin| l.work_j(dv, vm, dt_s);
         let mut e = self.energy;
         e.engine_j += pw(&t.engine.lin);
@@ -462,13 +489,20 @@ impl Plant {
         e.rolling_resistance_j -= pw(&t.tyres.roll_rear) + pw(&t.tyres.roll_front);
         e.aero_j -= pw(&t.body.aero);
         e.grade_j -= pw(&t.body.grade);
-        let wheel_power = t.driveline.shaft_torque_nm(dv) * self.params.driveline.final_drive_ratio * vm[REAR];
+        let wheel_power = shaft_torque_nm * self.params.driveline.final_drive_ratio * vm[REAR];
         e.wheel_drive_j += wheel_power.max(0.0) * dt_s;
         e
     }
 
     /// The signals of a step: applied forces at the solved Δv.
-    fn step_outputs(&self, t: &Terms, dv: &Vec6, i: mg::MgCurrents, fuel_rate_g_per_s: f64) -> Outputs {
+    fn step_outputs(
+        &self,
+        t: &Terms,
+        dv: &Vec6,
+        i: mg::MgCurrents,
+        fuel_rate_g_per_s: f64,
+        shaft_torque_nm: f64,
+    ) -> Outputs {
         let p = &self.params;
         let (v_oc, i_b) = (t.mg.v_oc, i.battery_a);
         Outputs {
@@ -489,7 +523,7 @@ impl Plant {
             slip_rear: t.tyres.slip_rear,
             slip_front: t.tyres.slip_front,
             fuel_rate_g_per_s,
-            shaft_torque_nm: t.driveline.shaft_torque_nm(dv),
+            shaft_torque_nm,
         }
     }
 

@@ -86,21 +86,33 @@ pub struct State {
 impl State {
     /// Whether every value is finite (the invariant of [`Plant::step`]).
     pub fn is_finite(&self) -> bool {
-        self.v.iter().all(|x| x.is_finite())
-            && [
-                self.shaft_twist_rad,
-                self.sun_band_force_n,
-                self.ring_band_force_n,
-                self.lockup_force_n,
-                self.service_brake_torque_nm,
-                self.soc,
-                self.fuel_used_g,
-                self.distance_m,
-                self.time_s,
-            ]
-            .iter()
-            .all(|x| x.is_finite())
+        let [v0, v1, v2, v3, v4, v5] = self.v;
+        all_finite(&[
+            v0,
+            v1,
+            v2,
+            v3,
+            v4,
+            v5,
+            self.shaft_twist_rad,
+            self.sun_band_force_n,
+            self.ring_band_force_n,
+            self.lockup_force_n,
+            self.service_brake_torque_nm,
+            self.soc,
+            self.fuel_used_g,
+            self.distance_m,
+            self.time_s,
+        ])
     }
+}
+
+/// Whether every value is finite, without a branch per value: `x * 0` is
+/// ±0 for a finite `x` and NaN for an infinite or NaN one, and a sum of
+/// zeros stays zero while a single NaN makes it NaN.
+#[inline]
+pub(crate) fn all_finite(xs: &[f64]) -> bool {
+    xs.iter().fold(0.0, |acc, &x| acc + x * 0.0) == 0.0
 }
 
 /// Everything a step computed that is not state: the signals on the bus.
