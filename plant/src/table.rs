@@ -69,6 +69,49 @@ fn locate_near(axis: &[f64], x: f64, hint: &Hint) -> (usize, f64) {
     (i, w)
 }
 
+/// A [`Hint`] that also keeps its last look-up, for an axis looked up at
+/// the same x many times running: the engine map's throttle is the same
+/// for a step's three evaluations of the engine and, while the governor
+/// rests, from one step to the next until the pedal moves.
+///
+/// The same x (bit for bit) again returns what the search returned,
+/// without searching; that is what a search from the hint it left would
+/// find (the same bits, NaN included: it starts and stays there). A memo
+/// serves one axis for its life. Nothing is kept for an x at or beyond
+/// the axis's ends (they return before the memo is read).
+#[derive(Clone, Debug)]
+pub struct Memo {
+    hint: Hint,
+    x_bits: Cell<u64>,
+    w: Cell<f64>,
+}
+
+impl Default for Memo {
+    /// Nothing kept: +∞ never reaches the memo (it is at or beyond the end).
+    fn default() -> Self {
+        Memo { hint: Hint::default(), x_bits: Cell::new(f64::INFINITY.to_bits()), w: Cell::new(0.0) }
+    }
+}
+
+/// As [`locate_near`], returning the last look-up's result for the same x.
+#[inline]
+fn locate_memo(axis: &[f64], x: f64, memo: &Memo) -> (usize, f64) {
+    let n = axis.len();
+    if n < 2 || x <= axis[0] {
+        return (0, 0.0);
+    }
+    if x >= axis[n - 1] {
+        return (n - 2, 1.0);
+    }
+    if x.to_bits() == memo.x_bits.get() {
+        return (usize::from(memo.hint.0.get()), memo.w.get());
+    }
+    let (i, w) = locate_near(axis, x, &memo.hint);
+    memo.x_bits.set(x.to_bits());
+    memo.w.set(w);
+    (i, w)
+}
+
 /// y(x) over a strictly increasing axis.
 pub fn interp1(xs: &[f64], ys: &[f64], x: f64) -> f64 {
     Located::on(xs, x).value(ys)
@@ -124,9 +167,9 @@ pub fn interp2(xs: &[f64], ys: &[f64], rows: &[Axis], x: f64, y: f64) -> f64 {
     bilinear(xs.len() == 1, ys.len() == 1, rows, (i, w), (j, wy))
 }
 
-/// As [`interp2`], each axis searched from its hint (the same bits).
-pub fn interp2_near(xs: &[f64], ys: &[f64], rows: &[Axis], x: f64, y: f64, hint: (&Hint, &Hint)) -> f64 {
-    let (j, wy) = locate_near(ys, y, hint.1);
+/// As [`interp2`], x searched from its hint, y from its memo (the same bits).
+pub fn interp2_near(xs: &[f64], ys: &[f64], rows: &[Axis], x: f64, y: f64, hint: (&Hint, &Memo)) -> f64 {
+    let (j, wy) = locate_memo(ys, y, hint.1);
     let (i, w) = if xs.len() == 1 { (0, 0.0) } else { locate_near(xs, x, hint.0) };
     bilinear(xs.len() == 1, ys.len() == 1, rows, (i, w), (j, wy))
 }
@@ -277,7 +320,7 @@ mod tests {
             rows.push(Axis::from_iter(axis.iter().map(|a| a * a + f64::from(j)))).unwrap();
         }
         let ys = [0.0, 1.0, 4.0];
-        let hints = (Hint::default(), Hint::default());
+        let hints = (Hint::default(), Memo::default());
         for &x in &xs {
             for y in [-1.0, 0.0, 0.3, 1.0, 2.5, 9.0] {
                 let plain = interp2(&axis, &ys, &rows, x, y);
@@ -285,6 +328,43 @@ mod tests {
                 assert_eq!(plain.to_bits(), near.to_bits(), "({x}, {y})");
             }
         }
+    }
+
+    /// A memo returns what a search from its hint finds, and for any x but
+    /// NaN what the scan from the start finds, over any run of look-ups:
+    /// repeats of one x (the memo's case), alternations, ±0, the ends, NaN
+    /// (whose segment is wherever the search starts), a memo cloned midway.
+    #[test]
+    fn a_memo_finds_what_the_search_finds() {
+        let axis = [-3.0, -1.0, 0.0, 0.5, 2.0, 7.0, 7.25, 100.0];
+        let mut xs: std::vec::Vec<f64> = axis.to_vec();
+        for w in axis.windows(2) {
+            xs.extend([w[0] + 0.25 * (w[1] - w[0]), w[1] - 1e-12]);
+        }
+        xs.extend([-1e9, 1e9, f64::INFINITY, f64::NAN, -f64::NAN, -0.0, 1e-300, -1e-300]);
+        let bits = |(i, w): (usize, f64)| (i, w.to_bits());
+        let (memo, hint) = (Memo::default(), Hint::default());
+        let (mut hits, mut n) = (0, 0);
+        for &x in &xs {
+            for &y in &xs {
+                // every pair as the run x, x, y, y, x, y
+                for z in [x, x, y, y, x, y] {
+                    let kept = memo.x_bits.get() == z.to_bits();
+                    let found = bits(locate_memo(&axis, z, &memo));
+                    assert_eq!(found, bits(locate_near(&axis, z, &hint)), "{z} after ({x}, {y})");
+                    if !z.is_nan() {
+                        assert_eq!(found, bits(locate(&axis, z)), "{z} after ({x}, {y})");
+                    }
+                    hits += usize::from(kept && z > axis[0] && z < axis[7]);
+                    n += 1;
+                }
+                let (clone, clone_hint) = (memo.clone(), hint.clone());
+                assert_eq!(bits(locate_memo(&axis, y, &clone)), bits(locate_near(&axis, y, &clone_hint)));
+            }
+        }
+        // the memo was read, not only written
+        assert_eq!(n, 6 * xs.len() * xs.len());
+        assert!(hits > n / 4, "{hits} of {n}");
     }
 
     #[test]

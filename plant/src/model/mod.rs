@@ -65,7 +65,7 @@ pub use mg::DriveLimits;
 pub use state::{EnergyAccounts, Outputs, Sample, State};
 
 use crate::params::VehicleParams;
-use crate::table::Hint;
+use crate::table::{Hint, Memo};
 use crate::units::{RAD_S_PER_RPM, rad_s_to_rpm};
 use friction::band_gain_m;
 use system::{Band, Dir, Mat6, System, Vec6};
@@ -128,10 +128,10 @@ impl StepCache {
 struct Hints {
     /// The engine map's speed and throttle axes (Fig. 3).
     engine_speed: Hint,
-    engine_throttle: Hint,
+    engine_throttle: Memo,
     /// The BSFC map's speed and torque axes.
     bsfc_speed: Hint,
-    bsfc_torque: Hint,
+    bsfc_torque: Memo,
     /// The converter's speed ratio (Fig. 4).
     converter_ratio: Hint,
     /// The battery limits' SOC axis.
