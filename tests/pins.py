@@ -33,7 +33,12 @@ PAPER = {
 }
 
 # The whole EPA UDDS (1369 s, 136,900 ticks, 1.57 M frames with the handshake).
+# The CSV was re-pinned when the actuators' lag stopped at its target instead
+# of on a subnormal (plant/src/model/lag.rs): 105,754 cells of this CSV moved
+# (57,043 of its 136,901 rows), each from a subnormal (|x| < 2.2e-308 N or
+# N m: a released band's force and torque) to zero; every other cell and the
+# trace are the same bits.
 UDDS = {
-    "csv": "a97663f3a66f77f9f9cbd315f115930d6eb0eaeee9d1047c5c55eaf815ad825b",
+    "csv": "87842ff6085a1539400684162a1368bfad4ae9791a1b0eb4ffd2cad6104bebbc",
     "lockstep_log": "ee3b5396597874f41b5cbde6bc09f29e54cbffc9aaaf3f53008e5ea66d1236ea",
 }

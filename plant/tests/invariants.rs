@@ -178,3 +178,59 @@ fn the_drive_holds_the_battery_at_its_limits() {
     }
     assert!(limited > 290, "the charge limit acted in {limited} of 300 steps");
 }
+
+/// A released element comes to rest at zero, not on a subnormal number:
+/// the actuators' lag snaps to its target once the gap is below the
+/// smallest normal f64 (`model/lag.rs`). Before, a released band kept
+/// ~1e-322 N for as long as it stayed released, and every operation on it
+/// took a microcode assist: the UDDS closed loop ran 1.6x slower. Over an
+/// apply, a release and 90 s at rest (the slowest actuator, τ = 0.1 s,
+/// needs 71 s from 3 kN down to 2.2e-308) every value of the state is zero
+/// or normal at every step. A band's torque (force × gain × tanh, the gain
+/// under 1 m) passes through the subnormals in the last steps of its
+/// force's decay, from ~1e-307 N to the snap at 2.2e-308 (79 steps for the
+/// two bands here; ~75 steps is ln(4.5) at 2 % a step): those are allowed,
+/// 100 at most, once per release, not for as long as the band is released.
+#[test]
+fn released_actuators_come_to_rest_at_zero_not_on_a_subnormal() {
+    let params = VehicleParams::paper();
+    let env = Environment::default();
+    let mut plant = Plant::new(params);
+    let applied = Actuators {
+        sun_band_force_n: 2000.0,
+        ring_band_force_n: 3000.0,
+        lockup_force_n: 3000.0,
+        brake_pedal_pct: 60.0,
+        ..Actuators::default()
+    };
+    let released = Actuators::default();
+    let normal_or_zero = |x: f64| x == 0.0 || x.is_normal();
+    let mut subnormal_output_steps = 0;
+    for step in 0..91_000 {
+        let act = if step < 1000 { &applied } else { &released };
+        plant.step(1e-3, act, &env).expect("steps");
+        let s = plant.state();
+        let state = [
+            ("sun band force", s.sun_band_force_n),
+            ("ring band force", s.ring_band_force_n),
+            ("lock-up force", s.lockup_force_n),
+            ("service brake torque", s.service_brake_torque_nm),
+            ("shaft twist", s.shaft_twist_rad),
+        ];
+        for (name, x) in state.into_iter().chain(s.v.iter().map(|&x| ("a velocity", x))) {
+            assert!(normal_or_zero(x), "step {step}: {name} is {x:e}");
+        }
+        let o = plant.sample();
+        let outputs = [o.sun_band_torque_nm, o.ring_band_torque_nm, o.service_brake_torque_nm];
+        if !outputs.into_iter().all(normal_or_zero) {
+            subnormal_output_steps += 1;
+        }
+    }
+    assert!(subnormal_output_steps <= 100, "{subnormal_output_steps} steps with a subnormal torque");
+    let s = plant.state();
+    assert_eq!(
+        [s.sun_band_force_n, s.ring_band_force_n, s.lockup_force_n, s.service_brake_torque_nm],
+        [0.0; 4],
+        "released"
+    );
+}

@@ -4,6 +4,7 @@
 //! The ECU may take part of the pedal's demand by regeneration: the brake
 //! system then applies only the rest (`Actuators::regen_brake_torque_nm`).
 use super::friction::friction;
+use super::lag::lag;
 use super::system::{Dir, Lin, Vec6};
 use super::{FRONT, Plant, REAR, State};
 use crate::model::Actuators;
@@ -28,7 +29,7 @@ impl Plant {
     /// e^{−dt/τ}), into `next`.
     pub(super) fn lag_service_brakes(&self, next: &mut State, s0: &State, act: &Actuators, factor: f64) {
         let want = self.service_brake_demand_nm(act);
-        next.service_brake_torque_nm = s0.service_brake_torque_nm + (want - s0.service_brake_torque_nm) * factor;
+        next.service_brake_torque_nm = lag(s0.service_brake_torque_nm, want, factor);
     }
 
     /// Friction at the rear and front wheels for the applied torque in `next`.

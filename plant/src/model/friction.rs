@@ -1,6 +1,7 @@
 //! Friction elements, eq. (8)'s shape: the two brake bands (BB1 on the
 //! ring, BB2 on the sun) and the converter's lock-up clutch, each with a
 //! first-order actuator.
+use super::lag::lag;
 use super::system::{Dir, Lin, Vec6};
 use super::{CARRIER, ENGINE, Plant, RING, State};
 use crate::model::Actuators;
@@ -64,7 +65,7 @@ impl Plant {
     /// band and lock-up clutch), written into `next`.
     pub(super) fn lag_actuators(&self, next: &mut State, s0: &State, act: &Actuators, factor: [f64; 3]) {
         let p = &self.params;
-        let lag = |applied: f64, cmd: f64, max: f64, factor: f64| applied + (cmd.clamp(0.0, max) - applied) * factor;
+        let lag = |applied: f64, cmd: f64, max: f64, factor: f64| lag(applied, cmd.clamp(0.0, max), factor);
         next.sun_band_force_n = lag(s0.sun_band_force_n, act.sun_band_force_n, p.sun_band.max_force_n, factor[0]);
         next.ring_band_force_n = lag(s0.ring_band_force_n, act.ring_band_force_n, p.ring_band.max_force_n, factor[1]);
         next.lockup_force_n = lag(s0.lockup_force_n, act.lockup_force_n, p.lockup_clutch.max_force_n, factor[2]);

@@ -55,6 +55,7 @@ mod driveline;
 mod engine;
 mod friction;
 mod inputs;
+mod lag;
 mod mg;
 mod state;
 mod system;
