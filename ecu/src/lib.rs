@@ -529,6 +529,11 @@ impl Ecu {
     }
 
     /// Takes a frame off the bus: any ID, any length, any bytes.
+    ///
+    /// Out of line (as [`Ecu::step`]): the firmware's two entry points stay
+    /// functions of their own under whole-program optimisation, where
+    /// `ci/ecu-cost` counts their instructions.
+    #[inline(never)]
     pub fn receive(&mut self, now_ms: u32, id: u16, extended: bool, data: &[u8]) {
         if extended {
             self.counters.ignored = self.counters.ignored.saturating_add(1);
@@ -672,6 +677,7 @@ impl Ecu {
     }
 
     /// Runs the control task at `now_ms`; returns the frames to send.
+    #[inline(never)]
     pub fn step(&mut self, now_ms: u32) -> Outbox {
         let dt_ms = match self.last_step_ms {
             Some(t) => now_ms.wrapping_sub(t).min(100),
