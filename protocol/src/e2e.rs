@@ -37,15 +37,32 @@ impl E2eConfig {
 /// Largest alive counter value of Profile 11.
 pub const COUNTER_MAX: u8 = 14;
 
+/// The CRC register after eight shifts from each byte value (polynomial
+/// 0x1D, MSB first): the Crc library's table variant, 256 B of flash for
+/// one look-up a byte instead of eight shifts (the bitwise form stays in
+/// the tests as the reference).
+const CRC8_SAE_J1850_TABLE: [u8; 256] = {
+    let mut table = [0u8; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut crc = i as u8;
+        let mut bit = 0;
+        while bit < 8 {
+            crc = if crc & 0x80 != 0 { (crc << 1) ^ 0x1D } else { crc << 1 };
+            bit += 1;
+        }
+        table[i] = crc;
+        i += 1;
+    }
+    table
+};
+
 /// AUTOSAR `Crc_CalculateCRC8` (CRC-8 SAE J1850: polynomial 0x1D, initial
 /// value 0xFF, final XOR 0xFF), with the library's chaining semantics.
 pub fn crc8_sae_j1850(data: &[u8], start_value: u8, first_call: bool) -> u8 {
     let mut crc = if first_call { 0xFF } else { start_value ^ 0xFF };
     for &b in data {
-        crc ^= b;
-        for _ in 0..8 {
-            crc = if crc & 0x80 != 0 { (crc << 1) ^ 0x1D } else { crc << 1 };
-        }
+        crc = CRC8_SAE_J1850_TABLE[usize::from(crc ^ b)];
     }
     crc ^ 0xFF
 }
@@ -222,6 +239,41 @@ mod tests {
             assert_eq!(crc8_sae_j1850(data, 0xFF, true), *want, "{data:02x?}");
         }
         assert_eq!(crc8_sae_j1850(b"123456789", 0xFF, true), 0x4B);
+    }
+
+    /// The shift register, bit by bit: what the table holds.
+    fn crc8_bitwise(data: &[u8], start_value: u8, first_call: bool) -> u8 {
+        let mut crc = if first_call { 0xFF } else { start_value ^ 0xFF };
+        for &b in data {
+            crc ^= b;
+            for _ in 0..8 {
+                crc = if crc & 0x80 != 0 { (crc << 1) ^ 0x1D } else { crc << 1 };
+            }
+        }
+        crc ^ 0xFF
+    }
+
+    #[test]
+    fn the_table_is_the_shift_register() {
+        // every register value and byte, chained and not
+        for start in 0..=255u8 {
+            for b in 0..=255u8 {
+                assert_eq!(crc8_sae_j1850(&[b], start, false), crc8_bitwise(&[b], start, false), "{start:#x} {b:#x}");
+            }
+        }
+        // payloads of every length from a simple generator
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut data = [0u8; 64];
+        for len in 0..=data.len() {
+            for b in &mut data[..len] {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                *b = x as u8;
+            }
+            let data = &data[..len];
+            assert_eq!(crc8_sae_j1850(data, 0xFF, true), crc8_bitwise(data, 0xFF, true), "{data:02x?}");
+        }
     }
 
     #[test]

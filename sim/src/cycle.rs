@@ -121,13 +121,45 @@ impl Cycle {
 
     /// Target speed at `t_s`, linear between rows, 0 outside the trace.
     pub fn speed_at(&self, t_s: f64) -> f64 {
-        let t = &self.time_s;
-        if t_s < 0.0 || t_s > self.duration_s() {
+        if !self.covers(t_s) {
             return 0.0;
         }
-        let i = t.partition_point(|x| *x <= t_s).clamp(1, t.len() - 1);
+        self.between_rows(self.time_s.partition_point(|x| *x <= t_s), t_s)
+    }
+
+    /// As [`Cycle::speed_at`], the same bits, with the row search started
+    /// from `cursor`: the count of rows at or before the time last asked
+    /// (`partition_point`'s answer), which this moves on. A driver asks for
+    /// times a tick apart, so the walk is a row or none where the binary
+    /// search took eleven steps on UDDS's 1370 rows.
+    pub fn speed_at_from(&self, t_s: f64, cursor: &mut usize) -> f64 {
+        if !self.covers(t_s) {
+            return 0.0;
+        }
+        let t = &self.time_s;
+        let mut k = (*cursor).min(t.len());
+        while k < t.len() && t[k] <= t_s {
+            k += 1;
+        }
+        while k > 0 && t[k - 1] > t_s {
+            k -= 1;
+        }
+        *cursor = k;
+        self.between_rows(k, t_s)
+    }
+
+    /// Whether `t_s` is on the trace (a trace has two rows or more).
+    fn covers(&self, t_s: f64) -> bool {
+        self.time_s.len().min(self.speed_mps.len()) >= 2 && !(t_s < 0.0 || t_s > self.duration_s())
+    }
+
+    /// The linear interpolation at `t_s` on the segment ending at row
+    /// `rows_at_or_before` (clamped to the trace's segments).
+    fn between_rows(&self, rows_at_or_before: usize, t_s: f64) -> f64 {
+        let (t, v) = (&self.time_s, &self.speed_mps);
+        let i = rows_at_or_before.clamp(1, t.len().min(v.len()) - 1);
         let (t0, t1) = (t[i - 1], t[i]);
-        let (v0, v1) = (self.speed_mps[i - 1], self.speed_mps[i]);
+        let (v0, v1) = (v[i - 1], v[i]);
         v0 + (v1 - v0) * (t_s - t0) / (t1 - t0)
     }
 
@@ -215,6 +247,34 @@ mod tests {
         // the envelope at 1 s spans the targets at 0 .. 2 s
         let (lo, hi) = c.envelope_mps(1.0);
         assert_eq!((lo, hi), (-EPA_SPEED_TOLERANCE_MPS, 4.0 + EPA_SPEED_TOLERANCE_MPS));
+    }
+
+    /// The cursor's walk finds what the binary search finds, bit for bit:
+    /// forward a tick at a time (the driver), jumps both ways, the rows
+    /// themselves, before and past the trace, a cursor past the end.
+    #[test]
+    fn speed_at_from_is_speed_at() {
+        let u = Cycle::built_in("udds").unwrap();
+        let mut times: Vec<f64> = (0..140_000).map(|k| k as f64 * 0.01 + 0.6).collect();
+        times.extend([1369.0, 0.0, 700.0, 3.0, 1368.99, -1.0, 1400.0, 5.5, 1e9, 1e-300, 699.999]);
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        times.extend((0..10_000).map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x % 1_400_000) as f64 / 1000.0 - 10.0
+        }));
+        for start in [0, 700, 1370, usize::MAX] {
+            let mut cursor = start;
+            for &t in &times {
+                assert_eq!(u.speed_at_from(t, &mut cursor).to_bits(), u.speed_at(t).to_bits(), "t {t}, from {start}");
+                let rows = u.time_s.partition_point(|r| *r <= t);
+                assert!(!(0.0..=1369.0).contains(&t) || cursor == rows, "t {t}: cursor {cursor}, rows {rows}");
+            }
+        }
+        // no trace to follow: zero, not a panic
+        let empty = Cycle { name: "empty".into(), time_s: vec![], speed_mps: vec![] };
+        assert_eq!((empty.speed_at(0.0), empty.speed_at_from(0.0, &mut 5)), (0.0, 0.0));
     }
 
     #[test]

@@ -68,6 +68,9 @@ pub struct CycleDriver {
     full_brake_force_n: f64,
     integral_n: f64,
     last_t_s: Option<f64>,
+    /// Where on the trace the driver looks: now, the preview, the
+    /// acceleration horizon ([`Cycle::speed_at_from`]'s cursors).
+    cursors: [usize; 3],
 }
 
 impl CycleDriver {
@@ -84,6 +87,7 @@ impl CycleDriver {
             full_brake_force_n: params.service_brakes.max_torque_nm / params.wheel.dynamic_radius_m,
             integral_n: 0.0,
             last_t_s: None,
+            cursors: [0; 3],
         }
     }
 
@@ -99,14 +103,16 @@ impl CycleDriver {
         let dt = self.last_t_s.map_or(0.0, |l| (t_s - l).max(0.0));
         self.last_t_s = Some(t_s);
         let c = &self.cycle;
-        let aim = c.speed_at(t_s + g.preview_s);
-        let ahead = c.speed_at(t_s + g.accel_horizon_s);
+        let [now, preview, horizon] = &mut self.cursors;
+        let target = c.speed_at_from(t_s, now);
+        let aim = c.speed_at_from(t_s + g.preview_s, preview);
+        let ahead = c.speed_at_from(t_s + g.accel_horizon_s, horizon);
         // At a stop (and no start within the look-ahead): hold the brake.
-        if c.speed_at(t_s).max(aim).max(ahead) <= g.stop_speed_mps && speed_mps < 0.5 {
+        if target.max(aim).max(ahead) <= g.stop_speed_mps && speed_mps < 0.5 {
             self.integral_n = 0.0;
             return Pedals { throttle_pct: 0.0, brake_pct: g.hold_brake_pct };
         }
-        let accel = (ahead - c.speed_at(t_s)) / g.accel_horizon_s;
+        let accel = (ahead - target) / g.accel_horizon_s;
         let air = aim - tail_wind_mps;
         let slope = (grade_pct / 100.0).atan();
         let road_n = self.drag_n_per_mps2 * air * air.abs()
