@@ -65,10 +65,11 @@ impl Plant {
     /// band and lock-up clutch), written into `next`.
     pub(super) fn lag_actuators(&self, next: &mut State, s0: &State, act: &Actuators, factor: [f64; 3]) {
         let p = &self.params;
-        let lag = |applied: f64, cmd: f64, max: f64, factor: f64| lag(applied, cmd.clamp(0.0, max), factor);
-        next.sun_band_force_n = lag(s0.sun_band_force_n, act.sun_band_force_n, p.sun_band.max_force_n, factor[0]);
-        next.ring_band_force_n = lag(s0.ring_band_force_n, act.ring_band_force_n, p.ring_band.max_force_n, factor[1]);
-        next.lockup_force_n = lag(s0.lockup_force_n, act.lockup_force_n, p.lockup_clutch.max_force_n, factor[2]);
+        let towards = |applied: f64, cmd: f64, max: f64, factor: f64| lag(applied, cmd.clamp(0.0, max), factor);
+        next.sun_band_force_n = towards(s0.sun_band_force_n, act.sun_band_force_n, p.sun_band.max_force_n, factor[0]);
+        next.ring_band_force_n =
+            towards(s0.ring_band_force_n, act.ring_band_force_n, p.ring_band.max_force_n, factor[1]);
+        next.lockup_force_n = towards(s0.lockup_force_n, act.lockup_force_n, p.lockup_clutch.max_force_n, factor[2]);
     }
 
     /// The lock-up clutch (between pump and turbine, i.e. engine and
