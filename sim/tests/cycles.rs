@@ -12,7 +12,42 @@ fn cycle(name: &str) -> Cycle {
 
 fn drive(params: &VehicleParams, sc: &hev_sim::Scenario, p: Powertrain) -> CycleResult {
     let eta = hev_sim::open_loop::charge_path_efficiency(params).unwrap();
-    cycle_results::run(sc, p, params, eta).unwrap().0
+    let (r, run) = cycle_results::run(sc, p, params, eta).unwrap();
+    assert_no_subnormal_state(&run.result);
+    r
+}
+
+/// Every state the samples show (the applied band forces, every speed, the
+/// SOC, fuel and distance) is zero or a normal number at every 10 ms, and
+/// so is the plant's whole state at the end: a released actuator's lag
+/// arrives at zero (`plant/src/model/lag.rs`). It used to stop on a
+/// subnormal force, ~1e-322 N, for as long as the band stayed released,
+/// and every operation on it took a microcode assist: UDDS ran 1.6x slower.
+fn assert_no_subnormal_state(run: &hev_plant::runs::RunResult) {
+    let ok = |x: f64| x == 0.0 || x.is_normal();
+    for s in &run.samples {
+        let state = [
+            ("sun band force", s.sun_band_force_n),
+            ("ring band force", s.ring_band_force_n),
+            ("engine speed", s.engine_speed_rpm),
+            ("turbine speed", s.turbine_speed_rpm),
+            ("MG speed", s.mg_speed_rpm),
+            ("carrier speed", s.carrier_speed_rpm),
+            ("ring speed", s.ring_speed_rpm),
+            ("rear wheel speed", s.rear_wheel_speed_rpm),
+            ("front wheel speed", s.front_wheel_speed_rpm),
+            ("vehicle speed", s.vehicle_speed_kph),
+            ("SOC", s.soc_pct),
+            ("fuel used", s.fuel_used_g),
+            ("distance", s.distance_m),
+        ];
+        for (name, x) in state {
+            assert!(ok(x), "{name} is {x:e} at {} s", s.time_s);
+        }
+    }
+    let e = run.plant.state();
+    let end = [e.shaft_twist_rad, e.sun_band_force_n, e.ring_band_force_n, e.lockup_force_n, e.service_brake_torque_nm];
+    assert!(end.iter().chain(&e.v).all(|&x| ok(x)), "at the end: {e:?}");
 }
 
 fn hybrid(name: &str, soc: f64) -> CycleResult {
