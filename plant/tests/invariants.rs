@@ -210,16 +210,7 @@ fn released_actuators_come_to_rest_at_zero_not_on_a_subnormal() {
         let act = if step < 1000 { &applied } else { &released };
         plant.step(1e-3, act, &env).expect("steps");
         let s = plant.state();
-        let state = [
-            ("sun band force", s.sun_band_force_n),
-            ("ring band force", s.ring_band_force_n),
-            ("lock-up force", s.lockup_force_n),
-            ("service brake torque", s.service_brake_torque_nm),
-            ("shaft twist", s.shaft_twist_rad),
-        ];
-        for (name, x) in state.into_iter().chain(s.v.iter().map(|&x| ("a velocity", x))) {
-            assert!(normal_or_zero(x), "step {step}: {name} is {x:e}");
-        }
+        assert!(s.values().into_iter().all(normal_or_zero), "step {step}: {s:?}");
         let o = plant.sample();
         let outputs = [o.sun_band_torque_nm, o.ring_band_torque_nm, o.service_brake_torque_nm];
         if !outputs.into_iter().all(normal_or_zero) {

@@ -46,8 +46,7 @@ fn assert_no_subnormal_state(run: &hev_plant::runs::RunResult) {
         }
     }
     let e = run.plant.state();
-    let end = [e.shaft_twist_rad, e.sun_band_force_n, e.ring_band_force_n, e.lockup_force_n, e.service_brake_torque_nm];
-    assert!(end.iter().chain(&e.v).all(|&x| ok(x)), "at the end: {e:?}");
+    assert!(e.values().into_iter().all(ok), "at the end: {e:?}");
 }
 
 fn hybrid(name: &str, soc: f64) -> CycleResult {

@@ -84,10 +84,12 @@ pub struct State {
 }
 
 impl State {
-    /// Whether every value is finite (the invariant of [`Plant::step`]).
-    pub fn is_finite(&self) -> bool {
+    /// Every number of the state, the velocities first (the booleans
+    /// aside): what [`State::is_finite`] checks, and what a test holds to
+    /// a property value by value.
+    pub fn values(&self) -> [f64; 15] {
         let [v0, v1, v2, v3, v4, v5] = self.v;
-        all_finite(&[
+        [
             v0,
             v1,
             v2,
@@ -103,7 +105,12 @@ impl State {
             self.fuel_used_g,
             self.distance_m,
             self.time_s,
-        ])
+        ]
+    }
+
+    /// Whether every value is finite (the invariant of [`Plant::step`]).
+    pub fn is_finite(&self) -> bool {
+        all_finite(&self.values())
     }
 }
 
