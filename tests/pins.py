@@ -14,21 +14,30 @@ them in the same commit and says why.
 """
 T0 = 1765000000  # 2025-12-06 05:46:40 UTC
 
+# Every digest below was re-pinned when the step's Jacobian took the engine's
+# and the converter's slopes from their maps' own cells (their derivatives)
+# instead of central and forward differences over 0.5 and 0.05 rad/s
+# (plant/src/model/engine.rs, converter.rs): the torques are the same
+# functions, the implicit damping is not. The paper runs' CSVs moved by at
+# most 0.19 rpm, 2.3 N m (recharge's launch, 0.26 s) and 0.2 mg of fuel;
+# UDDS's fuel by 0.1 g (841.1 -> 841.2 g), its 70 mode switches the same, one
+# engine start 20 ms earlier (1098.88 s); `hev audit` the same to 5 digits.
+
 PAPER = {
     "engine-drive": {
-        "csv": "f0b5ab6d9367654953a7266928254465b4a299dc2b4f76acf591c9ed21f0da64",
-        "log": "bd4c16127ec8b26cfe226713e01f1b90991c065f4eeeb255b3ba0f4b0bbd20c9",
-        "lockstep_log": "6e4b6bca61af2bacf55693d5284fb627a1b04d8815f8f41c6290e9012c623619",
+        "csv": "5a2d3e562b473d53a80bbf397be8720241e105e60fa4f6505f64f495f98dfcf9",
+        "log": "68e10d30b00f81ac0ac433e306c0c59b3c67d1afba54218cfcf0edbcdaadc494",
+        "lockstep_log": "ad193b3412f89b621824a5abde44726383a557fa59bba4f7fcb021b72c035f2f",
     },
     "recharge": {
-        "csv": "20ad175b601df7a2ac3bd358987ec5a7f17fdb3106bbad97a6468ebeae3890b6",
-        "log": "83d57d2095c517cc90172f97c11d87ce8dce20e23b9f6aae83653d93ffb8eabe",
-        "lockstep_log": "f053fdc008d4fb7550c7c32cb3415b44afbe2f00469f7a86b5b081cc01440913",
+        "csv": "5c8d4802209e672b04b633ae825f3cfca3ba55c6266f88eaa8262cd433ebbcdf",
+        "log": "3860f8e88bd1193385ec91e5a9ae08cb01b21d16facd0314db9d9e9a36729b99",
+        "lockstep_log": "3c9b5092c72d6848304475f6b0b12d545edf7bce24f10b5115cd369013d86c7b",
     },
     "synergy": {
-        "csv": "7d68df9e5c0f131003b0e5d1b27b96e6936bc6495d968964a337c78b2322a8e9",
-        "log": "159b4cb5ea1878f883465414f9d28ecba6044f59add0d69d4b83841c5296223e",
-        "lockstep_log": "8d0516abe3a1abe66a1dc3466ffb95c4ad4fb84c8d5e45cc88bb110843f5beec",
+        "csv": "10127e17b455da07d792f108bf4811a0af98ec4a60c2cb66b8f4d6392881203a",
+        "log": "fa0f719aa509793ab7ed4f82df21e0ce1791324ec6643bd31f8dd30a3e998ce5",
+        "lockstep_log": "c8b31c4d3466a808603cb4e369a0e2d752517d7feb416bc20d3abb86432cba69",
     },
 }
 
@@ -39,6 +48,6 @@ PAPER = {
 # N m: a released band's force and torque) to zero; every other cell and the
 # trace are the same bits.
 UDDS = {
-    "csv": "87842ff6085a1539400684162a1368bfad4ae9791a1b0eb4ffd2cad6104bebbc",
-    "lockstep_log": "ee3b5396597874f41b5cbde6bc09f29e54cbffc9aaaf3f53008e5ea66d1236ea",
+    "csv": "6a4410dfd0157944dca2501237c12d3b162bb268f64024745a5c388ea14c8bab",
+    "lockstep_log": "c84a4957c3ded1c2307e0c6a15dc3212c9d3d0ff2f8581836c7f927bce808001",
 }

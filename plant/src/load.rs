@@ -30,11 +30,34 @@ impl From<(PathBuf, ParamError)> for LoadError {
     }
 }
 
+/// Keys that earlier vehicle files had, and why they went: a file that
+/// still sets one is refused (as any unknown key is), with the reason.
+const RETIRED: [(&str, &str); 2] = [
+    (
+        "engine_slope_step_rad_s",
+        "the engine's slope in the step's Jacobian is now the map's own (its cell's slope, the governor's gain, \
+         the limiter's ramp), not a central difference over this step: remove the key",
+    ),
+    (
+        "converter_slope_step_rad_s",
+        "the converter's Jacobian is now its curves' own (their segment slopes), not a forward difference over \
+         this step: remove the key",
+    ),
+];
+
+/// A parse error, with the reason first if it is a retired key's.
+fn retired(message: String) -> String {
+    match RETIRED.iter().find(|(key, _)| message.contains(&format!("unknown field `{key}`"))) {
+        Some((key, why)) => format!("solver.{key} is retired: {why}\n{message}"),
+        None => message,
+    }
+}
+
 impl VehicleParams {
     /// Parses and validates TOML text; `file` names it in errors.
     pub fn from_toml_str(text: &str, file: &Path) -> Result<Self, LoadError> {
-        let p: VehicleParams =
-            toml::from_str(text).map_err(|e| LoadError { file: file.to_path_buf(), message: e.to_string() })?;
+        let p: VehicleParams = toml::from_str(text)
+            .map_err(|e| LoadError { file: file.to_path_buf(), message: retired(e.to_string()) })?;
         p.validate().map_err(|e| LoadError::from((file.to_path_buf(), e)))?;
         Ok(p)
     }
@@ -159,17 +182,32 @@ mod tests {
             &PAPER_TOML.replace("rolling_ramp_rad_s = 0.5", "rolling_ramp_rad_s = -1.0"),
             "solver.rolling_ramp_rad_s",
         );
-        let keys = [
-            "engine_slope_step_rad_s",
-            "converter_slope_step_rad_s",
-            "friction_sharpness",
-            "rolling_ramp_rad_s",
-            "stopped_engine_damping_nm_s_per_rad",
-        ];
+        let keys = ["friction_sharpness", "rolling_ramp_rad_s", "stopped_engine_damping_nm_s_per_rad"];
         let bare: String =
             PAPER_TOML.lines().filter(|l| !keys.iter().any(|k| l.starts_with(k))).collect::<Vec<_>>().join("\n");
         let p = VehicleParams::from_toml_str(&bare, Path::new("bare.toml")).unwrap();
         assert_eq!(p.solver, VehicleParams::paper().solver, "the file's values are the defaults");
+    }
+
+    #[test]
+    fn a_retired_key_is_refused_with_its_reason() {
+        for (key, why) in
+            [("engine_slope_step_rad_s", "engine's slope"), ("converter_slope_step_rad_s", "converter's Jacobian")]
+        {
+            let text =
+                PAPER_TOML.replace("friction_sharpness = 4.0", &format!("{key} = 0.5\nfriction_sharpness = 4.0"));
+            let e = VehicleParams::from_toml_str(&text, Path::new("old.toml")).unwrap_err().to_string();
+            assert!(e.starts_with(&format!("old.toml: solver.{key} is retired: ")), "{e}");
+            assert!(e.contains(why) && e.contains("remove the key") && e.contains("line"), "{e}");
+        }
+        // any other unknown key: the parser's message alone
+        let e = VehicleParams::from_toml_str(
+            &PAPER_TOML.replace("friction_sharpness = 4.0", "x_rad_s = 1.0\nfriction_sharpness = 4.0"),
+            Path::new("f.toml"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("x_rad_s") && !e.contains("retired"), "{e}");
     }
 
     #[test]

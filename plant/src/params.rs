@@ -218,7 +218,8 @@ pub struct VehicleBodyParams {
 
 /// Integrator settings (as rapier's `IntegrationParameters`): the step,
 /// and the numerical shapes the model uses where the paper gives a
-/// discontinuity (friction at standstill) or no derivative (the maps).
+/// discontinuity (friction at standstill, rolling resistance, a stalled
+/// engine). The maps need none: the step takes their cells' own slopes.
 /// Every field but the first two has a default, so a vehicle file may leave
 /// them out; [`SolverParams::validate`] checks them.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -228,17 +229,6 @@ pub struct SolverParams {
     pub step_s: f64,
     /// Integrator sub-steps per step (each `step_s / substeps` long).
     pub substeps: u32,
-    /// Central-difference step for the slope of the engine map (Fig. 3),
-    /// used only in the implicit Jacobian (default 0.5 rad/s). The torque
-    /// itself is unchanged by it; a much smaller step follows the map's
-    /// cell edges and makes the implicit damping jump between cells.
-    #[serde(default = "default_engine_slope_step")]
-    pub engine_slope_step_rad_s: f64,
-    /// Forward-difference step for the converter's Jacobian (Fig. 4)
-    /// (default 0.05 rad/s). As for the engine, only the implicit damping
-    /// depends on it.
-    #[serde(default = "default_converter_slope_step")]
-    pub converter_slope_step_rad_s: f64,
     /// Friction of the bands and the lock-up clutch (eq. 8's shape) is
     /// `T_max · tanh(k · ω / ω_th)`: this is k (default 4, so the friction
     /// reaches 99.9 % of T_max at the band's threshold speed ω_th). Larger
@@ -257,12 +247,6 @@ pub struct SolverParams {
     pub stopped_engine_damping_nm_s_per_rad: f64,
 }
 
-fn default_engine_slope_step() -> f64 {
-    0.5
-}
-fn default_converter_slope_step() -> f64 {
-    0.05
-}
 fn default_friction_sharpness() -> f64 {
     4.0
 }
@@ -279,8 +263,6 @@ impl SolverParams {
         SolverParams {
             step_s,
             substeps,
-            engine_slope_step_rad_s: default_engine_slope_step(),
-            converter_slope_step_rad_s: default_converter_slope_step(),
             friction_sharpness: default_friction_sharpness(),
             rolling_ramp_rad_s: default_rolling_ramp(),
             stopped_engine_damping_nm_s_per_rad: default_stopped_engine_damping(),
@@ -296,8 +278,6 @@ impl SolverParams {
                 reason: ParamReason::OutOfRange { value: self.substeps as f64, min: 1.0, max: 1000.0 },
             });
         }
-        positive("solver.engine_slope_step_rad_s", self.engine_slope_step_rad_s)?;
-        positive("solver.converter_slope_step_rad_s", self.converter_slope_step_rad_s)?;
         positive("solver.friction_sharpness", self.friction_sharpness)?;
         positive("solver.rolling_ramp_rad_s", self.rolling_ramp_rad_s)?;
         positive("solver.stopped_engine_damping_nm_s_per_rad", self.stopped_engine_damping_nm_s_per_rad)

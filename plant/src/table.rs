@@ -124,6 +124,9 @@ pub struct Located {
     i: usize,
     w: f64,
     single: bool,
+    /// x strictly between the axis's ends (not clamped): the table has a
+    /// slope there.
+    inside: bool,
 }
 
 impl Located {
@@ -131,10 +134,10 @@ impl Located {
     #[inline]
     pub fn on(xs: &[f64], x: f64) -> Located {
         if xs.len() == 1 {
-            return Located { i: 0, w: 0.0, single: true };
+            return Located { i: 0, w: 0.0, single: true, inside: false };
         }
         let (i, w) = locate(xs, x);
-        Located { i, w, single: false }
+        Located { i, w, single: false, inside: inside(xs, x) }
     }
 
     /// Locates `x` on `xs`, starting from `hint` (the same result as
@@ -142,10 +145,10 @@ impl Located {
     #[inline]
     pub fn near(xs: &[f64], x: f64, hint: &Hint) -> Located {
         if xs.len() == 1 {
-            return Located { i: 0, w: 0.0, single: true };
+            return Located { i: 0, w: 0.0, single: true, inside: false };
         }
         let (i, w) = locate_near(xs, x, hint);
-        Located { i, w, single: false }
+        Located { i, w, single: false, inside: inside(xs, x) }
     }
 
     /// The value of the table `ys` (over the located axis) at x.
@@ -157,6 +160,25 @@ impl Located {
         let i = self.i;
         ys[i] + self.w * (ys[i + 1] - ys[i])
     }
+
+    /// dy/dx of the table `ys` over the located axis `xs` at x: the slope
+    /// of the segment x lies in, zero where x is clamped (at or beyond an
+    /// end, or a single breakpoint), as the value is flat there.
+    #[inline]
+    pub fn slope(&self, xs: &[f64], ys: &[f64]) -> f64 {
+        if !self.inside {
+            return 0.0;
+        }
+        let i = self.i;
+        (ys[i + 1] - ys[i]) / (xs[i + 1] - xs[i])
+    }
+}
+
+/// Whether x lies strictly between the ends of an axis of two or more
+/// breakpoints: where a table over it is not clamped (false for NaN).
+#[inline]
+fn inside(axis: &[f64], x: f64) -> bool {
+    axis.len() >= 2 && x > axis[0] && x < axis[axis.len() - 1]
 }
 
 /// z(x, y): `rows[j][i]` is the value at `ys[j]`, `xs[i]`.
@@ -172,6 +194,39 @@ pub fn interp2_near(xs: &[f64], ys: &[f64], rows: &[Axis], x: f64, y: f64, hint:
     let (j, wy) = locate_memo(ys, y, hint.1);
     let (i, w) = if xs.len() == 1 { (0, 0.0) } else { locate_near(xs, x, hint.0) };
     bilinear(xs.len() == 1, ys.len() == 1, rows, (i, w), (j, wy))
+}
+
+/// A 2-D table's value at a point and its partial derivatives there.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sloped {
+    /// z(x, y): the bits of [`interp2`].
+    pub value: f64,
+    /// ∂z/∂x: the cell's slope along x at y, zero where x is clamped.
+    pub d_dx: f64,
+    /// ∂z/∂y: the cell's slope along y at x, zero where y is clamped.
+    pub d_dy: f64,
+}
+
+/// As [`interp2_near`] (the value's bits), with the table's partial
+/// derivatives at the point: the bilinear cell's own, exact inside the
+/// cell (on a breakpoint, the segment below it).
+pub fn interp2_near_sloped(xs: &[f64], ys: &[f64], rows: &[Axis], x: f64, y: f64, hint: (&Hint, &Memo)) -> Sloped {
+    let (j, wy) = locate_memo(ys, y, hint.1);
+    let single_x = xs.len() == 1;
+    let (i, w) = if single_x { (0, 0.0) } else { locate_near(xs, x, hint.0) };
+    let along = |r: &[f64]| if single_x { r[0] } else { r[i] + w * (r[i + 1] - r[i]) };
+    // a row's rise over the cell along x (zero where x is clamped)
+    let x_inside = inside(xs, x);
+    let rise = |r: &[f64]| if x_inside { r[i + 1] - r[i] } else { 0.0 };
+    let a = along(&rows[j]);
+    let dx = if x_inside { xs[i + 1] - xs[i] } else { 1.0 };
+    if ys.len() == 1 {
+        return Sloped { value: a, d_dx: rise(&rows[j]) / dx, d_dy: 0.0 };
+    }
+    let b = along(&rows[j + 1]);
+    let (ra, rb) = (rise(&rows[j]), rise(&rows[j + 1]));
+    let d_dy = if inside(ys, y) { (b - a) / (ys[j + 1] - ys[j]) } else { 0.0 };
+    Sloped { value: a + wy * (b - a), d_dx: (ra + wy * (rb - ra)) / dx, d_dy }
 }
 
 /// The value between four located entries (x along a row, then y).
@@ -365,6 +420,65 @@ mod tests {
         // the memo was read, not only written
         assert_eq!(n, 6 * xs.len() * xs.len());
         assert!(hits > n / 4, "{hits} of {n}");
+    }
+
+    /// The sloped look-up gives the plain one's value bits, and the cell's
+    /// own derivatives: a one-sided difference of the plain look-up agrees
+    /// with them (on a breakpoint, the difference from below does: the
+    /// segment below is the one taken), along both axes; zero where the
+    /// point is clamped, flat in that axis; one breakpoint in y is a row.
+    #[test]
+    fn a_sloped_look_up_is_the_cells_own_derivative() {
+        let xs = [0.0, 600.0, 800.0, 1000.0, 1500.0, 7500.0];
+        let ys = [0.0, 2.0, 5.0, 10.0, 100.0];
+        let mut rows = Rows::new();
+        for (j, y) in ys.iter().enumerate() {
+            // curved across cells and rows, and a different shape in each
+            rows.push(Axis::from_iter(
+                xs.iter().map(|x| (x * 0.01 + y) * (1.0 + j as f64) - 0.002 * x * y + (x * x) * 1e-5),
+            ))
+            .unwrap();
+        }
+        let plain = |x: f64, y: f64| interp2(&xs, &ys, &rows, x, y);
+        let hints = (Hint::default(), Memo::default());
+        let (h, mut checked) = (1e-7, 0);
+        let mut points: std::vec::Vec<f64> = xs.to_vec();
+        points.extend((0..=160).map(|k| -200.0 + 8000.0 * f64::from(k) / 160.0));
+        for &x in &points {
+            for y in [-1.0, 0.0, 0.7, 2.0, 3.3, 5.0, 7.0, 55.5, 100.0, 120.0] {
+                let s = interp2_near_sloped(&xs, &ys, &rows, x, y, (&hints.0, &hints.1));
+                assert_eq!(s.value.to_bits(), plain(x, y).to_bits(), "value at ({x}, {y})");
+                let near = |a: f64, b: f64, scale: f64| (a - b).abs() <= 1e-5 * (1.0 + scale.abs());
+                // the slopes from below (on a breakpoint, the segment taken)
+                let below_x = (plain(x, y) - plain(x - h * (1.0 + x.abs()), y)) / (h * (1.0 + x.abs()));
+                let below_y = (plain(x, y) - plain(x, y - h * (1.0 + y.abs()))) / (h * (1.0 + y.abs()));
+                if x > xs[0] && x < xs[5] {
+                    assert!(near(s.d_dx, below_x, s.d_dx), "d/dx at ({x}, {y}): {} against {below_x}", s.d_dx);
+                } else {
+                    assert_eq!(s.d_dx, 0.0, "clamped in x at ({x}, {y})");
+                }
+                if y > ys[0] && y < ys[4] {
+                    assert!(near(s.d_dy, below_y, s.d_dy), "d/dy at ({x}, {y}): {} against {below_y}", s.d_dy);
+                    checked += 1;
+                } else {
+                    assert_eq!(s.d_dy, 0.0, "clamped in y at ({x}, {y})");
+                }
+            }
+        }
+        assert!(checked > 900, "{checked}");
+        // one row: the row's slope, nothing along y
+        let one = [ys[1]];
+        let row = &rows[1..2];
+        let s = interp2_near_sloped(&xs, &one, row, 700.0, 3.0, (&hints.0, &hints.1));
+        assert_eq!(s.value.to_bits(), interp2(&xs, &one, row, 700.0, 3.0).to_bits());
+        assert_eq!((s.d_dx, s.d_dy), ((row[0][2] - row[0][1]) / 200.0, 0.0));
+        // a 1-D located slope: the segment's, zero when clamped or single
+        let at = |x: f64| Located::on(&xs, x).slope(&xs, &rows[0]);
+        assert_eq!(at(700.0), (rows[0][2] - rows[0][1]) / 200.0);
+        assert_eq!(at(800.0), (rows[0][2] - rows[0][1]) / 200.0, "on a breakpoint: the segment below");
+        assert_eq!((at(-1.0), at(0.0), at(7500.0), at(9e3), at(f64::NAN)), (0.0, 0.0, 0.0, 0.0, 0.0));
+        assert_eq!(Located::on(&[3.0], 2.0).slope(&[3.0], &[5.0]), 0.0);
+        assert_eq!(Located::near(&xs, 900.0, &Hint::default()).slope(&xs, &rows[2]), (rows[2][3] - rows[2][2]) / 200.0);
     }
 
     #[test]

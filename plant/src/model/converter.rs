@@ -5,7 +5,7 @@ use super::{CARRIER, ENGINE, Plant};
 use crate::table::Located;
 
 /// The converter's contribution to a step: forces on (engine, carrier) and
-/// their 2×2 Jacobian by forward differences.
+/// their 2×2 Jacobian.
 pub(super) struct ConverterTerm {
     f0: [f64; 2],
     jac: [[f64; 2]; 2],
@@ -39,25 +39,75 @@ impl ConverterTerm {
 impl Plant {
     /// Converter pump and turbine torques (Fig. 4).
     pub fn converter_torques_nm(&self, pump_rad_s: f64, turbine_rad_s: f64) -> (f64, f64) {
-        let t = &self.params.torque_converter;
-        let floor = t.pump_speed_floor_rad_s;
-        let sr = turbine_rad_s / pump_rad_s.max(floor);
-        let at = Located::near(&t.speed_ratio, sr, &self.hints.converter_ratio);
-        let c = at.value(&t.capacity_nm_s2_per_rad2);
-        let tr = at.value(&t.torque_ratio);
-        let pump = c * pump_rad_s * libm::fabs(pump_rad_s);
-        (pump, tr * pump)
+        let t = self.converter_term_at(pump_rad_s, turbine_rad_s);
+        (-t.f0[0], t.f0[1])
     }
 
     /// The converter's term at the step's start.
     pub(super) fn converter_term(&self, v: &Vec6) -> ConverterTerm {
-        let (tp, tt) = self.converter_torques_nm(v[ENGINE], v[CARRIER]);
-        let hc = self.params.solver.converter_slope_step_rad_s;
-        let (tp_e, tt_e) = self.converter_torques_nm(v[ENGINE] + hc, v[CARRIER]);
-        let (tp_c, tt_c) = self.converter_torques_nm(v[ENGINE], v[CARRIER] + hc);
-        ConverterTerm {
-            f0: [-tp, tt],
-            jac: [[-(tp_e - tp) / hc, -(tp_c - tp) / hc], [(tt_e - tt) / hc, (tt_c - tt) / hc]],
+        self.converter_term_at(v[ENGINE], v[CARRIER])
+    }
+
+    /// Pump torque `C(SR) ω_p |ω_p|` and turbine torque `TR(SR)` times it
+    /// (Fig. 4), SR = ω_t / max(ω_p, floor), with their derivatives by both
+    /// speeds: the curves' segment slopes through SR, and the pump speed's
+    /// square.
+    fn converter_term_at(&self, pump_rad_s: f64, turbine_rad_s: f64) -> ConverterTerm {
+        let t = &self.params.torque_converter;
+        let floored = pump_rad_s.max(t.pump_speed_floor_rad_s);
+        let sr = turbine_rad_s / floored;
+        // ∂SR/∂ω_p (zero below the floor, where SR is against the floor) and ∂SR/∂ω_t
+        let dsr_dp = if pump_rad_s > t.pump_speed_floor_rad_s { -sr / pump_rad_s } else { 0.0 };
+        let dsr_dt = 1.0 / floored;
+        let at = Located::near(&t.speed_ratio, sr, &self.hints.converter_ratio);
+        let (c, dc) = (at.value(&t.capacity_nm_s2_per_rad2), at.slope(&t.speed_ratio, &t.capacity_nm_s2_per_rad2));
+        let (tr, dtr) = (at.value(&t.torque_ratio), at.slope(&t.speed_ratio, &t.torque_ratio));
+        let square = pump_rad_s * libm::fabs(pump_rad_s);
+        let pump = c * square;
+        let dpump = [dc * dsr_dp * square + c * 2.0 * libm::fabs(pump_rad_s), dc * dsr_dt * square];
+        let dturbine = [dtr * dsr_dp * pump + tr * dpump[0], dtr * dsr_dt * pump + tr * dpump[1]];
+        ConverterTerm { f0: [-pump, tr * pump], jac: [[-dpump[0], -dpump[1]], dturbine] }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::{Plant, VehicleParams};
+
+    /// The converter's Jacobian is the derivative of its torques: each entry
+    /// agrees with a one-sided difference in that speed (from below, or from
+    /// above where a speed ratio sits on a breakpoint, or between the two),
+    /// over drive, stall, coupling, overrun, a pump below its speed floor
+    /// and either sign of each speed.
+    #[test]
+    fn the_converter_jacobian_is_its_torques_derivative() {
+        let plant = Plant::new(VehicleParams::paper());
+        let speeds: Vec<f64> =
+            (0..=60).map(|k| -150.0 + 450.0 * f64::from(k) / 60.0).chain([0.0, 2.0, 4.9, 5.1]).collect();
+        let h = 1e-6;
+        let mut n = 0;
+        for &p in &speeds {
+            for &t in &speeds {
+                let at = |p: f64, t: f64| {
+                    let (pump, turbine) = plant.converter_torques_nm(p, t);
+                    [-pump, turbine]
+                };
+                let jac = plant.converter_term_at(p, t).jac;
+                for (c, (dp, dt)) in [(h, 0.0), (0.0, h)].into_iter().enumerate() {
+                    for (r, row) in jac.iter().enumerate() {
+                        let s = row[c];
+                        let below = (at(p, t)[r] - at(p - dp, t - dt)[r]) / h;
+                        let above = (at(p + dp, t + dt)[r] - at(p, t)[r]) / h;
+                        let near = |fd: f64| (s - fd).abs() <= 1e-4 * (1.0 + s.abs());
+                        assert!(
+                            near(below) || near(above) || (below.min(above) <= s && s <= below.max(above)),
+                            "pump {p}, turbine {t} rad/s: d{r}/d{c} = {s}, differences {below} (below), {above} (above)"
+                        );
+                        n += 1;
+                    }
+                }
+            }
         }
+        assert_eq!(n, 4 * speeds.len() * speeds.len());
     }
 }

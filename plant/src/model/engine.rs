@@ -2,8 +2,8 @@
 //! limiter, fuel flow from the BSFC map, the ignition and the starter.
 use super::system::{Dir, Lin, Vec6};
 use super::{Actuators, ENGINE, Plant, State};
-use crate::table::interp2_near;
-use crate::units::rad_s_to_rpm;
+use crate::table::{interp2_near, interp2_near_sloped};
+use crate::units::{RAD_S_PER_RPM, rad_s_to_rpm};
 
 /// The engine's contribution to a step.
 pub(super) struct EngineTerm {
@@ -13,6 +13,15 @@ pub(super) struct EngineTerm {
     pub torque_nm: f64,
     /// Throttle after the idle governor.
     pub throttle_pct: f64,
+}
+
+/// The engine's torque at a speed and its derivative by the speed there.
+struct Sloped {
+    torque_nm: f64,
+    /// Throttle after the idle governor.
+    throttle_pct: f64,
+    /// ∂torque/∂speed.
+    slope_nm_s_per_rad: f64,
 }
 
 /// The idle governor at one pedal position.
@@ -52,25 +61,37 @@ impl Plant {
         ignition: bool,
         cranking: bool,
     ) -> (f64, f64) {
-        let e = &self.params.engine;
-        let rpm = rad_s_to_rpm(speed_rad_s);
-        if !ignition {
-            // Neither fuel nor spark: the friction the map was built with
-            // (plant/tools/engine_map.py), faded in over the first
-            // 10 rad/s so that the engine comes to rest smoothly.
-            let t = if speed_rad_s < 0.0 {
-                -self.params.solver.stopped_engine_damping_nm_s_per_rad * speed_rad_s
-            } else {
-                -(e.friction_torque_nm + e.friction_torque_per_rpm_nm * rpm) * libm::tanh(speed_rad_s / 10.0)
-            };
-            return (t, 0.0);
+        let t = self.engine_at(speed_rad_s, pedal_pct, ignition, cranking);
+        (t.torque_nm, t.throttle_pct)
+    }
+
+    /// The engine's torque at a speed, with its slope there.
+    fn engine_at(&self, speed_rad_s: f64, pedal_pct: f64, ignition: bool, cranking: bool) -> Sloped {
+        if ignition {
+            self.fired_torque(&self.governor(pedal_pct), speed_rad_s, cranking)
+        } else {
+            self.unfired_torque(speed_rad_s)
         }
-        self.fired_torque_nm(&self.governor(pedal_pct), speed_rad_s, cranking)
+    }
+
+    /// Neither fuel nor spark: the friction the map was built with
+    /// (plant/tools/engine_map.py), faded in over the first 10 rad/s so
+    /// that the engine comes to rest smoothly.
+    fn unfired_torque(&self, speed_rad_s: f64) -> Sloped {
+        let e = &self.params.engine;
+        if speed_rad_s < 0.0 {
+            let damping = self.params.solver.stopped_engine_damping_nm_s_per_rad;
+            return Sloped { torque_nm: -damping * speed_rad_s, throttle_pct: 0.0, slope_nm_s_per_rad: -damping };
+        }
+        let friction_nm = e.friction_torque_nm + e.friction_torque_per_rpm_nm * rad_s_to_rpm(speed_rad_s);
+        let fade = libm::tanh(speed_rad_s / 10.0);
+        // d/dω of −friction · tanh(ω/10): the friction's own rise, and the fade's
+        let slope = -e.friction_torque_per_rpm_nm / RAD_S_PER_RPM * fade - friction_nm * (1.0 - fade * fade) / 10.0;
+        Sloped { torque_nm: -friction_nm * fade, throttle_pct: 0.0, slope_nm_s_per_rad: slope }
     }
 
     /// The idle governor's set point and authority at a pedal (over the idle
-    /// range of the pedal): they depend on the pedal alone, so a step works
-    /// them out once for its three evaluations of the engine.
+    /// range of the pedal): they depend on the pedal alone.
     fn governor(&self, pedal_pct: f64) -> Governor {
         let e = &self.params.engine;
         let pedal = pedal_pct.clamp(0.0, 100.0);
@@ -87,30 +108,39 @@ impl Plant {
     }
 
     /// Torque with the ignition on, at a speed, under a pedal's governor:
-    /// map (Fig. 3), fuel-cut limiter, starter. Returns (torque, effective
-    /// throttle).
-    fn fired_torque_nm(&self, g: &Governor, speed_rad_s: f64, cranking: bool) -> (f64, f64) {
+    /// map (Fig. 3), fuel-cut limiter, starter; with its slope, the
+    /// derivative of each of these at the speed (the map's cell slopes, the
+    /// governor's gain while it is between its limits, the limiter's ramp).
+    fn fired_torque(&self, g: &Governor, speed_rad_s: f64, cranking: bool) -> Sloped {
         let e = &self.params.engine;
         let rpm = rad_s_to_rpm(speed_rad_s);
-        let gov = (e.governor_gain_pct_per_rpm * (g.set_rpm - rpm)).clamp(0.0, g.max_throttle_pct);
+        let demand = e.governor_gain_pct_per_rpm * (g.set_rpm - rpm);
+        let gov = demand.clamp(0.0, g.max_throttle_pct);
         let throttle = g.pedal_pct.max(gov).min(100.0);
+        if speed_rad_s < 0.0 {
+            // A stopped engine does not run backwards: strong friction.
+            let damping = self.params.solver.stopped_engine_damping_nm_s_per_rad;
+            return Sloped { torque_nm: -damping * speed_rad_s, throttle_pct: throttle, slope_nm_s_per_rad: -damping };
+        }
+        // d(throttle)/d(rpm): the governor's gain where it sets the throttle
+        let governing = gov > g.pedal_pct && gov < 100.0 && demand > 0.0 && demand < g.max_throttle_pct;
+        let d_throttle = if governing { -e.governor_gain_pct_per_rpm } else { 0.0 };
         let hint = (&self.hints.engine_speed, &self.hints.engine_throttle);
-        let mut torque =
-            interp2_near(&e.speed_axis_rpm, &e.throttle_axis_pct, &e.torque_map_nm, rpm.max(0.0), throttle, hint);
+        let map = interp2_near_sloped(&e.speed_axis_rpm, &e.throttle_axis_pct, &e.torque_map_nm, rpm, throttle, hint);
+        let (mut torque, mut slope) = (map.value, map.d_dx + map.d_dy * d_throttle);
         // Fuel-cut limiter: ramp to the closed-throttle curve above max speed.
-        let over = ((rpm - e.max_speed_rpm) / e.fuel_cut_band_rpm).clamp(0.0, 1.0);
+        let ramp = (rpm - e.max_speed_rpm) / e.fuel_cut_band_rpm;
+        let over = ramp.clamp(0.0, 1.0);
         if over > 0.0 {
-            let closed = interp2_near(&e.speed_axis_rpm, &e.throttle_axis_pct, &e.torque_map_nm, rpm, 0.0, hint);
-            torque += over * (closed - torque);
+            let closed = interp2_near_sloped(&e.speed_axis_rpm, &e.throttle_axis_pct, &e.torque_map_nm, rpm, 0.0, hint);
+            let d_over = if ramp < 1.0 { 1.0 / e.fuel_cut_band_rpm } else { 0.0 };
+            slope += d_over * (closed.value - torque) + over * (closed.d_dx - slope);
+            torque += over * (closed.value - torque);
         }
         if cranking && rpm < e.starter_cutout_rpm {
             torque += e.starter_torque_nm;
         }
-        if speed_rad_s < 0.0 {
-            // A stopped engine does not run backwards: strong friction.
-            torque = -self.params.solver.stopped_engine_damping_nm_s_per_rad * speed_rad_s;
-        }
-        (torque, throttle)
+        Sloped { torque_nm: torque, throttle_pct: throttle, slope_nm_s_per_rad: slope / RAD_S_PER_RPM }
     }
 
     /// Fuel flow at a speed and brake torque, from the BSFC map. Below the
@@ -145,25 +175,73 @@ impl Plant {
         }
     }
 
-    /// The engine's term: torque at the start of the step, slope by central
-    /// difference (governor included; only a falling slope is kept, so the
-    /// engine never adds stiffness that would destabilise the step).
+    /// The engine's term: torque at the start of the step and its slope
+    /// there (governor and limiter included; only a falling slope is kept,
+    /// so the engine never adds stiffness that would destabilise the step).
     pub(super) fn engine_term(&self, v: &Vec6, pedal_pct: f64, ignition: bool, cranking: bool) -> EngineTerm {
-        let h = self.params.solver.engine_slope_step_rad_s;
-        let governor = self.governor(pedal_pct);
-        let at = |w: f64| {
-            if ignition {
-                self.fired_torque_nm(&governor, w, cranking)
-            } else {
-                self.engine_torque_with_nm(w, pedal_pct, false, cranking)
-            }
-        };
-        let (t_e, throttle_eff) = at(v[ENGINE]);
-        let slope_e = (at(v[ENGINE] + h).0 - at(v[ENGINE] - h).0) / (2.0 * h);
+        let t = self.engine_at(v[ENGINE], pedal_pct, ignition, cranking);
         EngineTerm {
-            lin: Lin { g: Dir::unit(ENGINE), f0: t_e, df: slope_e.min(0.0) },
-            torque_nm: t_e,
-            throttle_pct: throttle_eff,
+            lin: Lin { g: Dir::unit(ENGINE), f0: t.torque_nm, df: t.slope_nm_s_per_rad.min(0.0) },
+            torque_nm: t.torque_nm,
+            throttle_pct: t.throttle_pct,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::units::rpm_to_rad_s;
+    use crate::{Plant, VehicleParams};
+
+    /// The engine's slope is the derivative of its torque: at every speed
+    /// and pedal (idle governor acting and clamped, the map's cells, the
+    /// fuel-cut limiter's ramp, the starter, ignition off, a stalled engine
+    /// turning backwards) it agrees with a one-sided difference of the
+    /// torque, from below or, where the speed sits on a kink (a breakpoint,
+    /// the governor reaching a limit), from above, or lies between the two
+    /// (at 0 rad/s: the stalled engine's damping below, the map's first cell
+    /// above, and the map clamped at its first breakpoint gives 0). Away
+    /// from a kink the two differences agree, so "between" is no slack.
+    #[test]
+    fn the_engine_slope_is_the_torques_derivative() {
+        let plant = Plant::new(VehicleParams::paper());
+        let h = 1e-6;
+        let mut rpms: Vec<f64> = (0..=160).map(|k| -100.0 + 7600.0 * f64::from(k) / 160.0).collect();
+        // the governor's band and the limiter's, densely; the map's breakpoints
+        rpms.extend((0..=80).map(|k| 600.0 + 600.0 * f64::from(k) / 80.0));
+        rpms.extend((0..=50).map(|k| 760.0 + f64::from(k) * 0.8)); // at pedal 0 it governs 780..800 rpm
+        rpms.extend((0..=40).map(|k| 6950.0 + 300.0 * f64::from(k) / 40.0));
+        rpms.extend([0.0, 345.0, 349.9, 350.1, 800.0, 1000.0, 4000.0, 7000.0, 7200.0]);
+        let (mut governed, mut limited, mut jumps, mut n) = (0, 0, 0, 0);
+        for &rpm in &rpms {
+            let w = rpm_to_rad_s(rpm);
+            for pedal in [0.0, 1.0, 2.5, 4.0, 5.0, 6.0, 8.0, 12.0, 35.0, 100.0] {
+                for (ignition, cranking) in [(true, false), (true, true), (false, false)] {
+                    let t = |w: f64| plant.engine_at(w, pedal, ignition, cranking).torque_nm;
+                    let s = plant.engine_at(w, pedal, ignition, cranking).slope_nm_s_per_rad;
+                    if (t(w + h) - t(w - h)).abs() > 1.0 {
+                        // a jump, which has no derivative: only the starter's
+                        // (its torque from 0 rad/s, and off at its cut-out)
+                        assert!(cranking && (rpm == 0.0 || (rpm - 350.0).abs() < 1e-3), "a jump at {rpm} rpm");
+                        jumps += 1;
+                        continue;
+                    }
+                    let below = (t(w) - t(w - h)) / h;
+                    let above = (t(w + h) - t(w)) / h;
+                    let near = |fd: f64| (s - fd).abs() <= 1e-4 * (1.0 + s.abs());
+                    assert!(
+                        near(below) || near(above) || (below.min(above) <= s && s <= below.max(above)),
+                        "{rpm} rpm, pedal {pedal} %, ignition {ignition}, cranking {cranking}: slope {s} N m s/rad, \
+                         differences {below} (below) and {above} (above)"
+                    );
+                    n += 1;
+                    governed += usize::from(ignition && (750.0..1100.0).contains(&rpm) && pedal < 5.0 && s < -20.0);
+                    limited += usize::from(ignition && rpm > 7000.0 && rpm < 7200.0 && pedal > 30.0 && s < -0.5);
+                }
+            }
+        }
+        // the governor's gain and the limiter's ramp were among the slopes
+        assert!(governed > 40 && limited > 20, "governed {governed}, limited {limited} of {n}");
+        assert!(jumps <= 10 * 2, "{jumps} jumps");
     }
 }

@@ -42,8 +42,10 @@
 //! | vehicle body: aero drag, grade | eq. (9) | `body.rs` |
 //!
 //! `system.rs` holds the linear system; `step` assembles the terms, solves,
-//! and books. The numerical shapes (finite-difference steps, friction
-//! sharpness, rolling ramp) are [`crate::params::SolverParams`].
+//! and books. Each element gives the step its force and the force's
+//! derivatives (the maps' cell slopes for the engine and the converter, a
+//! secant for friction); the numerical shapes (friction sharpness, rolling
+//! ramp, a stalled engine's damping) are [`crate::params::SolverParams`].
 //!
 //! Invariant: a step that would leave a NaN or an infinity anywhere in the
 //! state returns [`StepError::NotFinite`] and leaves the state as it was.
