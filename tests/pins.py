@@ -22,20 +22,26 @@ T0 = 1765000000  # 2025-12-06 05:46:40 UTC
 # most 0.19 rpm, 2.3 N m (recharge's launch, 0.26 s) and 0.2 mg of fuel;
 # UDDS's fuel by 0.1 g (841.1 -> 841.2 g), its 70 mode switches the same, one
 # engine start 20 ms earlier (1098.88 s); `hev audit` the same to 5 digits.
+# The CSVs (not the traces: every candump byte the same) again when the step's
+# arithmetic took products for quotients on its critical path (the solve by
+# its pivots' reciprocals, the slip by one reciprocal, rpm by 30/pi, the
+# friction law's k/w_th and the SOC's coulombs worked out once) and tanh's
+# series below |x| = 0.1 (plant/src/model/friction.rs): each cell within
+# 3e-13 of its column's largest value.
 
 PAPER = {
     "engine-drive": {
-        "csv": "5a2d3e562b473d53a80bbf397be8720241e105e60fa4f6505f64f495f98dfcf9",
+        "csv": "86c3aebc064dad774e4301434328d22ab23aad7a540f13e2178532264fb406e0",
         "log": "68e10d30b00f81ac0ac433e306c0c59b3c67d1afba54218cfcf0edbcdaadc494",
         "lockstep_log": "ad193b3412f89b621824a5abde44726383a557fa59bba4f7fcb021b72c035f2f",
     },
     "recharge": {
-        "csv": "5c8d4802209e672b04b633ae825f3cfca3ba55c6266f88eaa8262cd433ebbcdf",
+        "csv": "638788305f5aed1f4365513493d75cbd6bd5577555039dd55497cf9f2daaacd9",
         "log": "3860f8e88bd1193385ec91e5a9ae08cb01b21d16facd0314db9d9e9a36729b99",
         "lockstep_log": "3c9b5092c72d6848304475f6b0b12d545edf7bce24f10b5115cd369013d86c7b",
     },
     "synergy": {
-        "csv": "10127e17b455da07d792f108bf4811a0af98ec4a60c2cb66b8f4d6392881203a",
+        "csv": "ecd1b313b76dd956b311bb9b53f0a88952344df162c345876610f227d31e6aaf",
         "log": "fa0f719aa509793ab7ed4f82df21e0ce1791324ec6643bd31f8dd30a3e998ce5",
         "lockstep_log": "c8b31c4d3466a808603cb4e369a0e2d752517d7feb416bc20d3abb86432cba69",
     },
@@ -48,6 +54,6 @@ PAPER = {
 # N m: a released band's force and torque) to zero; every other cell and the
 # trace are the same bits.
 UDDS = {
-    "csv": "6a4410dfd0157944dca2501237c12d3b162bb268f64024745a5c388ea14c8bab",
+    "csv": "29a5cb0169d1a131c7f85ca15ec1326dbd42da36332d1c2c34b629bf07bf5217",
     "lockstep_log": "c84a4957c3ded1c2307e0c6a15dc3212c9d3d0ff2f8581836c7f927bce808001",
 }

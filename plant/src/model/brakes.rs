@@ -35,10 +35,10 @@ impl Plant {
     /// Friction at the rear and front wheels for the applied torque in `next`.
     pub(super) fn brake_terms(&self, next: &State, v: &Vec6) -> BrakeTerms {
         let b = &self.params.service_brakes;
-        let k = self.params.solver.friction_sharpness;
+        let sharpness = self.d.friction_sharpness_s_per_rad[3];
         let axle = |i: usize, share: f64| {
             // the bands' friction law and its secant slope (gain 1: the torque is given)
-            let (f0, df) = friction(next.service_brake_torque_nm * share, 1.0, v[i], b.threshold_speed_rad_s, k);
+            let (f0, df) = friction(next.service_brake_torque_nm * share, 1.0, v[i], sharpness);
             Lin { g: Dir::unit(i), f0, df }
         };
         BrakeTerms { rear: axle(REAR, 1.0 - b.front_share), front: axle(FRONT, b.front_share) }

@@ -3,7 +3,7 @@
 use super::system::{Dir, Lin, Vec6};
 use super::{Actuators, ENGINE, Plant, State};
 use crate::table::{interp2_near, interp2_near_sloped};
-use crate::units::{RAD_S_PER_RPM, rad_s_to_rpm};
+use crate::units::{RPM_PER_RAD_S, rad_s_to_rpm};
 
 /// The engine's contribution to a step.
 pub(super) struct EngineTerm {
@@ -86,7 +86,7 @@ impl Plant {
         let friction_nm = e.friction_torque_nm + e.friction_torque_per_rpm_nm * rad_s_to_rpm(speed_rad_s);
         let fade = libm::tanh(speed_rad_s / 10.0);
         // d/dω of −friction · tanh(ω/10): the friction's own rise, and the fade's
-        let slope = -e.friction_torque_per_rpm_nm / RAD_S_PER_RPM * fade - friction_nm * (1.0 - fade * fade) / 10.0;
+        let slope = -e.friction_torque_per_rpm_nm * RPM_PER_RAD_S * fade - friction_nm * (1.0 - fade * fade) / 10.0;
         Sloped { torque_nm: -friction_nm * fade, throttle_pct: 0.0, slope_nm_s_per_rad: slope }
     }
 
@@ -140,7 +140,7 @@ impl Plant {
         if cranking && rpm < e.starter_cutout_rpm {
             torque += e.starter_torque_nm;
         }
-        Sloped { torque_nm: torque, throttle_pct: throttle, slope_nm_s_per_rad: slope / RAD_S_PER_RPM }
+        Sloped { torque_nm: torque, throttle_pct: throttle, slope_nm_s_per_rad: slope * RPM_PER_RAD_S }
     }
 
     /// Fuel flow at a speed and brake torque, from the BSFC map. Below the

@@ -154,13 +154,19 @@ impl Plant {
     /// positive amperes: the lower of the current and the power table (at
     /// V_oc), zero past the pack's SOC cut-offs.
     pub fn battery_limits_a(&self, soc: f64) -> (f64, f64) {
+        self.battery_limits_at(soc, self.open_circuit_voltage_v(soc))
+    }
+
+    /// As [`Plant::battery_limits_a`], given the open-circuit voltage there.
+    fn battery_limits_at(&self, soc: f64, v_oc: f64) -> (f64, f64) {
         let b = &self.params.battery;
         let soc_pct = soc * 100.0;
-        let v_oc = self.open_circuit_voltage_v(soc).max(1.0);
+        let v_oc = v_oc.max(1.0);
         let soc_at = Located::near(&b.limit_soc_axis_pct, soc_pct, &self.hints.battery_soc);
         let at = |t: &[f64]| soc_at.value(t).max(0.0);
-        let mut dis = at(&b.discharge_current_limit_a).min(at(&b.discharge_power_limit_kw) * 1000.0 / v_oc);
-        let mut chg = at(&b.charge_current_limit_a).min(at(&b.charge_power_limit_kw) * 1000.0 / v_oc);
+        let a_per_kw = 1000.0 / v_oc;
+        let mut dis = at(&b.discharge_current_limit_a).min(at(&b.discharge_power_limit_kw) * a_per_kw);
+        let mut chg = at(&b.charge_current_limit_a).min(at(&b.charge_power_limit_kw) * a_per_kw);
         if soc_pct <= b.min_soc_pct {
             dis = 0.0;
         }
@@ -190,15 +196,16 @@ impl Plant {
         let c = self.circuit(v_oc);
         let g_sun = self.g_sun();
         let w = g_sun.dot(v);
-        let (dis, chg) = self.battery_limits_a(soc);
+        let (dis, chg) = self.battery_limits_at(soc, v_oc);
         let mut limits = DriveLimits::default();
         let (i_arm0, di_dw) = if switch == MgSwitch::Grounded {
             // Bridge off: a zero reference, which only the diodes (the
             // saturated branch, above base speed) can override.
-            self.bridge_current(0.0, w, &c, &mut limits)
+            self.bridge_current((0.0, c.battery_current(0.0, w)), w, &c, &mut limits)
         } else {
-            let i_ref = self.limited_current(current_cmd_a, w, &c, (dis, chg), &mut limits);
-            let (i, di) = self.bridge_current(i_ref, w, &c, &mut limits);
+            let limited = self.limited_current(current_cmd_a, w, &c, (dis, chg), &mut limits);
+            let i_ref = limited.0;
+            let (i, di) = self.bridge_current(limited, w, &c, &mut limits);
             if limits.saturated && i * i_ref >= 0.0 && i.abs() < i_ref.abs() {
                 // Full duty gives less than the limited reference: the
                 // limits did not act.
@@ -214,8 +221,16 @@ impl Plant {
 
     /// The command after the drive's limits: machine current, top speed,
     /// battery current (the armature current at which the battery's current
-    /// is at its limit, [`Circuit::armature_current_for`]).
-    fn limited_current(&self, cmd_a: f64, w: f64, c: &Circuit, (dis, chg): (f64, f64), l: &mut DriveLimits) -> f64 {
+    /// is at its limit, [`Circuit::armature_current_for`]). Returns the
+    /// current and the battery's current at it.
+    fn limited_current(
+        &self,
+        cmd_a: f64,
+        w: f64,
+        c: &Circuit,
+        (dis, chg): (f64, f64),
+        l: &mut DriveLimits,
+    ) -> (f64, f64) {
         let mg = &self.params.motor_generator;
         let cmd = if cmd_a.is_finite() { cmd_a } else { 0.0 };
         let mut i = cmd.clamp(-mg.max_current_a, mg.max_current_a);
@@ -233,11 +248,14 @@ impl Plant {
         } else {
             None
         };
-        if let Some(target) = bound {
-            l.battery = true;
-            i = c.armature_current_for(target, w, i);
+        match bound {
+            Some(target) => {
+                l.battery = true;
+                let i = c.armature_current_for(target, w, i);
+                (i, c.battery_current(i, w))
+            }
+            None => (i, i_b),
         }
-        i
     }
 
     /// The armature current the bridge gives for reference `i_ref`: the
@@ -246,11 +264,13 @@ impl Plant {
     /// V_a·I_a + s·V_oc·|I_a| gives I_b = D·I_a + s·|I_a| (V_oc/V_t ≈ 1 in
     /// the small switching term), eq. (1) with V_t = V_oc − R_b·I_b is linear:
     /// I_a = (D·V_oc − kω) / (R + R_on + R_b·D·(D + s·σ)), σ = sign(I_a).
-    fn bridge_current(&self, i_ref: f64, w: f64, c: &Circuit, l: &mut DriveLimits) -> (f64, f64) {
+    /// `reference` is (I_ref, the battery's current at it).
+    fn bridge_current(&self, reference: (f64, f64), w: f64, c: &Circuit, l: &mut DriveLimits) -> (f64, f64) {
+        let (i_ref, i_b) = reference;
         let d_max = self.params.mg_drive.max_duty;
         let r_loop = c.r_arm + c.r_on;
         let v_a = c.k * w + r_loop * i_ref;
-        let v_t = c.terminal_v(c.battery_current(i_ref, w));
+        let v_t = c.terminal_v(i_b);
         if v_a.abs() <= d_max * v_t {
             return (i_ref, 0.0);
         }

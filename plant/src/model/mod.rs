@@ -105,6 +105,11 @@ struct Derived {
     fz_front_n: f64,
     /// d/dω of the rolling-resistance moment's tanh, 1/(rad/s).
     rolling_sharpness: f64,
+    /// k / ω_th of the friction law (`friction.rs`): lock-up clutch, sun
+    /// band, ring band, service brakes.
+    friction_sharpness_s_per_rad: [f64; 4],
+    /// SOC moved by one coulomb: 1 / (3600 · capacity in A·h).
+    soc_per_coulomb: f64,
 }
 
 /// What a step of a given length keeps from the last one: the first-order
@@ -298,6 +303,14 @@ impl Plant {
             fz_rear_n: weight * p.vehicle.rear_axle_load_share,
             fz_front_n: weight * (1.0 - p.vehicle.rear_axle_load_share),
             rolling_sharpness: 1.0 / p.solver.rolling_ramp_rad_s,
+            friction_sharpness_s_per_rad: [
+                p.lockup_clutch.threshold_speed_rad_s,
+                p.sun_band.threshold_speed_rad_s,
+                p.ring_band.threshold_speed_rad_s,
+                p.service_brakes.threshold_speed_rad_s,
+            ]
+            .map(|w_th| p.solver.friction_sharpness / w_th),
+            soc_per_coulomb: 1.0 / (3600.0 * p.battery.capacity_ah),
         }
     }
 
@@ -445,10 +458,9 @@ impl Plant {
         let currents = t.mg.currents(self, w_sun_mid);
         let shaft_torque_nm = t.driveline.shaft_torque_nm(&dv);
         let energy = self.book(&t, &dv, &vm, currents, w_sun_mid, shaft_torque_nm, dt_s);
-        let p = &self.params;
         next.v = [v1[0], v1[1], v1[2], v1[3], v1[4], v1[5]];
         next.shaft_twist_rad = s0.shaft_twist_rad + dt_s * t.driveline.shaft_direction().dot(&vm);
-        next.soc = (s0.soc - currents.battery_a * dt_s / (3600.0 * p.battery.capacity_ah)).clamp(0.0, 1.0);
+        next.soc = (s0.soc - currents.battery_a * dt_s * self.d.soc_per_coulomb).clamp(0.0, 1.0);
         let fuel_rate = self.fuel_rate_g_per_s(v[ENGINE], t.engine.torque_nm, t.engine.throttle_pct);
         next.fuel_used_g = s0.fuel_used_g + fuel_rate * dt_s;
         next.distance_m = s0.distance_m + vm[BODY] * dt_s;

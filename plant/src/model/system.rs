@@ -223,16 +223,24 @@ impl System {
 /// diagonal) for `b` in place, with partial pivoting between neighbouring
 /// rows; `dl` ends up holding the second superdiagonal the interchanges
 /// fill. False if a pivot is zero (singular).
+///
+/// Each pivot's reciprocal is taken once, as the elimination reaches it,
+/// and both passes multiply by it: the back substitution is then a chain of
+/// multiplications, not of divisions (each waits on the row below it, and a
+/// division's latency is several multiplications': this chain was the
+/// step's longest). The result differs from dividing by at most rounding.
 #[allow(clippy::needless_range_loop)]
 #[inline(always)]
 fn gtsv(dl: &mut [f64; DOF - 1], d: &mut [f64; DOF], du: &mut [f64; DOF - 1], b: &mut [f64; DOF]) -> bool {
+    let mut inv = [0.0; DOF];
     for k in 0..DOF - 1 {
         if libm::fabs(d[k]) >= libm::fabs(dl[k]) {
             // no interchange (a zero pivot with a zero below is singular)
             if d[k] == 0.0 {
                 return false;
             }
-            let l = dl[k] / d[k];
+            inv[k] = 1.0 / d[k];
+            let l = dl[k] * inv[k];
             d[k + 1] -= l * du[k];
             b[k + 1] -= l * b[k];
             if k + 1 < DOF - 1 {
@@ -240,7 +248,8 @@ fn gtsv(dl: &mut [f64; DOF - 1], d: &mut [f64; DOF], du: &mut [f64; DOF - 1], b:
             }
         } else {
             // interchange rows k and k + 1
-            let l = d[k] / dl[k];
+            inv[k] = 1.0 / dl[k];
+            let l = d[k] * inv[k];
             d[k] = dl[k];
             let next = d[k + 1];
             d[k + 1] = du[k] - l * next;
@@ -257,10 +266,16 @@ fn gtsv(dl: &mut [f64; DOF - 1], d: &mut [f64; DOF], du: &mut [f64; DOF - 1], b:
     if d[DOF - 1] == 0.0 {
         return false;
     }
-    b[DOF - 1] /= d[DOF - 1];
-    b[DOF - 2] = (b[DOF - 2] - du[DOF - 2] * b[DOF - 1]) / d[DOF - 2];
+    inv[DOF - 1] = 1.0 / d[DOF - 1];
+    // each row scaled by its pivot's reciprocal first (none of it waits on
+    // the row below), so that the chain from row to row is one product and
+    // one difference
+    let scaled = |k: usize, x: f64| x * inv[k];
+    b[DOF - 1] = scaled(DOF - 1, b[DOF - 1]);
+    b[DOF - 2] = scaled(DOF - 2, b[DOF - 2]) - scaled(DOF - 2, du[DOF - 2]) * b[DOF - 1];
     for k in (0..DOF - 2).rev() {
-        b[k] = (b[k] - du[k] * b[k + 1] - dl[k] * b[k + 2]) / d[k];
+        let ahead = scaled(k, b[k]) - scaled(k, dl[k]) * b[k + 2];
+        b[k] = ahead - scaled(k, du[k]) * b[k + 1];
     }
     true
 }

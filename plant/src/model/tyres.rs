@@ -1,6 +1,7 @@
 //! Tyres, eq. (11): longitudinal slip and the Pacejka-shaped force-slip
 //! curve at each axle, the force on the body and its moment on the wheel
 //! (eq. 10); rolling resistance as a moment at each axle.
+use super::friction::tanh_and_over_x;
 use super::system::{Dir, Lin, System, Vec6};
 use super::{BODY, FRONT, Plant, REAR};
 
@@ -60,9 +61,11 @@ impl Plant {
                 (fl, 0.0, 0.0)
             }
         };
-        let s = (rw - vx) / den;
-        let ds_dw = (r * den - (rw - vx) * dden_dw) / (den * den);
-        let ds_dv = (-den - (rw - vx) * dden_dv) / (den * den);
+        // one quotient for the slip and both its derivatives
+        let per_den = 1.0 / den;
+        let s = (rw - vx) * per_den;
+        let ds_dw = (r - s * dden_dw) * per_den;
+        let ds_dv = (-1.0 - s * dden_dv) * per_den;
         let x = ty.stiffness_factor_b * s;
         let phi = x - ty.curvature_factor_e * (x - libm::atan(x));
         let ang = ty.shape_factor_c * libm::atan(phi);
@@ -84,7 +87,7 @@ impl Plant {
         // Rolling resistance: a moment f F_z r_d at each axle, opposing rotation.
         let f_roll = self.params.tyre.rolling_resistance_coefficient;
         let roll = |wi: usize, fz: f64| {
-            let th = libm::tanh(v[wi] * d.rolling_sharpness);
+            let (th, _) = tanh_and_over_x(v[wi] * d.rolling_sharpness);
             let m = f_roll * fz * r;
             Lin { g: Dir::unit(wi), f0: -m * th, df: -m * d.rolling_sharpness * (1.0 - th * th) }
         };
