@@ -3,9 +3,9 @@
 //!   for callgrind to count (ci/perf takes the difference of two N);
 //! - `perf udds S`: the first S seconds of the UDDS closed loop, for
 //!   callgrind to count (ci/perf takes the difference of two S);
-//! - `perf times`: the plant step's time (best of 5 × 100,000 steps), one
-//!   UDDS closed loop and the three paper runs closed loop, in real-time
-//!   multiples.
+//! - `perf times`: the plant step's time (best of 5 × 100,000 steps), the
+//!   UDDS closed loop (best and slowest of 3) and the three paper runs
+//!   closed loop, in real-time multiples.
 use std::time::Instant;
 
 use hev_plant::{Environment, Plant, VehicleParams};
@@ -51,11 +51,19 @@ fn main() {
                 best = best.min(t.elapsed().as_secs_f64() / 100_000.0);
             }
             println!("plant_step_us {:.3}", best * 1e6);
+            // best of three, and the slowest (the machine's noise)
             let udds = Scenario::load("udds").expect("built in");
-            let t = Instant::now();
-            let r = closed_loop::run(&udds, &params, None, false).expect("UDDS runs");
-            let s = t.elapsed().as_secs_f64();
-            println!("udds_closed_loop_s {s:.3} x_real_time {:.0} frames {}", udds.duration_s / s, r.frames);
+            let (mut best, mut worst, mut frames) = (f64::MAX, 0.0f64, 0);
+            for _ in 0..3 {
+                let t = Instant::now();
+                let r = closed_loop::run(&udds, &params, None, false).expect("UDDS runs");
+                let s = t.elapsed().as_secs_f64();
+                (best, worst, frames) = (best.min(s), worst.max(s), r.frames);
+            }
+            println!(
+                "udds_closed_loop_s {best:.3} udds_closed_loop_slowest_s {worst:.3} x_real_time {:.0} frames {frames}",
+                udds.duration_s / best
+            );
             let mut sim_s = 0.0;
             let t = Instant::now();
             for (name, _) in hev_sim::scenario::BUILT_IN {
