@@ -70,9 +70,9 @@ fn locate_near(axis: &[f64], x: f64, hint: &Hint) -> (usize, f64) {
 }
 
 /// A [`Hint`] that also keeps its last look-up, for an axis looked up at
-/// the same x many times running: the engine map's throttle is the same
-/// for a step's three evaluations of the engine and, while the governor
-/// rests, from one step to the next until the pedal moves.
+/// the same x many times running: the engine map's throttle, while the
+/// governor rests, is the same from one step to the next until the pedal
+/// moves (and the fuel-cut limiter's second look-up is at throttle 0).
 ///
 /// The same x (bit for bit) again returns what the search returned,
 /// without searching; that is what a search from the hint it left would
