@@ -101,6 +101,12 @@ impl Circuit {
     /// that it holds for R_b = 0 and either sign of P. Beyond the pack's
     /// largest power (no real root) it returns the current at that power.
     fn battery_current(&self, i_a: f64, w: f64) -> f64 {
+        if i_a == 0.0 && self.v_oc > 0.0 {
+            // No armature current, no power: the root below is +0 (P is +0
+            // for either zero as the switching term is), without its square
+            // root (the MG grounded, or the bridge off, most of a cycle)
+            return 0.0;
+        }
         let p = (self.k * w + (self.r_arm + self.r_on) * i_a) * i_a + self.s_sw * self.v_oc * i_a.abs();
         let disc = (self.v_oc * self.v_oc - 4.0 * self.r_b * p).max(0.0);
         2.0 * p / (self.v_oc + libm::sqrt(disc))
@@ -361,6 +367,28 @@ mod tests {
             "battery current {at} A at the root, target {target} A"
         );
         Ok(())
+    }
+
+    /// With no armature current the battery current is the formula's own
+    /// +0 (its bits), at any speed and pack voltage, either zero: what the
+    /// shortcut past the square root returns.
+    #[test]
+    fn no_armature_current_is_the_formulas_zero() {
+        for v_oc in [1.0, 120.0, 184.2, 250.0] {
+            let c = paper(v_oc);
+            for w in [-900.0, -3.0, -0.0, 0.0, 1e-300, 5.0, 420.0, 1e6] {
+                for i_a in [0.0, -0.0] {
+                    let p = (c.k * w + (c.r_arm + c.r_on) * i_a) * i_a + c.s_sw * c.v_oc * libm::fabs(i_a);
+                    let formula = 2.0 * p / (c.v_oc + libm::sqrt((c.v_oc * c.v_oc - 4.0 * c.r_b * p).max(0.0)));
+                    let got = c.battery_current(i_a, w);
+                    assert_eq!(
+                        got.to_bits(),
+                        formula.to_bits(),
+                        "I_a {i_a}, w {w}, V_oc {v_oc}: {got} against {formula}"
+                    );
+                }
+            }
+        }
     }
 
     /// A limit's share of the command's battery current: a zero limit (the
