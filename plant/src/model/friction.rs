@@ -54,8 +54,10 @@ const TANH_SERIES_BELOW: f64 = 0.1;
 /// tanh(x) and tanh(x) / x (1 at x = 0).
 ///
 /// An element that holds (a locked clutch, a band on a stopped drum, a
-/// wheel near rest) sits at small |x| most of the time: on UDDS three in
-/// four of these tanh have |x| < 0.1. There the Maclaurin series is summed
+/// wheel near rest) sits at small |x| most of the time: of UDDS's 2.25 M
+/// tanh that reach libm's exponential (2⁻²⁶ < |x| < 20; outside it libm
+/// returns x or ±1 at once), 1.76 M have |x| < 0.1 (the friction elements'
+/// and the rolling resistance's, counted). There the Maclaurin series is summed
 /// for tanh(x)/x = 1 − x²/3 + 2x⁴/15 − … to x¹⁴ (its next term is under
 /// 1e-19 of the sum at |x| = 0.1), and tanh(x) = x · that: no exponential
 /// and no quotient. Against 50-digit arithmetic (Python's `decimal`, 20,000
