@@ -16,7 +16,7 @@ pub(super) struct EngineTerm {
 }
 
 /// The engine's torque at a speed and its derivative by the speed there.
-struct Sloped {
+struct TorqueAt {
     torque_nm: f64,
     /// Throttle after the idle governor.
     throttle_pct: f64,
@@ -66,7 +66,7 @@ impl Plant {
     }
 
     /// The engine's torque at a speed, with its slope there.
-    fn engine_at(&self, speed_rad_s: f64, pedal_pct: f64, ignition: bool, cranking: bool) -> Sloped {
+    fn engine_at(&self, speed_rad_s: f64, pedal_pct: f64, ignition: bool, cranking: bool) -> TorqueAt {
         if ignition {
             self.fired_torque(&self.governor(pedal_pct), speed_rad_s, cranking)
         } else {
@@ -74,20 +74,26 @@ impl Plant {
         }
     }
 
+    /// A stopped engine does not run backwards, fired or not: strong
+    /// viscous friction below 0 rad/s.
+    fn stalled(&self, speed_rad_s: f64, throttle_pct: f64) -> TorqueAt {
+        let damping = self.params.solver.stopped_engine_damping_nm_s_per_rad;
+        TorqueAt { torque_nm: -damping * speed_rad_s, throttle_pct, slope_nm_s_per_rad: -damping }
+    }
+
     /// Neither fuel nor spark: the friction the map was built with
     /// (plant/tools/engine_map.py), faded in over the first 10 rad/s so
     /// that the engine comes to rest smoothly.
-    fn unfired_torque(&self, speed_rad_s: f64) -> Sloped {
+    fn unfired_torque(&self, speed_rad_s: f64) -> TorqueAt {
         let e = &self.params.engine;
         if speed_rad_s < 0.0 {
-            let damping = self.params.solver.stopped_engine_damping_nm_s_per_rad;
-            return Sloped { torque_nm: -damping * speed_rad_s, throttle_pct: 0.0, slope_nm_s_per_rad: -damping };
+            return self.stalled(speed_rad_s, 0.0);
         }
         let friction_nm = e.friction_torque_nm + e.friction_torque_per_rpm_nm * rad_s_to_rpm(speed_rad_s);
         let fade = libm::tanh(speed_rad_s / 10.0);
         // d/dω of −friction · tanh(ω/10): the friction's own rise, and the fade's
         let slope = -e.friction_torque_per_rpm_nm * RPM_PER_RAD_S * fade - friction_nm * (1.0 - fade * fade) / 10.0;
-        Sloped { torque_nm: -friction_nm * fade, throttle_pct: 0.0, slope_nm_s_per_rad: slope }
+        TorqueAt { torque_nm: -friction_nm * fade, throttle_pct: 0.0, slope_nm_s_per_rad: slope }
     }
 
     /// The idle governor's set point and authority at a pedal (over the idle
@@ -111,16 +117,14 @@ impl Plant {
     /// map (Fig. 3), fuel-cut limiter, starter; with its slope, the
     /// derivative of each of these at the speed (the map's cell slopes, the
     /// governor's gain while it is between its limits, the limiter's ramp).
-    fn fired_torque(&self, g: &Governor, speed_rad_s: f64, cranking: bool) -> Sloped {
+    fn fired_torque(&self, g: &Governor, speed_rad_s: f64, cranking: bool) -> TorqueAt {
         let e = &self.params.engine;
         let rpm = rad_s_to_rpm(speed_rad_s);
         let demand = e.governor_gain_pct_per_rpm * (g.set_rpm - rpm);
         let gov = demand.clamp(0.0, g.max_throttle_pct);
         let throttle = g.pedal_pct.max(gov).min(100.0);
         if speed_rad_s < 0.0 {
-            // A stopped engine does not run backwards: strong friction.
-            let damping = self.params.solver.stopped_engine_damping_nm_s_per_rad;
-            return Sloped { torque_nm: -damping * speed_rad_s, throttle_pct: throttle, slope_nm_s_per_rad: -damping };
+            return self.stalled(speed_rad_s, throttle);
         }
         // d(throttle)/d(rpm): the governor's gain where it sets the throttle
         let governing = gov > g.pedal_pct && gov < 100.0 && demand > 0.0 && demand < g.max_throttle_pct;
@@ -140,7 +144,7 @@ impl Plant {
         if cranking && rpm < e.starter_cutout_rpm {
             torque += e.starter_torque_nm;
         }
-        Sloped { torque_nm: torque, throttle_pct: throttle, slope_nm_s_per_rad: slope * RPM_PER_RAD_S }
+        TorqueAt { torque_nm: torque, throttle_pct: throttle, slope_nm_s_per_rad: slope * RPM_PER_RAD_S }
     }
 
     /// Fuel flow at a speed and brake torque, from the BSFC map. Below the
