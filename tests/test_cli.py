@@ -49,3 +49,30 @@ def test_cargo_install_puts_a_working_hev_on_a_path(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     out = subprocess.run([str(root / "bin" / "hev"), "--version"], capture_output=True, text=True, check=True).stdout
     assert out.startswith("hev 0."), out
+
+
+def summary(hev, tmp_path, *args):
+    """The run's summary line (hev run's stdout, the row of the run)."""
+    r = subprocess.run([hev, "run", "engine-drive", "--out", str(tmp_path), *args], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return next(line for line in r.stdout.splitlines() if line.startswith("engine-drive"))
+
+
+def test_set_takes_a_toml_array_and_it_changes_the_run(hev, tmp_path):
+    base = summary(hev, tmp_path)
+    # a converter that does not multiply torque: the launch is slower, less distance in 40 s
+    flat = summary(hev, tmp_path, "--set", "torque_converter.torque_ratio=[1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]")
+    assert flat != base, (base, flat)
+    # the same values written as floats are the same run
+    assert summary(hev, tmp_path, "--set", "torque_converter.torque_ratio=[1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, "
+                   "1.0, 1.0, 1.0, 1.0, 1.0, 1.0]") == flat
+
+
+def test_a_bad_set_names_the_argument_not_a_file_the_user_never_wrote(hev, tmp_path):
+    for arg, why in [("torque_converter.torque_ratio=[1.0, 2.0", "not a TOML value"),
+                     ("torque_converter.torque_ratio=2.0", "expected an array"),
+                     ("torque_converter.torque_ratio=[2.2, 2.0]", "with --set torque_converter.torque_ratio")]:
+        r = subprocess.run([hev, "audit", "--set", arg], capture_output=True, text=True)
+        assert r.returncode == 2, (arg, r.stdout, r.stderr)
+        assert f"--set {arg}" in r.stderr and why in r.stderr, (arg, r.stderr)
+        assert "line " not in r.stderr, (arg, r.stderr)

@@ -140,9 +140,10 @@ enum Cmd {
         /// Stops after this long (default: runs until killed).
         #[arg(long)]
         duration_s: Option<f64>,
-        /// Folder for the calibration and fault memory records.
-        #[arg(long, default_value = "ecu-nvm")]
-        storage: PathBuf,
+        /// Folder for the calibration and fault memory records (default:
+        /// $XDG_STATE_HOME/hev/ecu, or ~/.local/state/hev/ecu; printed at start).
+        #[arg(long)]
+        storage: Option<PathBuf>,
         /// Step on each PLANT_Sync at its simulated time instead of the wall clock.
         #[arg(long)]
         lockstep: bool,
@@ -401,6 +402,9 @@ fn dispatch(cmd: Cmd) -> Result<(), CliError> {
         Cmd::Ecu { can, duration_s, storage, lockstep, rt_priority } => {
             hev_host::stop_on_signals();
             rt_priority.map(hev_host::pacing::set_realtime_priority).transpose().map_err(CliError::Usage)?;
+            let storage = storage.or_else(hev_host::storage::default_dir).ok_or_else(|| {
+                CliError::Usage("no --storage DIR, and neither XDG_STATE_HOME nor HOME to keep the records in".into())
+            })?;
             ecu(&can, duration_s, &storage, lockstep)
         }
         Cmd::Audit { vehicle } => audit(&vehicle.load()?),

@@ -107,7 +107,11 @@ pub fn run(
     let mut storage = FileStorage(storage_dir.to_path_buf());
     let ecu = Ecu::from_storage(&mut storage, 0);
     // what a supervisor (a test, a script) waits for before it starts the plant
-    eprintln!("hev ecu: ready on {iface} ({})", if lockstep { "lockstep" } else { "real time" });
+    eprintln!(
+        "hev ecu: ready on {iface} ({}), records in {}",
+        if lockstep { "lockstep" } else { "real time" },
+        storage_dir.display()
+    );
     let start = Instant::now();
     let wakeups_at_start = crate::socket::wakeups();
     let over = |start: Instant| crate::stop_requested() || duration.is_some_and(|d| start.elapsed() >= d);

@@ -78,57 +78,94 @@ impl VehicleParams {
         }
     }
 
-    /// Applies `section.key=value` overrides (as `--set psd.ring_to_sun_ratio=2.5`),
-    /// then validates again.
+    /// Applies `section.key=value` overrides (as `--set psd.ring_to_sun_ratio=2.5`
+    /// or `--set "torque_converter.torque_ratio=[2.0, 1.5, 1.0]"`), then
+    /// validates again. A value is a TOML value (a number, a boolean, a
+    /// quoted string or an array; a bare word is taken as a string) of the
+    /// kind the key holds; an error names the `--set` argument it came from.
     pub fn with_overrides(&self, sets: &[String], file: &Path) -> Result<Self, LoadError> {
-        let mut doc: toml::Value =
-            toml::Value::try_from(self).map_err(|e| LoadError { file: file.to_path_buf(), message: e.to_string() })?;
+        let err = |message: String| LoadError { file: file.to_path_buf(), message };
+        let mut doc: toml::Value = toml::Value::try_from(self).map_err(|e| err(e.to_string()))?;
         for s in sets {
             let Some((key, value)) = s.split_once('=') else {
-                return Err(LoadError {
-                    file: file.to_path_buf(),
-                    message: format!("--set {s}: expected section.key=value"),
-                });
+                return Err(err(format!("--set {s}: expected section.key=value")));
             };
-            let value: toml::Value = match value.trim().parse::<f64>() {
-                Ok(x) if value.contains('.') || value.contains('e') => toml::Value::Float(x),
-                Ok(x) => {
-                    if let Ok(i) = value.trim().parse::<i64>() {
-                        toml::Value::Integer(i)
-                    } else {
-                        toml::Value::Float(x)
-                    }
-                }
-                Err(_) => toml::Value::String(value.trim().to_string()),
-            };
-            let mut node = &mut doc;
-            let parts: Vec<&str> = key.trim().split('.').collect();
-            for (i, part) in parts.iter().enumerate() {
-                let table = node.as_table_mut().ok_or_else(|| LoadError {
-                    file: file.to_path_buf(),
-                    message: format!("--set {key}: {part} is not a section"),
-                })?;
-                if i + 1 == parts.len() {
-                    let old = table.get(*part).ok_or_else(|| LoadError {
-                        file: file.to_path_buf(),
-                        message: format!("--set {key}: no such key"),
-                    })?;
-                    // Keep floats floats: 2 for a float key means 2.0.
-                    let value = match (old, value.clone()) {
-                        (toml::Value::Float(_), toml::Value::Integer(i)) => toml::Value::Float(i as f64),
-                        (_, v) => v,
-                    };
-                    table.insert(part.to_string(), value);
-                    break;
-                }
-                node = table.get_mut(*part).ok_or_else(|| LoadError {
-                    file: file.to_path_buf(),
-                    message: format!("--set {key}: no section {part}"),
-                })?;
-            }
+            let value = override_value(value).map_err(|why| err(format!("--set {s}: {why}")))?;
+            let slot = override_slot(&mut doc, key.trim()).map_err(|why| err(format!("--set {s}: {why}")))?;
+            *slot = same_kind(slot, value).map_err(|why| err(format!("--set {s}: {}: {why}", key.trim())))?;
         }
-        let text = toml::to_string(&doc).map_err(|e| LoadError { file: file.to_path_buf(), message: e.to_string() })?;
-        Self::from_toml_str(&text, file)
+        let text = toml::to_string(&doc).map_err(|e| err(e.to_string()))?;
+        Self::from_toml_str(&text, file).map_err(|e| {
+            if sets.is_empty() {
+                e
+            } else {
+                LoadError { message: format!("with --set {}: {}", sets.join(" --set "), e.message), ..e }
+            }
+        })
+    }
+}
+
+/// A `--set` value as TOML: `2.5`, `true`, `"text"`, `[1.0, 2.0]`; a bare
+/// word (`Ecms`) is a string.
+fn override_value(text: &str) -> Result<toml::Value, String> {
+    let text = text.trim();
+    match toml::from_str::<toml::Table>(&format!("v = {text}")) {
+        Ok(mut t) => t.remove("v").ok_or_else(|| format!("{text:?} is not a value")),
+        Err(_) if !text.is_empty() && text.chars().all(|c| c.is_ascii_alphanumeric() || "_-".contains(c)) => {
+            Ok(toml::Value::String(text.to_string()))
+        }
+        Err(e) => Err(format!(
+            "{text:?} is not a TOML value (a number, true or false, a \"string\" or an [array]): {}",
+            e.message()
+        )),
+    }
+}
+
+/// The value a dotted key names in a vehicle document (it must exist).
+fn override_slot<'a>(doc: &'a mut toml::Value, key: &str) -> Result<&'a mut toml::Value, String> {
+    let mut node = doc;
+    let mut parts = key.split('.').peekable();
+    while let Some(part) = parts.next() {
+        let table = node.as_table_mut().ok_or_else(|| format!("{part} is not in a section"))?;
+        let last = parts.peek().is_none();
+        node = table
+            .get_mut(part)
+            .ok_or_else(|| if last { format!("{key}: no such key") } else { format!("{key}: no section {part}") })?;
+        if !last && !node.is_table() {
+            return Err(format!("{key}: {part} is not a section"));
+        }
+    }
+    Ok(node)
+}
+
+/// `new` as the kind of `old`: an integer where a float was is that float
+/// (`2` for a float key means 2.0), element by element in an array; any
+/// other change of kind is refused.
+fn same_kind(old: &toml::Value, new: toml::Value) -> Result<toml::Value, String> {
+    use toml::Value as V;
+    match (old, new) {
+        (V::Float(_), V::Integer(i)) => Ok(V::Float(i as f64)),
+        (V::Array(o), V::Array(n)) => {
+            let like = o.first();
+            n.into_iter()
+                .enumerate()
+                .map(|(i, x)| match like {
+                    Some(l) => same_kind(l, x).map_err(|why| format!("element {i}: {why}")),
+                    None => Ok(x),
+                })
+                .collect::<Result<Vec<_>, _>>()
+                .map(V::Array)
+        }
+        (V::Table(_), _) => Err("is a section, not a value".into()),
+        (o, n) if o.type_str() == n.type_str() => Ok(n),
+        (o, n) => Err(format!("expected {} like the value it replaces, not {} {n}", article(o), article(&n))),
+    }
+}
+
+fn article(v: &toml::Value) -> String {
+    match v.type_str() {
+        t @ ("integer" | "array") => format!("an {t}"),
+        t => format!("a {t}"),
     }
 }
 
@@ -239,5 +276,37 @@ mod tests {
         let e = p.with_overrides(&["vehicle.mass_kg=-3".into()], Path::new("x")).unwrap_err();
         assert!(e.to_string().contains("vehicle.mass_kg"), "{e}");
         assert!(p.with_overrides(&["psd.nope=1".into()], Path::new("x")).is_err());
+    }
+
+    #[test]
+    fn an_array_override_replaces_a_table_and_changes_the_vehicle() {
+        let p = VehicleParams::paper();
+        let n = p.torque_converter.torque_ratio.len();
+        let ratio: Vec<String> = (0..n).map(|i| if i + 1 == n { "1".into() } else { "1.5".to_string() }).collect();
+        let set = format!("torque_converter.torque_ratio=[{}]", ratio.join(", "));
+        let q = p.with_overrides(&[set], Path::new("x")).unwrap();
+        assert_ne!(q.torque_converter.torque_ratio, p.torque_converter.torque_ratio);
+        assert!(q.torque_converter.torque_ratio.iter().take(n - 1).all(|r| *r == 1.5), "integers became floats");
+        assert_eq!(q.torque_converter.torque_ratio[n - 1], 1.0);
+    }
+
+    #[test]
+    fn a_bad_override_names_the_argument_it_came_from() {
+        let p = VehicleParams::paper();
+        let bad = |set: &str, needle: &str| {
+            let e = p.with_overrides(&[set.to_string()], Path::new("<built-in paper.toml>")).unwrap_err().to_string();
+            assert!(e.contains(&format!("--set {set}")), "{e}");
+            assert!(e.contains(needle), "{e} should mention {needle}");
+            assert!(!e.contains("line "), "no line of a file the user never wrote: {e}");
+        };
+        bad("torque_converter.torque_ratio=[1.0, 2.0", "not a TOML value");
+        bad("torque_converter.torque_ratio=2.0", "expected an array");
+        bad("torque_converter.torque_ratio=[1.0, \"x\"]", "element 1");
+        bad("vehicle.mass_kg=[1.0]", "expected a float");
+        bad("vehicle=3", "is a section");
+        bad("vehicle.mass_kg.x=3", "mass_kg is not a section");
+        // validation after the overrides says which --set it followed
+        let e = p.with_overrides(&["vehicle.mass_kg=-3".into()], Path::new("f")).unwrap_err().to_string();
+        assert!(e.contains("with --set vehicle.mass_kg=-3: vehicle.mass_kg"), "{e}");
     }
 }

@@ -291,3 +291,15 @@ def test_each_process_survives_the_other(tmp_path):
     plant.wait(5)
     stop(ecu)
     bus.shutdown()
+
+
+def test_the_ecu_keeps_its_records_in_the_state_folder_not_where_it_was_started(tmp_path):
+    cwd, state = tmp_path / "started-here", tmp_path / "state"
+    cwd.mkdir()
+    # no plant: the inputs time out and the fault memory is written
+    r = subprocess.run([str(HEV), "ecu", "--can", CHANNEL, "--duration-s", "2"], cwd=cwd, capture_output=True,
+                       text=True, timeout=60, env={**os.environ, "XDG_STATE_HOME": str(state)})
+    assert r.returncode == 0, r.stderr
+    assert f"records in {state / 'hev' / 'ecu'}" in r.stderr, r.stderr
+    assert (state / "hev" / "ecu" / "faults.bin").exists(), list(state.rglob("*"))
+    assert list(cwd.iterdir()) == [], "nothing in the folder it was started in"
