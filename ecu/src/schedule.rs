@@ -1,0 +1,71 @@
+//! The 10 ms task's schedule: absolute deadlines (the first step plus whole
+//! periods), the step itself in its order (supervision, the mode, the
+//! interlocks and ramps, the outbox), and the deadline books.
+use crate::faults::Dtc;
+use crate::{Ecu, Outbox};
+
+/// The step schedule and its books.
+pub(crate) struct Schedule {
+    last_step_ms: Option<u32>,
+    /// Absolute schedule: first step + k × period.
+    next_due_ms: Option<u32>,
+    pub(crate) step_count: u32,
+    /// Steps that overran their budget.
+    pub(crate) deadline_misses: u32,
+}
+
+impl Schedule {
+    pub(crate) const fn new() -> Self {
+        Schedule { last_step_ms: None, next_due_ms: None, step_count: 0, deadline_misses: 0 }
+    }
+}
+
+impl Ecu {
+    /// Steps that overran their budget.
+    pub fn deadline_misses(&self) -> u32 {
+        self.schedule.deadline_misses
+    }
+
+    /// The driver reports a step that took `elapsed_us`.
+    pub fn report_step_time(&mut self, now_ms: u32, elapsed_us: u32) {
+        if elapsed_us > self.cal.step_budget_us {
+            self.schedule.deadline_misses = self.schedule.deadline_misses.saturating_add(1);
+            self.set_dtc(Dtc::DeadlineMiss, now_ms, 0);
+        }
+    }
+
+    /// When the next step is due: on an absolute schedule (the first step
+    /// plus whole periods), so a late step does not shift the ones after it.
+    pub fn poll_at(&self) -> u32 {
+        self.schedule.next_due_ms.unwrap_or(0)
+    }
+
+    /// Runs the control task at `now_ms`; returns the frames to send:
+    /// supervision, the mode decision, the interlocks and ramps, the outbox.
+    #[inline(never)]
+    pub fn step(&mut self, now_ms: u32) -> Outbox {
+        let period = self.cal.task_period_ms as u32;
+        let s = &mut self.schedule;
+        let dt_ms = match s.last_step_ms {
+            Some(t) => now_ms.wrapping_sub(t).min(100),
+            None => period,
+        };
+        s.last_step_ms = Some(now_ms);
+        let mut next = s.next_due_ms.map_or(now_ms, |d| d).wrapping_add(period);
+        if now_ms.wrapping_sub(next) as i32 >= 0 {
+            // more than a period behind: resume from now instead of bursting
+            next = now_ms.wrapping_add(period);
+        }
+        s.next_due_ms = Some(next);
+        s.step_count = s.step_count.wrapping_add(1);
+        self.supervise(now_ms);
+        let mode = self.decide_mode(now_ms);
+        if mode != self.decision.mode {
+            self.decision.mode = mode;
+            self.decision.mode_since_ms = now_ms;
+        }
+        let target = self.target(mode);
+        self.apply(target, dt_ms as f32 / 1000.0, now_ms);
+        self.outbox()
+    }
+}
