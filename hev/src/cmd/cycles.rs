@@ -1,0 +1,80 @@
+//! `hev cycles`: fuel economy on the EPA's cycles.
+use std::path::{Path, PathBuf};
+
+use hev_plant::VehicleParams;
+
+use crate::args::{VehicleArgs, equivalence_factor, soc_pct};
+use crate::error::{CliError, create_dir, write_samples};
+
+/// Fuel economy on the EPA's cycles: UDDS (city) and HWFET (highway).
+///
+/// The hybrid (ECU in AUTO, its rules), the hybrid with the ECMS strategy,
+/// and the same car as a conventional one (ICE only), closed loop; raw, SAE
+/// J1711-corrected and EPA combined figures, tracking against the EPA's
+/// ±2 mph / ±1 s tolerance. Prints the table and writes OUT/cycles.csv and
+/// each run's CSV.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The cycles: udds, hwfet or time_s,speed_mps CSV files.
+    #[arg(default_values_t = ["udds".to_string(), "hwfet".to_string()])]
+    cycles: Vec<String>,
+    /// SOC at the start of each run.
+    #[arg(long, default_value_t = hev_sim::scenario::CYCLE_INITIAL_SOC_PCT, value_parser = soc_pct)]
+    initial_soc_pct: f64,
+    /// The ECMS car's equivalence factor at the target SOC (J of fuel
+    /// per J of battery; default the calibration's).
+    #[arg(long, value_parser = equivalence_factor)]
+    ecms_equivalence_factor: Option<f64>,
+    /// Folder for the CSVs.
+    #[arg(long, default_value = "out")]
+    out: PathBuf,
+    #[command(flatten)]
+    vehicle: VehicleArgs,
+}
+
+/// Runs it.
+pub fn exec(a: Args) -> Result<(), CliError> {
+    run_cycles(&a.cycles, a.initial_soc_pct, a.ecms_equivalence_factor, &a.out, &a.vehicle.load()?)
+}
+
+fn run_cycles(
+    cycles: &[String],
+    initial_soc_pct: f64,
+    ecms_factor: Option<f64>,
+    out: &Path,
+    params: &VehicleParams,
+) -> Result<(), CliError> {
+    use hev_sim::cycle_results::{self, Powertrain};
+    let traces = cycles
+        .iter()
+        .map(|c| hev_sim::cycle::Cycle::load(c).map_err(|e| CliError::Scenario(e.into())))
+        .collect::<Result<Vec<_>, _>>()?;
+    create_dir(out)?;
+    let eta_chg = hev_sim::open_loop::charge_path_efficiency(params)?;
+    let mut results = Vec::new();
+    for c in &traces {
+        for p in Powertrain::ALL {
+            let t0 = std::time::Instant::now();
+            let sc = cycle_results::scenario(c, p, initial_soc_pct);
+            let mut cal = p.calibration();
+            if let (Powertrain::HybridEcms, Some(f)) = (p, ecms_factor) {
+                cal.ecms_equivalence_factor = f as f32;
+            }
+            let (res, r) = cycle_results::run_calibrated(&sc, p, cal, params, eta_chg)?;
+            let csv = out.join(format!("{}-{}.csv", c.name, p.name()));
+            write_samples(&csv, &r.result.samples)?;
+            eprintln!(
+                "  {} {}: {:.0}x real time, csv {}",
+                c.name,
+                p.name(),
+                sc.duration_s / t0.elapsed().as_secs_f64(),
+                csv.display()
+            );
+            results.push(res);
+        }
+    }
+    print!("{}", cycle_results::to_table(&results));
+    let path = out.join("cycles.csv");
+    std::fs::write(&path, cycle_results::to_csv(&results)).map_err(|source| CliError::Output { path, source })?;
+    Ok(())
+}

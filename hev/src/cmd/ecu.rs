@@ -1,0 +1,60 @@
+//! `hev ecu`: the firmware's core and driver on a SocketCAN interface.
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use crate::args::{rt_priority, set_rt_priority, wall_time};
+use crate::error::CliError;
+
+/// Runs the ECU firmware on a SocketCAN interface (e.g. vcan0), real time.
+///
+/// The same core and driver as on a chip. Its records (calibration, fault
+/// memory) are kept in --storage, by default the user's state folder.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The interface.
+    #[arg(long)]
+    can: String,
+    /// Stops after this long (default: runs until killed).
+    #[arg(long, value_parser = wall_time)]
+    duration_s: Option<Duration>,
+    /// Folder for the calibration and fault memory records (default:
+    /// $XDG_STATE_HOME/hev/ecu, or ~/.local/state/hev/ecu; printed at start).
+    #[arg(long)]
+    storage: Option<PathBuf>,
+    /// Step on each PLANT_Sync at its simulated time instead of the wall clock.
+    #[arg(long)]
+    lockstep: bool,
+    /// Run under SCHED_FIFO at this priority (1-99), ahead of ordinary processes.
+    #[arg(long, value_parser = rt_priority)]
+    rt_priority: Option<i32>,
+}
+
+/// Runs it.
+pub fn exec(a: Args) -> Result<(), CliError> {
+    hev_host::stop_on_signals();
+    set_rt_priority(a.rt_priority)?;
+    let storage = a.storage.or_else(hev_host::storage::default_dir).ok_or_else(|| {
+        CliError::Usage("no --storage DIR, and neither XDG_STATE_HOME nor HOME to keep the records in".into())
+    })?;
+    ecu(&a.can, a.duration_s, &storage, a.lockstep)
+}
+
+fn ecu(can: &str, duration: Option<Duration>, storage: &Path, lockstep: bool) -> Result<(), CliError> {
+    let r = hev_host::ecu_host::run(can, storage, duration, lockstep)?;
+    println!(
+        "hev ecu on {can}: {} steps, {} frames in, {} out ({} refused), {} dropped by the kernel, mode {:?}, {} DTCs, step lateness p50 {} us p99 {} us max {} us, per step {:.1} socket calls and {:.1} wake-ups",
+        r.steps,
+        r.received,
+        r.sent,
+        r.send_failed,
+        r.kernel_drops,
+        r.mode,
+        r.dtcs,
+        r.lateness_us.0,
+        r.lateness_us.1,
+        r.lateness_us.2,
+        r.socket_calls as f64 / r.steps.max(1) as f64,
+        r.wakeups as f64 / r.steps.max(1) as f64,
+    );
+    Ok(())
+}

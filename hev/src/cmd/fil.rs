@@ -1,0 +1,130 @@
+//! `hev fil`: the firmware image in the loop (hev_host::fil).
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use hev_host::plant_host::{PlantHostOptions, Timing};
+use hev_plant::VehicleParams;
+use hev_sim::scenario::Scenario;
+
+use crate::args::{ClockArgs, VehicleArgs};
+use crate::cmd::plant::{PlantFiles, print_plant_run};
+use crate::error::CliError;
+
+/// Firmware in the loop: the ECU's own Cortex-M4 image on QEMU against the plant.
+///
+/// The image runs on QEMU's emulated Arm MPS2 AN386, its CAN an SLCAN link
+/// on UART0, against the plant for a scenario: the command starts the
+/// emulator, runs, stops it. In lockstep (the default) the trace is the one
+/// `hev plant --lockstep` writes against `hev ecu --lockstep` on vcan0,
+/// byte for byte; with --realtime the plant keeps the wall clock and the
+/// image its SysTick, and a link lost mid-run leaves the plant running into
+/// its safe defaults (reported). Exits 1 naming the part that failed
+/// (emulator, image, link, unanswered ticks). The image's records live in
+/// its own kept RAM: nothing is written on the host but --log and --csv.
+#[derive(clap::Args)]
+pub struct Args {
+    /// Built-in scenario or a scenario file.
+    scenario: String,
+    /// The firmware image (ELF).
+    #[arg(long, default_value = "firmware/target/thumbv7em-none-eabihf/release/hev-ecu-firmware")]
+    image: PathBuf,
+    /// The emulator.
+    #[arg(long, default_value = "qemu-system-arm")]
+    qemu: String,
+    /// candump-format trace of every frame sent and received.
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// CSV of the run (every 10 ms).
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// The interface named on the trace's lines (where a replay goes).
+    #[arg(long, default_value = "vcan0")]
+    channel: String,
+    /// Counts instructions: the emulator's clock advances 1 ns per instruction (QEMU -icount shift=0), and the image's cycles per step become instructions per step (slower).
+    #[arg(long, conflicts_with = "realtime")]
+    icount: bool,
+    /// Real time: the plant on the wall clock, the image on its own SysTick (its step lateness and deadline misses in its status lines), instead of lockstep.
+    #[arg(long)]
+    realtime: bool,
+    #[command(flatten)]
+    clock: ClockArgs,
+    #[command(flatten)]
+    vehicle: VehicleArgs,
+}
+
+/// Runs it.
+pub fn exec(a: Args) -> Result<(), CliError> {
+    let params = a.vehicle.load()?;
+    hev_host::stop_on_signals();
+    let timing = if a.realtime { Timing::RealTime } else { Timing::Lockstep };
+    let files = PlantFiles { log: a.log, csv: a.csv, t0_us: a.clock.t0_us() };
+    fil(&a.scenario, &a.image, (&a.qemu, a.icount, timing), &a.channel, files, &params)
+}
+
+/// The firmware image in the loop (hev_host::fil).
+fn fil(
+    scenario: &str,
+    image: &Path,
+    (qemu, icount, timing): (&str, bool, Timing),
+    channel: &str,
+    files: PlantFiles,
+    params: &VehicleParams,
+) -> Result<(), CliError> {
+    let sc = Scenario::load(scenario)?;
+    let mut trace = files.open_trace()?;
+    let plant = PlantHostOptions {
+        iface: "the firmware image",
+        channel,
+        scenario: &sc,
+        drive: true,
+        timing,
+        params,
+        log: trace.as_mut().map(|w| w as &mut dyn Write),
+        t0_us: files.t0_us,
+        // the emulated chip answers more slowly than a process
+        ack_timeout: std::time::Duration::from_millis(1000),
+    };
+    let r = hev_host::fil::run(hev_host::fil::FilOptions { image, qemu, icount, plant })?;
+    files.flush_trace(trace)?;
+    let lockstep = timing == Timing::Lockstep;
+    print_plant_run(&sc, &r.plant, files.csv.as_deref(), "the image's SLCAN link", lockstep, params)?;
+    println!("SLCAN lines refused on the link: {}", r.refused);
+    for line in &r.image_output {
+        println!("image: {line}");
+    }
+    if let Some(loss) = &r.plant.link_lost {
+        let ms = |t: Option<u64>| t.map_or_else(|| "never".to_string(), |t| format!("{} ms", t));
+        let after = match (loss.last_command_ms, loss.safe_defaults_ms) {
+            (Some(c), Some(s)) => format!(", {} ms after the ECU's last command", s.saturating_sub(c)),
+            _ => String::new(),
+        };
+        println!(
+            "link lost at {} ms ({}); the ECU's last command at {}; the plant's safe defaults from {}{after}",
+            loss.at_ms,
+            loss.why,
+            ms(loss.last_command_ms),
+            ms(loss.safe_defaults_ms)
+        );
+        let end = r.emulator_end.clone().unwrap_or_else(|| "the emulator was still running".to_string());
+        return Err(hev_host::HostError::from(hev_host::fil::FilError::LostMidRun { at_ms: loss.at_ms, end }).into());
+    }
+    if icount {
+        // the last status line's "step cycles mean M max X", 40 instructions a cycle
+        let cycles = r.image_output.iter().rev().find_map(|l| {
+            let rest = l.split_once("step cycles mean ")?.1;
+            let (mean, max) = rest.split_once(" max ")?;
+            Some((mean.trim().parse::<u64>().ok()?, max.trim().parse::<u64>().ok()?))
+        });
+        match cycles {
+            Some((mean, max)) => println!(
+                "instructions per 10 ms step (the step and the sending of its frames), on the target (-icount shift=0, 40 per cycle): mean {}, max {}",
+                mean * 40,
+                max * 40
+            ),
+            None => {
+                println!("instructions per step: the image printed no status line (it prints one every 1000 steps)")
+            }
+        }
+    }
+    Ok(())
+}
