@@ -51,9 +51,14 @@ impl ClockArgs {
     }
 }
 
+/// A number as an option gives it (`what` names what it should be).
+fn number(s: &str, what: &str) -> Result<f64, String> {
+    s.parse().map_err(|_| format!("{s:?} is not {what}"))
+}
+
 /// Seconds since the epoch in [0, 1e11), as µs.
 fn epoch_us(s: &str) -> Result<u64, String> {
-    let t: f64 = s.parse().map_err(|_| format!("{s:?} is not a number of seconds"))?;
+    let t = number(s, "a number of seconds")?;
     if t.is_finite() && (0.0..1e11).contains(&t) {
         Ok((t * 1e6).round() as u64)
     } else {
@@ -63,7 +68,7 @@ fn epoch_us(s: &str) -> Result<u64, String> {
 
 /// A number in `lo..=hi` (finite).
 fn in_range(s: &str, lo: f64, hi: f64) -> Result<f64, String> {
-    let x: f64 = s.parse().map_err(|_| format!("{s:?} is not a number"))?;
+    let x = number(s, "a number")?;
     if x.is_finite() && (lo..=hi).contains(&x) { Ok(x) } else { Err(format!("must be in [{lo}, {hi}], is {x}")) }
 }
 
@@ -79,13 +84,12 @@ pub fn equivalence_factor(s: &str) -> Result<f64, String> {
 
 /// A length of wall time given by a user: more than 0, at most a year.
 pub fn wall_time(s: &str) -> Result<Duration, String> {
-    let x: f64 = s.parse().map_err(|_| format!("{s:?} is not a number of seconds"))?;
-    hev_host::pacing::duration_from_s("the length", x).map_err(|_| format!("must be seconds in (0, 31622400], is {x}"))
+    hev_host::pacing::duration_from_s(number(s, "a number of seconds")?)
 }
 
 /// A simulated length: more than 0, at most 10 h.
 pub fn sim_length_s(s: &str) -> Result<f64, String> {
-    let x: f64 = s.parse().map_err(|_| format!("{s:?} is not a number of seconds"))?;
+    let x = number(s, "a number of seconds")?;
     if x.is_finite() && x > 0.0 && x <= 36_000.0 { Ok(x) } else { Err(format!("must be in (0, 36000], is {x}")) }
 }
 

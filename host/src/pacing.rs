@@ -5,12 +5,13 @@ use std::time::Duration;
 pub use hev_sim::pacing::Pacer;
 
 /// Wall time from seconds given by a user: refuses NaN, negative and
-/// absurd lengths (more than a year) with a message naming the option.
-pub fn duration_from_s(option: &str, s: f64) -> Result<Duration, String> {
+/// absurd lengths (more than a year), saying which lengths it takes (the
+/// caller names the option: clap does, for `--duration-s`).
+pub fn duration_from_s(s: f64) -> Result<Duration, String> {
     if s.is_finite() && s > 0.0 && s <= 366.0 * 86_400.0 {
         Ok(Duration::from_secs_f64(s))
     } else {
-        Err(format!("{option} must be a number of seconds in (0, 31622400], is {s}"))
+        Err(format!("must be a number of seconds in (0, 31622400], is {s}"))
     }
 }
 
