@@ -16,6 +16,7 @@ pub mod cycle;
 pub mod cycle_results;
 pub mod driver_model;
 pub mod driver_node;
+pub mod live;
 pub mod open_loop;
 pub mod pacing;
 pub mod plant_node;

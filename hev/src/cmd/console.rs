@@ -28,7 +28,8 @@ pub struct Args {
 
 /// Runs it.
 pub fn exec(a: Args) -> Result<(), CliError> {
-    use hev_console::{Console, InProcessBus};
+    use hev_console::Console;
+    use hev_sim::live::InProcessBus;
     let rec = a
         .record_inputs
         .as_ref()

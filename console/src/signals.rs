@@ -1,0 +1,97 @@
+//! The last good frame of each message on the bus, decoded with the DBC:
+//! what the panels show. A frame that fails its E2E check is counted and
+//! kept out; one out of its DBC range is counted and shown.
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+use hev_protocol::Message;
+use hev_protocol::e2e::E2eReceiver;
+
+/// One message's last good frame and its errors.
+pub(crate) struct LastFrame {
+    /// When it arrived.
+    at: Instant,
+    msg: Message,
+    e2e: E2eReceiver,
+    pub(crate) e2e_errors: u64,
+    range_errors: u64,
+}
+
+/// Every message seen, by CAN ID.
+#[derive(Default)]
+pub(crate) struct SignalStore {
+    frames: HashMap<u16, LastFrame>,
+    /// Frames of IDs the DBC does not define (or of the wrong length).
+    pub(crate) unknown: u64,
+}
+
+impl SignalStore {
+    /// Takes a frame that arrived at `now`.
+    pub(crate) fn take(&mut self, id: u16, data: &[u8], now: Instant) {
+        let Ok(msg) = Message::decode_standard(id, data) else {
+            self.unknown += 1;
+            return;
+        };
+        let spec = msg.spec();
+        let last = self.frames.entry(id).or_insert_with(|| LastFrame {
+            at: now,
+            msg,
+            e2e: E2eReceiver::new(3),
+            e2e_errors: 0,
+            range_errors: 0,
+        });
+        if let Some(cfg) = spec.e2e
+            && last.e2e.check(cfg.data_id, msg.as_bytes()).is_err()
+        {
+            last.e2e_errors += 1;
+            return;
+        }
+        if spec.check_ranges(msg.as_bytes()).is_err() {
+            last.range_errors += 1;
+        }
+        last.at = now;
+        last.msg = msg;
+    }
+
+    /// A message's last frame while it is fresh: three of its cycles have
+    /// not passed without a good one.
+    pub(crate) fn fresh(&self, id: u16) -> Option<&Message> {
+        let f = self.frames.get(&id)?;
+        let cycle = f.msg.spec().cycle_time_ms.max(10) as u64;
+        (f.at.elapsed() <= Duration::from_millis(3 * cycle + 50)).then_some(&f.msg)
+    }
+
+    /// A signal's physical value, if its message is fresh.
+    pub(crate) fn value(&self, id: u16, signal: &str) -> Option<f64> {
+        let m = self.fresh(id)?;
+        let sig = m.spec().signal(signal)?;
+        Some(sig.get_physical(m.as_bytes()))
+    }
+
+    /// A signal's value-table name, if its message is fresh and it has one.
+    pub(crate) fn choice(&self, id: u16, signal: &str) -> Option<&'static str> {
+        let m = self.fresh(id)?;
+        let sig = m.spec().signal(signal)?;
+        sig.choice(sig.get_raw(m.as_bytes()))
+    }
+
+    /// Frames refused by E2E, over every message.
+    pub(crate) fn e2e_errors(&self) -> u64 {
+        self.frames.values().map(|f| f.e2e_errors).sum()
+    }
+
+    /// Messages that timed out, by CAN ID, without the node prefix.
+    pub(crate) fn stale(&self) -> Vec<&'static str> {
+        let mut stale: Vec<(u16, &'static str)> = self
+            .frames
+            .iter()
+            .filter(|(id, _)| self.fresh(**id).is_none())
+            .map(|(id, f)| {
+                let n = f.msg.spec().name;
+                (*id, n.split_once('_').map(|x| x.1).unwrap_or(n))
+            })
+            .collect();
+        stale.sort_unstable();
+        stale.into_iter().map(|x| x.1).collect()
+    }
+}
