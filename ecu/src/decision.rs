@@ -115,7 +115,7 @@ impl Ecu {
     ///   where its MG motors. Below that speed Synergy's sun turns forwards
     ///   up to the governor, which takes the throttle back: the launches
     ///   and the city go through the converter. (Measured on the cycles:
-    ///   README, "Drive cycles".)
+    ///   docs/cycles.md.)
     ///
     /// Every threshold has a hysteresis that favours the present mode.
     fn auto_choice(&self, now_ms: u32) -> Mode {

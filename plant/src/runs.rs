@@ -37,7 +37,7 @@ pub fn run_open_loop(
     Ok(RunResult { samples, plant })
 }
 
-/// The CSV columns, in order (see the README for sign conventions).
+/// The CSV columns, in order (docs/commands.md gives the sign conventions).
 pub const CSV_HEADER: &str = "time_s,engine_speed_rpm,engine_torque_nm,turbine_speed_rpm,mg_speed_rpm,mg_torque_nm,mg_current_a,carrier_speed_rpm,ring_speed_rpm,sun_speed_rpm,rear_wheel_speed_rpm,front_wheel_speed_rpm,vehicle_speed_kph,soc_pct,fuel_rate_g_per_s,fuel_used_g,distance_m,battery_voltage_v,battery_current_a,sun_band_force_n,ring_band_force_n,sun_band_torque_nm,ring_band_torque_nm,slip_rear";
 
 /// A sample's time as the integer number of microseconds it stands for

@@ -1,5 +1,5 @@
 //! Bus load from the DBC: worst-case bit stuffing and the cycle times, at
-//! a bit rate the caller names (the README's figures: 500 kbit/s and
+//! a bit rate the caller names (docs/commands.md's figures: 500 kbit/s and
 //! 1 Mbit/s).
 use crate::MESSAGES;
 

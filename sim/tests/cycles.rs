@@ -86,7 +86,7 @@ fn hwfet_sustains_the_charge_from_three_starting_socs() {
         let r = hybrid("hwfet", soc);
         let end = r.summary.soc_end_pct;
         // HWFET has one stop, at its end: from 40 % nothing charges on the
-        // way (no mode charges while moving, README), so the SOC holds.
+        // way (no mode charges while moving, docs/cycles.md), so the SOC holds.
         let window = if soc < 53.0 { (soc - 1.0)..=(soc + 2.0) } else { 53.0..=58.0 };
         assert!(window.contains(&end), "from {soc} %: ended at {end} %, not in {window:?}");
         assert_tracks(&r);
