@@ -5,14 +5,13 @@ use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 use hev_protocol::Message;
-use hev_protocol::e2e::E2eReceiver;
+use hev_sim::trace::TraceDecoder;
 
 /// One message's last good frame and its errors.
 pub(crate) struct LastFrame {
     /// When it arrived.
     at: Instant,
     msg: Message,
-    e2e: E2eReceiver,
     pub(crate) e2e_errors: u64,
     range_errors: u64,
 }
@@ -20,6 +19,7 @@ pub(crate) struct LastFrame {
 /// Every message seen, by CAN ID.
 #[derive(Default)]
 pub(crate) struct SignalStore {
+    decoder: TraceDecoder,
     frames: HashMap<u16, LastFrame>,
     /// Frames of IDs the DBC does not define (or of the wrong length).
     pub(crate) unknown: u64,
@@ -28,29 +28,21 @@ pub(crate) struct SignalStore {
 impl SignalStore {
     /// Takes a frame that arrived at `now`.
     pub(crate) fn take(&mut self, id: u16, data: &[u8], now: Instant) {
-        let Ok(msg) = Message::decode_standard(id, data) else {
+        let Ok(d) = self.decoder.decode(u32::from(id), false, data) else {
             self.unknown += 1;
             return;
         };
-        let spec = msg.spec();
-        let last = self.frames.entry(id).or_insert_with(|| LastFrame {
-            at: now,
-            msg,
-            e2e: E2eReceiver::new(3),
-            e2e_errors: 0,
-            range_errors: 0,
-        });
-        if let Some(cfg) = spec.e2e
-            && last.e2e.check(cfg.data_id, msg.as_bytes()).is_err()
-        {
+        let last =
+            self.frames.entry(id).or_insert_with(|| LastFrame { at: now, msg: d.msg, e2e_errors: 0, range_errors: 0 });
+        if d.e2e_failed() {
             last.e2e_errors += 1;
             return;
         }
-        if spec.check_ranges(msg.as_bytes()).is_err() {
+        if d.out_of_range().next().is_some() {
             last.range_errors += 1;
         }
         last.at = now;
-        last.msg = msg;
+        last.msg = d.msg;
     }
 
     /// A message's last frame while it is fresh: three of its cycles have

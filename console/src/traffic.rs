@@ -4,6 +4,7 @@ use std::collections::{BTreeMap, VecDeque};
 use std::time::{Duration, Instant};
 
 use hev_protocol::Message;
+use hev_sim::trace::Timing;
 
 /// The window for rates, periods and jitter.
 const WINDOW: Duration = Duration::from_secs(2);
@@ -84,9 +85,8 @@ impl TrafficStats {
                     return None;
                 }
                 let recent: Vec<&Instant> = t.recent.iter().filter(|x| now.duration_since(**x) <= WINDOW).collect();
-                let gaps: Vec<f64> =
-                    recent.windows(2).map(|w| w[1].duration_since(*w[0]).as_secs_f64() * 1000.0).collect();
-                let (period_ms, jitter_ms) = hev_sim::mean_and_sd(&gaps);
+                let times_s: Vec<f64> = recent.iter().map(|x| x.duration_since(*recent[0]).as_secs_f64()).collect();
+                let Timing { mean_period_ms: period_ms, jitter_ms, .. } = Timing::of(&times_s);
                 let changed = (0..t.last_data.len().min(8))
                     .map(|k| t.changed_at[k].is_some_and(|c| now.duration_since(c) <= CHANGED_FOR))
                     .collect();

@@ -7,6 +7,7 @@ use std::path::Path;
 
 use hev_protocol::{DecodeError, Message, e2e};
 use hev_sim::candump;
+use hev_sim::trace::{Decoded, FrameError, TraceDecoder, Value};
 
 use crate::CliError;
 
@@ -49,33 +50,28 @@ pub fn decode(file: Option<&Path>, json: bool) -> Result<(), CliError> {
     let input = open_input(file)?;
     let stdout = io::stdout();
     let mut out = BufWriter::new(stdout.lock());
-    let mut receivers: HashMap<u16, e2e::E2eReceiver> = HashMap::new();
+    let mut decoder = TraceDecoder::new();
     let bad = for_each_line(input, &mut out, |n, line, out| {
         let f = candump::parse_line(line).map_err(|e| {
-            if json { serde_json::json!({"line": n, "error": e}).to_string() } else { format!("line {n}: {e}: {line}") }
+            if json {
+                serde_json::json!({"line": n, "error": e.to_string()}).to_string()
+            } else {
+                format!("line {n}: {e}: {line}")
+            }
         })?;
         let t = f.time_us as f64 / 1e6;
-        let decoded = if f.extended {
-            Err(DecodeError::ExtendedId(f.id))
-        } else {
-            Message::decode_standard(f.id as u16, &f.data)
-        };
-        let m = decoded.map_err(|e| {
+        let d = decoder.decode(f.id, f.extended, &f.data).map_err(|e| {
+            let e = match e {
+                FrameError::Extended(id) => DecodeError::ExtendedId(id).to_string(),
+                FrameError::Decode { why, .. } => why.to_string(),
+            };
             if json {
-                serde_json::json!({"t": t, "id": f.id, "error": e.to_string()}).to_string()
+                serde_json::json!({"t": t, "id": f.id, "error": e}).to_string()
             } else {
                 format!("{t:.6} {:03X} {e}", f.id)
             }
         })?;
-        let spec = m.spec();
-        let bytes = m.as_bytes();
-        let e2e_status = spec.e2e.map(|c| {
-            let rx = receivers.entry(spec.id).or_insert_with(|| e2e::E2eReceiver::new(3));
-            rx.check(c.data_id, bytes).map(|_| ()).map_err(|e| e.to_string())
-        });
-        let range_bad: Vec<&str> = spec.range_violations(bytes).map(|s| s.name).collect();
-        let line =
-            if json { json_line(&m, t, &e2e_status, &range_bad) } else { text_line(&m, t, &e2e_status, &range_bad) };
+        let line = if json { json_line(&d, t) } else { text_line(&d, t) };
         let _ = writeln!(out, "{line}");
         Ok(())
     });
@@ -86,42 +82,40 @@ pub fn decode(file: Option<&Path>, json: bool) -> Result<(), CliError> {
     Ok(())
 }
 
-fn json_line(m: &Message, t: f64, e2e_status: &Option<Result<(), String>>, range_bad: &[&str]) -> String {
-    let spec = m.spec();
-    let bytes = m.as_bytes();
+fn json_line(d: &Decoded, t: f64) -> String {
+    let spec = d.spec();
     let mut sig = serde_json::Map::new();
-    for s in spec.signals {
-        let raw = s.get_raw(bytes);
-        let v = match s.choice(raw) {
-            Some(name) => serde_json::Value::String(name.to_string()),
-            None => serde_json::json!(s.get_physical(bytes)),
+    for (s, v) in d.signals() {
+        let v = match v {
+            Value::Choice(name) => serde_json::Value::String(name.to_string()),
+            Value::Physical(x) => serde_json::json!(x),
         };
         sig.insert(s.name.to_string(), v);
     }
     let mut o = serde_json::json!({"t": t, "id": spec.id, "name": spec.name, "signals": sig});
-    if let Some(Err(e)) = e2e_status {
-        o["e2e_error"] = serde_json::json!(e);
+    if let Some(Err(e)) = &d.e2e {
+        o["e2e_error"] = serde_json::json!(e.to_string());
     }
+    let range_bad: Vec<&str> = d.out_of_range().map(|s| s.name).collect();
     if !range_bad.is_empty() {
         o["range_error"] = serde_json::json!(range_bad);
     }
     o.to_string()
 }
 
-fn text_line(m: &Message, t: f64, e2e_status: &Option<Result<(), String>>, range_bad: &[&str]) -> String {
-    let spec = m.spec();
-    let bytes = m.as_bytes();
+fn text_line(d: &Decoded, t: f64) -> String {
+    let spec = d.spec();
     let mut line = format!("{t:.6} {:03X} {}", spec.id, spec.name);
-    for s in spec.signals {
-        let raw = s.get_raw(bytes);
-        match s.choice(raw) {
-            Some(name) => line.push_str(&format!(" {}={name}", s.name)),
-            None => line.push_str(&format!(" {}={}{}", s.name, s.get_physical(bytes), s.unit)),
+    for (s, v) in d.signals() {
+        match v {
+            Value::Choice(name) => line.push_str(&format!(" {}={name}", s.name)),
+            Value::Physical(x) => line.push_str(&format!(" {}={x}{}", s.name, s.unit)),
         }
     }
-    if let Some(Err(e)) = e2e_status {
+    if let Some(Err(e)) = &d.e2e {
         line.push_str(&format!(" [E2E: {e}]"));
     }
+    let range_bad: Vec<&str> = d.out_of_range().map(|s| s.name).collect();
     if !range_bad.is_empty() {
         line.push_str(&format!(" [out of range: {}]", range_bad.join(",")));
     }

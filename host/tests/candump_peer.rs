@@ -74,7 +74,7 @@ fn lines_the_peer_writes_the_rig_reads_the_same() {
 fn frames_this_bus_never_carries_the_rig_refuses_with_a_reason() {
     for (line, why) in [("(1.000000) vcan0 123#R", "remote frames"), ("(1.000000) vcan0 123##1112233", "CAN FD")] {
         assert!(peer_read(line).is_ok(), "the peer reads {line}");
-        let e = parse_line(line).unwrap_err();
+        let e = parse_line(line).unwrap_err().to_string();
         assert!(e.contains(why), "{line}: {e}");
     }
     // and both refuse what is no candump line

@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use hev_protocol::{Message, e2e};
 use hev_sim::candump;
+use hev_sim::trace::{Timing, TraceDecoder, Value};
 use plotters::prelude::*;
 
 use crate::{ReportError, Series, mode_strip, panel, write_file};
@@ -59,7 +59,7 @@ pub fn write(trace: &Path, dir: &Path) -> Result<TraceReport, ReportError> {
     let mut series: BTreeMap<(&'static str, &'static str), Vec<(f64, f64)>> = BTreeMap::new();
     let mut modes: Vec<(f64, &'static str)> = Vec::new();
     let mut times: BTreeMap<u32, Vec<f64>> = BTreeMap::new();
-    let mut rx: BTreeMap<u32, e2e::E2eReceiver> = BTreeMap::new();
+    let mut decoder = TraceDecoder::new();
     let mut report = TraceReport { dir: dir.to_path_buf(), ..TraceReport::default() };
     let mut t0 = None;
     for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
@@ -72,38 +72,31 @@ pub fn write(trace: &Path, dir: &Path) -> Result<TraceReport, ReportError> {
         let f = match candump::parse_line(line) {
             Ok(f) => f,
             Err(e) => {
-                refuse(e);
+                refuse(e.to_string());
                 continue;
             }
         };
-        if f.extended {
-            refuse(format!("extended ID {:08X}: not in the DBC", f.id));
-            continue;
-        }
-        let m = match Message::decode_standard(f.id as u16, &f.data) {
-            Ok(m) => m,
+        let d = match decoder.decode(f.id, f.extended, &f.data) {
+            Ok(d) => d,
             Err(e) => {
-                refuse(format!("{:03X}: {e}", f.id));
+                refuse(e.to_string());
                 continue;
             }
         };
         let t = (f.time_us - *t0.get_or_insert(f.time_us)) as f64 / 1e6;
-        let spec = m.spec();
-        let bytes = m.as_bytes();
+        let spec = d.spec();
         times.entry(f.id).or_default().push(t);
         let tr = report.traffic.entry(f.id).or_default();
         tr.name = spec.name.to_string();
         tr.cycle_time_ms = spec.cycle_time_ms as u32;
-        if let Some(c) = spec.e2e
-            && rx.entry(f.id).or_insert_with(|| e2e::E2eReceiver::new(3)).check(c.data_id, bytes).is_err()
-        {
+        if d.e2e_failed() {
             tr.e2e_failures += 1;
         }
-        for s in spec.signals {
+        for (s, v) in d.signals() {
             if spec.name == "ECU_ActuatorCommand" && s.name == "CmdActiveMode" {
-                modes.push((t, s.choice(s.get_raw(bytes)).unwrap_or("?")));
+                modes.push((t, if let Value::Choice(m) = v { m } else { "?" }));
             }
-            series.entry((spec.name, s.name)).or_default().push((t, s.get_physical(bytes)));
+            series.entry((spec.name, s.name)).or_default().push((t, s.get_physical(d.msg.as_bytes())));
         }
         report.duration_s = t;
     }
@@ -111,9 +104,8 @@ pub fn write(trace: &Path, dir: &Path) -> Result<TraceReport, ReportError> {
         let tr = report.traffic.get_mut(id).expect("every timed ID has its traffic");
         tr.count = ts.len() as u64;
         tr.rate_hz = if report.duration_s > 0.0 { tr.count as f64 / report.duration_s } else { 0.0 };
-        let gaps: Vec<f64> = ts.windows(2).map(|w| 1000.0 * (w[1] - w[0])).collect();
-        (tr.mean_period_ms, tr.jitter_ms) = hev_sim::mean_and_sd(&gaps);
-        tr.max_gap_ms = gaps.iter().copied().fold(0.0, f64::max);
+        let timing = Timing::of(ts);
+        (tr.mean_period_ms, tr.jitter_ms, tr.max_gap_ms) = (timing.mean_period_ms, timing.jitter_ms, timing.max_gap_ms);
     }
     if report.traffic.is_empty() {
         return Err(ReportError::Plot(format!(

@@ -36,53 +36,118 @@ pub fn format_frame<F: embedded_can::Frame>(time_us: u64, channel: &str, f: &F) 
     format_line(time_us, channel, hev_protocol::id_raw(f.id()), f.is_extended(), f.data())
 }
 
+/// Why a line is not a candump log frame; each says what is wrong.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum LineError {
+    /// It does not start with `(`.
+    #[error("expected '(' and a timestamp")]
+    NoTimestamp,
+    /// The timestamp's `)` is missing.
+    #[error("timestamp not closed with ')'")]
+    TimestampNotClosed,
+    /// The timestamp has no `.`.
+    #[error("timestamp has no '.'")]
+    TimestampNoDot,
+    /// The seconds are not a number.
+    #[error("bad seconds {0:?}")]
+    Seconds(String),
+    /// The microseconds are not six digits.
+    #[error("microseconds {0:?} are not 6 digits")]
+    MicrosecondsLength(String),
+    /// The microseconds are not a number.
+    #[error("bad microseconds {0:?}")]
+    Microseconds(String),
+    /// The timestamp does not fit 64 bits of µs.
+    #[error("timestamp too large")]
+    TimestampTooLarge,
+    /// No interface name.
+    #[error("no interface name")]
+    NoInterface,
+    /// No `ID#DATA`.
+    #[error("no ID#DATA")]
+    NoFrame,
+    /// `ID#DATA` without the `#`.
+    #[error("{0:?} has no '#'")]
+    NoHash(String),
+    /// An ID of neither 3 nor 8 hex digits.
+    #[error("ID {id:?} has {digits} hex digits (3 for 11-bit, 8 for 29-bit)")]
+    IdLength {
+        /// The ID as written.
+        id: String,
+        /// Its length.
+        digits: usize,
+    },
+    /// The ID is not hex.
+    #[error("ID {0:?} is not hex")]
+    IdNotHex(String),
+    /// The ID is above 0x7FF (11-bit) or 0x1FFFFFFF (29-bit).
+    #[error("ID {0} out of range")]
+    IdOutOfRange(String),
+    /// A remote frame.
+    #[error("remote frames carry no data")]
+    Remote,
+    /// A CAN FD frame (`ID##`).
+    #[error("CAN FD frames are not used on this bus")]
+    Fd,
+    /// The data are not hex.
+    #[error("data {0:?} is not hex")]
+    DataNotHex(String),
+    /// The data are not 0 to 8 whole bytes.
+    #[error("data {0:?} is not 0..8 whole bytes")]
+    DataLength(String),
+    /// Something after the frame that is not a candump flag.
+    #[error("unexpected text after the frame")]
+    TrailingText,
+}
+
 /// Parses a candump log line; the error says what is wrong.
-pub fn parse_line(line: &str) -> Result<LogFrame, String> {
+pub fn parse_line(line: &str) -> Result<LogFrame, LineError> {
+    use LineError as E;
     let line = line.trim();
-    let rest = line.strip_prefix('(').ok_or("expected '(' and a timestamp")?;
-    let (ts, rest) = rest.split_once(')').ok_or("timestamp not closed with ')'")?;
-    let (sec, usec) = ts.split_once('.').ok_or("timestamp has no '.'")?;
-    let sec: u64 = sec.parse().map_err(|_| format!("bad seconds {sec:?}"))?;
+    let rest = line.strip_prefix('(').ok_or(E::NoTimestamp)?;
+    let (ts, rest) = rest.split_once(')').ok_or(E::TimestampNotClosed)?;
+    let (sec, usec) = ts.split_once('.').ok_or(E::TimestampNoDot)?;
+    let sec: u64 = sec.parse().map_err(|_| E::Seconds(sec.into()))?;
     if usec.len() != 6 {
-        return Err(format!("microseconds {usec:?} are not 6 digits"));
+        return Err(E::MicrosecondsLength(usec.into()));
     }
-    let usec: u64 = usec.parse().map_err(|_| format!("bad microseconds {usec:?}"))?;
+    let usec: u64 = usec.parse().map_err(|_| E::Microseconds(usec.into()))?;
     let mut parts = rest.split_whitespace();
-    let channel = parts.next().ok_or("no interface name")?.to_string();
-    let frame = parts.next().ok_or("no ID#DATA")?;
-    let (id_s, data_s) = frame.split_once('#').ok_or_else(|| format!("{frame:?} has no '#'"))?;
+    let channel = parts.next().ok_or(E::NoInterface)?.to_string();
+    let frame = parts.next().ok_or(E::NoFrame)?;
+    let (id_s, data_s) = frame.split_once('#').ok_or_else(|| E::NoHash(frame.into()))?;
     let extended = match id_s.len() {
         3 => false,
         8 => true,
-        n => return Err(format!("ID {id_s:?} has {n} hex digits (3 for 11-bit, 8 for 29-bit)")),
+        digits => return Err(E::IdLength { id: id_s.into(), digits }),
     };
     if !id_s.bytes().all(|b| b.is_ascii_hexdigit()) {
-        return Err(format!("ID {id_s:?} is not hex"));
+        return Err(E::IdNotHex(id_s.into()));
     }
-    let id = u32::from_str_radix(id_s, 16).map_err(|_| format!("ID {id_s:?} is not hex"))?;
+    let id = u32::from_str_radix(id_s, 16).map_err(|_| E::IdNotHex(id_s.into()))?;
     if (!extended && id > 0x7FF) || id > 0x1FFF_FFFF {
-        return Err(format!("ID {id_s} out of range"));
+        return Err(E::IdOutOfRange(id_s.into()));
     }
     if data_s.starts_with('R') {
-        return Err("remote frames carry no data".into());
+        return Err(E::Remote);
     }
     if data_s.starts_with('#') {
-        return Err("CAN FD frames are not used on this bus".into());
+        return Err(E::Fd);
     }
     if !data_s.bytes().all(|b| b.is_ascii_hexdigit()) {
-        return Err(format!("data {data_s:?} is not hex"));
+        return Err(E::DataNotHex(data_s.into()));
     }
     if data_s.len() % 2 != 0 || data_s.len() > 16 {
-        return Err(format!("data {data_s:?} is not 0..8 whole bytes"));
+        return Err(E::DataLength(data_s.into()));
     }
     let data = (0..data_s.len())
         .step_by(2)
-        .map(|i| u8::from_str_radix(&data_s[i..i + 2], 16).map_err(|_| format!("data {data_s:?} is not hex")))
-        .collect::<Result<Vec<u8>, String>>()?;
+        .map(|i| u8::from_str_radix(&data_s[i..i + 2], 16).map_err(|_| E::DataNotHex(data_s.into())))
+        .collect::<Result<Vec<u8>, _>>()?;
     if parts.next().is_some_and(|x| !x.is_empty() && !x.starts_with('T') && !x.starts_with('R')) {
-        return Err("unexpected text after the frame".into());
+        return Err(E::TrailingText);
     }
-    let time_us = sec.checked_mul(1_000_000).and_then(|t| t.checked_add(usec)).ok_or("timestamp too large")?;
+    let time_us = sec.checked_mul(1_000_000).and_then(|t| t.checked_add(usec)).ok_or(E::TimestampTooLarge)?;
     Ok(LogFrame { time_us, channel, id, extended, data })
 }
 
@@ -114,7 +179,7 @@ mod tests {
             ("(1.000000) vcan0 +12#00", "not hex"),
             ("(99999999999999999.000000) vcan0 123#00", "too large"),
         ] {
-            let e = parse_line(l).unwrap_err();
+            let e = parse_line(l).unwrap_err().to_string();
             assert!(e.contains(want), "{l}: {e}");
         }
     }

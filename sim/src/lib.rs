@@ -21,6 +21,7 @@ pub mod open_loop;
 pub mod pacing;
 pub mod plant_node;
 pub mod scenario;
+pub mod trace;
 
 pub use scenario::{Scenario, ScenarioError};
 

@@ -8,6 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use hev_protocol::{MESSAGES, e2e};
+use hev_sim::trace::{TraceDecoder, Value};
 use hev_sweep::{Row, RunError, RunSpec, SweepSpec};
 use pyo3::create_exception;
 use pyo3::exceptions::PyException;
@@ -114,7 +115,7 @@ fn decode_trace(path: &Path) -> Result<DecodedColumns, String> {
     let mut e2e_error = Vec::new();
     let mut numeric: BTreeMap<&'static str, Vec<Option<f64>>> = BTreeMap::new();
     let mut choices: BTreeMap<&'static str, Vec<Option<String>>> = BTreeMap::new();
-    let mut receivers: std::collections::HashMap<u16, e2e::E2eReceiver> = std::collections::HashMap::new();
+    let mut decoder = TraceDecoder::new();
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
             continue;
@@ -124,27 +125,22 @@ fn decode_trace(path: &Path) -> Result<DecodedColumns, String> {
         time.push(Some(f.time_us as f64 / 1e6));
         can_id.push(Some(f64::from(f.id)));
         channel.push(Some(f.channel.clone()));
-        let decoded = if f.extended { None } else { hev_protocol::Message::decode_standard(f.id as u16, &f.data).ok() };
-        match decoded {
-            Some(m) => {
-                let spec = m.spec();
-                let bytes = m.as_bytes();
-                message.push(Some(spec.name.to_string()));
-                let status = spec.e2e.and_then(|c| {
-                    let rx = receivers.entry(spec.id).or_insert_with(|| e2e::E2eReceiver::new(3));
-                    rx.check(c.data_id, bytes).err().map(|e| e.to_string())
-                });
-                e2e_error.push(status);
-                for s in spec.signals {
-                    let raw = s.get_raw(bytes);
-                    if s.choice(raw).is_some() || !s.choices.is_empty() {
+        match decoder.decode(f.id, f.extended, &f.data).ok() {
+            Some(d) => {
+                message.push(Some(d.spec().name.to_string()));
+                e2e_error.push(d.e2e.and_then(|r| r.err()).map(|e| e.to_string()));
+                for (s, v) in d.signals() {
+                    if !s.choices.is_empty() || matches!(v, Value::Choice(_)) {
                         let col = choices.entry(s.name).or_default();
                         col.resize(row, None);
-                        col.push(Some(s.choice(raw).map_or_else(|| raw.to_string(), str::to_string)));
+                        col.push(Some(match v {
+                            Value::Choice(name) => name.to_string(),
+                            Value::Physical(_) => s.get_raw(d.msg.as_bytes()).to_string(),
+                        }));
                     } else {
                         let col = numeric.entry(s.name).or_default();
                         col.resize(row, None);
-                        col.push(Some(s.get_physical(bytes)));
+                        col.push(Some(s.get_physical(d.msg.as_bytes())));
                     }
                 }
             }
