@@ -84,6 +84,15 @@ where
         EcuDriver { ecu, can, clock, mil, start_us }
     }
 
+    /// Starts the schedule now: the controller's time 0 and its first
+    /// step's deadline are this instant, not the driver's construction. A
+    /// board calls it once its start-up work is done (records restored, a
+    /// banner printed), before the first step, so that work is not counted
+    /// as the first step's lateness.
+    pub fn start_now(&mut self) {
+        self.start_us = self.clock.now_us();
+    }
+
     fn now_ms(&mut self) -> u32 {
         (self.clock.now_us().wrapping_sub(self.start_us) / 1000) as u32
     }
@@ -184,6 +193,39 @@ where
 #[cfg(test)]
 mod tests {
     use super::systick_clocks;
+
+    struct FakeClock(u64);
+    impl super::Clock for FakeClock {
+        fn now_us(&mut self) -> u64 {
+            self.0
+        }
+    }
+
+    #[test]
+    fn the_schedule_starts_when_the_board_says_so() {
+        use embedded_hal_mock::eh1::digital::Mock as Pin;
+        let ecu = crate::Ecu::new(crate::Calibration::default(), crate::faults::FaultMemory::default());
+        // a clock at 5 s when the driver is made, 9 s when the board is ready
+        let mut d = super::EcuDriver::new(ecu, NullCan, FakeClock(5_000_000), Pin::new(&[]));
+        assert_eq!(d.deadline_us(), 5_000_000);
+        d.clock.0 = 9_000_000;
+        d.start_now();
+        assert_eq!(d.deadline_us(), 9_000_000, "the first step is due when the board is ready");
+        d.mil.done();
+    }
+
+    /// A CAN device with nothing on it.
+    struct NullCan;
+    impl embedded_can::nb::Can for NullCan {
+        type Frame = hev_protocol::CanFrame;
+        type Error = embedded_can::ErrorKind;
+        fn transmit(&mut self, _: &Self::Frame) -> nb::Result<Option<Self::Frame>, Self::Error> {
+            Ok(None)
+        }
+        fn receive(&mut self) -> nb::Result<Self::Frame, Self::Error> {
+            Err(nb::Error::WouldBlock)
+        }
+    }
 
     /// A SysTick of `reload` + 1 clocks a period, read every clock while its
     /// exception is taken `delay` clocks after it pends: every reading it

@@ -109,6 +109,12 @@ fn main() -> ! {
     l.s(if lockstep_boot { "on each PLANT_Sync (lockstep)" } else { "on SysTick" });
     l.s("; ").n(dtcs_kept as u64).s(" DTC(s) kept");
     l.print();
+    // On SysTick, the schedule starts now: the restore and the banner (slow
+    // over semihosting) are start-up, not the first step's lateness.
+    // Lockstep steps at the plant's simulated ticks and is left as it is.
+    if !lockstep_boot {
+        driver.start_now();
+    }
     let (mut steps, mut misses, mut worst_late_us) = (0u32, 0u32, 0u64);
     // core cycles per step with its frames (an instruction count under -icount)
     let (mut step_cycles_max, mut step_cycles_sum) = (0u64, 0u64);
