@@ -11,7 +11,7 @@ use hev_sim::closed_loop::SimClock;
 
 use crate::HostError;
 use crate::socket::{Accept, SocketBus, Wait};
-use crate::storage::FileStorage;
+use crate::storage::QueuedStorage;
 
 /// Microseconds since the runner started.
 pub struct WallClock(Instant);
@@ -83,7 +83,7 @@ struct Counts {
     send_failed: u64,
 }
 
-fn store(driver: &mut EcuDriver<SocketBus, impl Clock, LoggedLamp>, storage: &mut FileStorage) {
+fn store(driver: &mut EcuDriver<SocketBus, impl Clock, LoggedLamp>, storage: &mut QueuedStorage) {
     if let Err(e) = driver.persist(storage) {
         eprintln!("hev ecu: cannot store the fault memory: {e:?}");
     }
@@ -104,7 +104,9 @@ pub fn run(
     let socket = SocketBus::open(iface, Accept::Node("ECU"), wait)?;
     std::fs::create_dir_all(storage_dir)
         .map_err(|source| HostError::Storage { path: storage_dir.to_path_buf(), source })?;
-    let mut storage = FileStorage(storage_dir.to_path_buf());
+    // written off the 10 ms task: a durable write's fsyncs take as long as
+    // the disk makes them
+    let mut storage = QueuedStorage::new(storage_dir.to_path_buf());
     let ecu = Ecu::from_storage(&mut storage, 0);
     // what a supervisor (a test, a script) waits for before it starts the plant
     eprintln!(

@@ -34,3 +34,15 @@ pub fn set_realtime_priority(priority: i32) -> Result<(), String> {
     }
     Ok(())
 }
+
+/// Puts the calling thread back under the ordinary scheduler
+/// (`SCHED_OTHER`), whatever the process was given: for the work beside a
+/// real-time loop that must not take its CPU (a thread inherits its
+/// creator's policy). Lowering a policy needs no privilege; an error is
+/// ignored, as the thread then runs as it would have.
+#[allow(unsafe_code)]
+pub fn run_this_thread_as_ordinary() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: a plain system call on the calling thread with a valid parameter.
+    let _ = unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+}

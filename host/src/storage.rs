@@ -4,6 +4,8 @@
 use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::thread::JoinHandle;
 
 use hev_ecu::storage::{Block, Storage, StorageError};
 
@@ -19,6 +21,92 @@ impl FileStorage {
             Block::Calibration => "calibration.bin",
             Block::FaultMemory => "faults.bin",
         })
+    }
+}
+
+/// A [`FileStorage`] written off the control loop, as an AUTOSAR NvM
+/// queues its write jobs for a background task: [`Storage::write`] hands
+/// the record to a writer thread and returns, so that a durable write
+/// (two `fsync`s: 9 ms median, 30 ms at worst on tmpfs in the emulated
+/// machine of ci/vcan-vm under `SCHED_FIFO`) never delays the 10 ms task.
+/// Written in the task, it did: the late steps let the input supervision
+/// set and heal DTCs, each change another write (406 in 75 s), and the
+/// ECU stayed in SAFE. The thread writes the
+/// latest record of each block (a newer one queued behind an older one
+/// replaces it), and [`Drop`] waits for what is queued: a record stored
+/// before the ECU stops is on the disk when it has stopped. A read sees a
+/// record queued and not yet written.
+pub struct QueuedStorage {
+    files: FileStorage,
+    queued: [Option<Vec<u8>>; 2],
+    jobs: Option<mpsc::Sender<(Block, Vec<u8>)>>,
+    writer: Option<JoinHandle<()>>,
+}
+
+fn slot(b: Block) -> usize {
+    match b {
+        Block::Calibration => 0,
+        Block::FaultMemory => 1,
+    }
+}
+
+impl QueuedStorage {
+    /// Records in `dir`, written by a thread of their own; a write that
+    /// fails is reported on stderr by that thread, naming the file.
+    pub fn new(dir: PathBuf) -> Self {
+        let (jobs, queue) = mpsc::channel::<(Block, Vec<u8>)>();
+        let files = FileStorage(dir.clone());
+        let writer = std::thread::spawn(move || {
+            // records are not real-time: this thread never takes the CPU
+            // from the 10 ms task of a process run under --rt-priority
+            crate::pacing::run_this_thread_as_ordinary();
+            let files = FileStorage(dir);
+            while let Ok(first) = queue.recv() {
+                // the latest record of each block among those waiting
+                let mut latest: [Option<Vec<u8>>; 2] = [None, None];
+                for (b, data) in std::iter::once(first).chain(queue.try_iter()) {
+                    latest[slot(b)] = Some(data);
+                }
+                for (b, data) in [Block::Calibration, Block::FaultMemory].into_iter().zip(latest) {
+                    if let Some(data) = data {
+                        let path = files.path(b);
+                        if let Err(e) = write_durably(&path, &data) {
+                            eprintln!("hev ecu: cannot store {}: {e}", path.display());
+                        }
+                    }
+                }
+            }
+        });
+        QueuedStorage { files, queued: [None, None], jobs: Some(jobs), writer: Some(writer) }
+    }
+}
+
+impl Storage for QueuedStorage {
+    fn read(&mut self, b: Block, buf: &mut [u8]) -> Result<usize, StorageError> {
+        match &self.queued[slot(b)] {
+            Some(data) => {
+                buf.get_mut(..data.len()).ok_or(StorageError::TooLarge)?.copy_from_slice(data);
+                Ok(data.len())
+            }
+            None => self.files.read(b, buf),
+        }
+    }
+
+    fn write(&mut self, b: Block, data: &[u8]) -> Result<(), StorageError> {
+        let jobs = self.jobs.as_ref().ok_or(StorageError::Device)?;
+        // the writer ends only when this sender is dropped, or by a panic
+        jobs.send((b, data.to_vec())).map_err(|_| StorageError::Device)?;
+        self.queued[slot(b)] = Some(data.to_vec());
+        Ok(())
+    }
+}
+
+impl Drop for QueuedStorage {
+    fn drop(&mut self) {
+        drop(self.jobs.take());
+        if let Some(w) = self.writer.take() {
+            let _ = w.join();
+        }
     }
 }
 
@@ -78,6 +166,42 @@ mod tests {
         assert_eq!(state_home(s("rel/state"), s("/home/u")), Some(PathBuf::from("/home/u/.local/state")));
         assert_eq!(state_home(None, None), None);
         assert_eq!(state_home(None, s("relative")), None);
+    }
+
+    #[test]
+    fn queued_records_are_read_back_at_once_and_on_the_disk_once_dropped() {
+        let dir = std::env::temp_dir().join(format!("hev-queued-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut q = QueuedStorage::new(dir.clone());
+        let mut buf = [0u8; 16];
+        assert_eq!(q.read(Block::FaultMemory, &mut buf), Err(StorageError::Empty));
+        for k in 0..50u8 {
+            q.write(Block::FaultMemory, &[b'H', b'V', 1, 0, k]).unwrap();
+            // a read sees the record queued, written or not
+            assert_eq!(q.read(Block::FaultMemory, &mut buf), Ok(5));
+            assert_eq!(buf[4], k);
+        }
+        q.write(Block::Calibration, b"cal").unwrap();
+        drop(q);
+        // the last of each block, on the disk, and no temporary file left
+        assert_eq!(std::fs::read(dir.join("faults.bin")).unwrap(), [b'H', b'V', 1, 0, 49]);
+        assert_eq!(std::fs::read(dir.join("calibration.bin")).unwrap(), b"cal");
+        let mut names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+        names.sort();
+        assert_eq!(names, ["calibration.bin", "faults.bin"]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_queued_write_does_no_io_in_the_caller() {
+        // a folder that does not exist: the write fails, in the writer
+        // thread (which says so on stderr), not in the 10 ms task
+        let mut q = QueuedStorage::new(PathBuf::from("/nonexistent/hev-records"));
+        assert_eq!(q.write(Block::FaultMemory, b"HV\x01\x00"), Ok(()));
+        let mut buf = [0u8; 8];
+        assert_eq!(q.read(Block::FaultMemory, &mut buf), Ok(4));
+        drop(q);
+        assert!(!Path::new("/nonexistent/hev-records").exists());
     }
 
     #[test]

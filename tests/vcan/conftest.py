@@ -24,7 +24,10 @@ CHANNEL = os.environ.get("HEV_CAN", "vcan0")
 def wait_ready(p, ready="hev ecu: ready"):
     """Reads the process's stderr (a text pipe) up to its ready line: the
     ECU prints it once its socket and filters are set up. Fails with what it
-    printed if it exits first; kills it after 60 s without the line."""
+    printed if it exits first; kills it after 60 s without the line. What
+    it prints after that line is passed on to this test's output by a
+    thread (shown with a failure): a pipe nobody reads fills, and the
+    process's next line would then block its 10 ms task."""
     timer = threading.Timer(60, p.kill)
     timer.start()
     seen = []
@@ -32,10 +35,16 @@ def wait_ready(p, ready="hev ecu: ready"):
         for line in p.stderr:
             seen.append(line)
             if line.startswith(ready):
+                threading.Thread(target=_pass_on, args=(p.stderr,), daemon=True).start()
                 return
     finally:
         timer.cancel()
     pytest.fail(f"exited (status {p.wait()}) before it was ready: {''.join(seen)}")
+
+
+def _pass_on(stream):
+    for line in stream:
+        sys.stdout.write(line)
 
 
 def open_bus():
