@@ -3,26 +3,31 @@
 //! Each line is stamped with the wall clock, later than the last by at
 //! least 1 µs, and names the trace's channel (where `canplayer` replays it).
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::BufWriter;
 
-use hev_sim::candump;
+use hev_sim::candump::Capture;
 use hev_sim::closed_loop::epoch_now_us;
 
 pub(crate) struct Recorder {
     /// The whole bus, and the file's name.
-    bus: Option<(BufWriter<File>, String)>,
-    inputs: Option<BufWriter<File>>,
+    bus: Option<(Capture<BufWriter<File>>, String)>,
+    inputs: Option<Capture<BufWriter<File>>>,
     channel: String,
-    last_stamp_us: u64,
 }
 
 impl Recorder {
     pub(crate) fn new(inputs: Option<File>, channel: String) -> Self {
-        Recorder { bus: None, inputs: inputs.map(BufWriter::new), channel, last_stamp_us: 0 }
+        Recorder { bus: None, inputs: inputs.map(|f| Capture::new(BufWriter::new(f), &channel)), channel }
     }
 
     pub(crate) fn set_channel(&mut self, channel: &str) {
         self.channel = channel.to_string();
+        if let Some(c) = self.inputs.as_mut() {
+            c.set_channel(channel);
+        }
+        if let Some((c, _)) = self.bus.as_mut() {
+            c.set_channel(channel);
+        }
     }
 
     /// Whether the whole bus is being recorded.
@@ -32,14 +37,12 @@ impl Recorder {
 
     /// A frame on the bus; `sent` if the console sent it.
     pub(crate) fn frame(&mut self, id: u16, data: &[u8], sent: bool) {
-        let stamp = epoch_now_us().max(self.last_stamp_us + 1);
-        self.last_stamp_us = stamp;
-        let line = candump::format_line(stamp, &self.channel, id as u32, false, data);
-        if let Some((w, _)) = self.bus.as_mut() {
-            let _ = writeln!(w, "{line}");
+        let now = epoch_now_us();
+        if let Some((c, _)) = self.bus.as_mut() {
+            let _ = c.frame(now, id as u32, false, data);
         }
-        if sent && let Some(w) = self.inputs.as_mut() {
-            let _ = writeln!(w, "{line}");
+        if sent && let Some(c) = self.inputs.as_mut() {
+            let _ = c.frame(now, id as u32, false, data);
         }
     }
 
@@ -53,7 +56,7 @@ impl Recorder {
         let name = format!("console-{}.log", epoch_now_us() / 1_000_000);
         match File::create(&name) {
             Ok(f) => {
-                self.bus = Some((BufWriter::new(f), name.clone()));
+                self.bus = Some((Capture::new(BufWriter::new(f), &self.channel), name.clone()));
                 format!("recording to {name}")
             }
             Err(e) => format!("cannot record: {e}"),

@@ -84,7 +84,7 @@ pub fn equivalence_factor(s: &str) -> Result<f64, String> {
 
 /// A length of wall time given by a user: more than 0, at most a year.
 pub fn wall_time(s: &str) -> Result<Duration, String> {
-    hev_host::pacing::duration_from_s(number(s, "a number of seconds")?)
+    hev_host::pacing::duration_from_s(number(s, "a number of seconds")?).map_err(|e| e.to_string())
 }
 
 /// A simulated length: more than 0, at most 10 h.
@@ -101,7 +101,11 @@ pub fn rt_priority(s: &str) -> Result<i32, String> {
 
 /// Runs this process under SCHED_FIFO at the priority, if one was given.
 pub fn set_rt_priority(priority: Option<i32>) -> Result<(), CliError> {
-    priority.map(hev_host::pacing::set_realtime_priority).transpose().map(|_| ()).map_err(CliError::Usage)
+    priority
+        .map(hev_host::pacing::set_realtime_priority)
+        .transpose()
+        .map(|_| ())
+        .map_err(|e| CliError::Usage(e.to_string()))
 }
 
 #[cfg(test)]

@@ -122,16 +122,39 @@ fn text_line(d: &Decoded, t: f64) -> String {
     line
 }
 
-fn encode_one(v: &serde_json::Value) -> Result<(u16, [u8; 8]), String> {
-    let name = v.get("name").and_then(|n| n.as_str()).ok_or("no \"name\"")?;
+/// Why a JSON line is not a frame of the DBC.
+#[derive(Debug, thiserror::Error)]
+enum EncodeError {
+    #[error("no \"name\"")]
+    NoName,
+    #[error("no message {0:?} in the DBC")]
+    NoMessage(String),
+    #[error("no \"signals\" object")]
+    NoSignals,
+    #[error("{message} has no signal {signal:?}")]
+    NoSignal { message: &'static str, signal: String },
+    #[error("{message}.{signal}: no value {choice:?} in its value table")]
+    NoChoice { message: &'static str, signal: String, choice: String },
+    #[error("{message}.{signal}: not a number")]
+    NotANumber { message: &'static str, signal: String },
+    #[error("{message}.{signal}: {value} is neither a number nor a value name")]
+    NotAValue { message: &'static str, signal: String, value: String },
+    #[error("{0}")]
+    Range(String),
+}
+
+fn encode_one(v: &serde_json::Value) -> Result<(u16, [u8; 8]), EncodeError> {
+    let name = v.get("name").and_then(|n| n.as_str()).ok_or(EncodeError::NoName)?;
     let spec = hev_protocol::MESSAGES
         .iter()
         .find(|m| m.name == name)
-        .ok_or_else(|| format!("no message {name:?} in the DBC"))?;
-    let signals = v.get("signals").and_then(|s| s.as_object()).ok_or("no \"signals\" object")?;
+        .ok_or_else(|| EncodeError::NoMessage(name.to_string()))?;
+    let message = spec.name;
+    let signals = v.get("signals").and_then(|s| s.as_object()).ok_or(EncodeError::NoSignals)?;
     let mut data = [0u8; 8];
     for (sig_name, value) in signals {
-        let sig = spec.signal(sig_name).ok_or_else(|| format!("{name} has no signal {sig_name:?}"))?;
+        let signal = || sig_name.to_string();
+        let sig = spec.signal(sig_name).ok_or_else(|| EncodeError::NoSignal { message, signal: signal() })?;
         match value {
             serde_json::Value::String(choice) => {
                 let raw = sig
@@ -139,14 +162,14 @@ fn encode_one(v: &serde_json::Value) -> Result<(u16, [u8; 8]), String> {
                     .iter()
                     .find(|(_, n)| n == choice)
                     .map(|(r, _)| *r)
-                    .ok_or_else(|| format!("{name}.{sig_name}: no value {choice:?} in its value table"))?;
-                sig.set_raw_checked(&mut data, raw).map_err(|e| e.to_string())?;
+                    .ok_or_else(|| EncodeError::NoChoice { message, signal: signal(), choice: choice.clone() })?;
+                sig.set_raw_checked(&mut data, raw).map_err(|e| EncodeError::Range(e.to_string()))?;
             }
             serde_json::Value::Number(n) => {
-                let x = n.as_f64().ok_or_else(|| format!("{name}.{sig_name}: not a number"))?;
-                sig.set_physical(&mut data, x).map_err(|e| e.to_string())?;
+                let x = n.as_f64().ok_or_else(|| EncodeError::NotANumber { message, signal: signal() })?;
+                sig.set_physical(&mut data, x).map_err(|e| EncodeError::Range(e.to_string()))?;
             }
-            other => return Err(format!("{name}.{sig_name}: {other} is neither a number nor a value name")),
+            other => return Err(EncodeError::NotAValue { message, signal: signal(), value: other.to_string() }),
         }
     }
     Ok((spec.id, data))

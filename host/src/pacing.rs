@@ -4,15 +4,38 @@ use std::time::Duration;
 
 pub use hev_sim::pacing::Pacer;
 
+/// A length of wall time no process runs for.
+#[derive(Debug, PartialEq, thiserror::Error)]
+#[error("must be a number of seconds in (0, 31622400], is {0}")]
+pub struct NotAWallTime(pub f64);
+
 /// Wall time from seconds given by a user: refuses NaN, negative and
 /// absurd lengths (more than a year), saying which lengths it takes (the
 /// caller names the option: clap does, for `--duration-s`).
-pub fn duration_from_s(s: f64) -> Result<Duration, String> {
+pub fn duration_from_s(s: f64) -> Result<Duration, NotAWallTime> {
     if s.is_finite() && s > 0.0 && s <= 366.0 * 86_400.0 {
         Ok(Duration::from_secs_f64(s))
     } else {
-        Err(format!("must be a number of seconds in (0, 31622400], is {s}"))
+        Err(NotAWallTime(s))
     }
+}
+
+/// Why the process could not be made real-time.
+#[derive(Debug, thiserror::Error)]
+pub enum RealtimeError {
+    /// Not one of SCHED_FIFO's priorities.
+    #[error("--rt-priority must be in 1..=99, is {0}")]
+    Priority(i32),
+    /// The kernel refused.
+    #[error(
+        "--rt-priority {priority}: cannot switch to SCHED_FIFO ({source}); it needs root or CAP_SYS_NICE (sudo setcap cap_sys_nice+ep target/release/hev)"
+    )]
+    Refused {
+        /// The priority asked for.
+        priority: i32,
+        /// The kernel's answer.
+        source: std::io::Error,
+    },
 }
 
 /// Runs this process under `SCHED_FIFO` at `priority` (1..=99), as a HIL
@@ -20,17 +43,14 @@ pub fn duration_from_s(s: f64) -> Result<Duration, String> {
 /// busy machine (or a bus flood's generator) cannot delay its ticks.
 /// Needs root or `CAP_SYS_NICE`; the error says so.
 #[allow(unsafe_code)]
-pub fn set_realtime_priority(priority: i32) -> Result<(), String> {
+pub fn set_realtime_priority(priority: i32) -> Result<(), RealtimeError> {
     if !(1..=99).contains(&priority) {
-        return Err(format!("--rt-priority must be in 1..=99, is {priority}"));
+        return Err(RealtimeError::Priority(priority));
     }
     let param = libc::sched_param { sched_priority: priority };
     // SAFETY: a plain system call on this process with a valid parameter.
     if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } != 0 {
-        let e = std::io::Error::last_os_error();
-        return Err(format!(
-            "--rt-priority {priority}: cannot switch to SCHED_FIFO ({e}); it needs root or CAP_SYS_NICE (sudo setcap cap_sys_nice+ep target/release/hev)"
-        ));
+        return Err(RealtimeError::Refused { priority, source: std::io::Error::last_os_error() });
     }
     Ok(())
 }

@@ -198,8 +198,9 @@ struct Host<'a, B: PlantBus> {
     driver: DriverNode,
     scenario_driver: ScenarioDriver,
     seen: Seen,
+    /// The trace (`o.log`), if asked for.
+    capture: Option<candump::Capture<&'a mut dyn Write>>,
     epoch_us: u64,
-    last_stamp_us: Option<u64>,
     start: Instant,
     step_ms: u64,
     sent: u64,
@@ -207,25 +208,13 @@ struct Host<'a, B: PlantBus> {
 }
 
 impl<B: PlantBus> Host<'_, B> {
-    /// A trace timestamp: simulated time in lockstep, the wall clock else.
     /// The trace's time for a frame at simulated `t_sim_ms`: t0 plus
-    /// simulated time in lockstep, the wall clock in real time; strictly
-    /// increasing either way, so the frames of one tick keep their order
-    /// with distinct stamps (1 µs apart in lockstep).
-    fn stamp(&mut self, t_sim_ms: u64) -> u64 {
-        let t = match self.o.timing {
+    /// simulated time in lockstep, the wall clock in real time (the
+    /// capture keeps a tick's frames in order, 1 µs apart).
+    fn time_us(&self, t_sim_ms: u64) -> u64 {
+        match self.o.timing {
             Timing::Lockstep => self.o.t0_us + t_sim_ms * 1000,
             Timing::RealTime => self.epoch_us + self.start.elapsed().as_micros() as u64,
-        };
-        let t = t.max(self.last_stamp_us.map_or(0, |l| l + 1));
-        self.last_stamp_us = Some(t);
-        t
-    }
-
-    fn log(&mut self, t_ms: u64, line: impl FnOnce(u64, &str) -> String) {
-        let stamp = self.stamp(t_ms);
-        if let Some(w) = self.o.log.as_deref_mut() {
-            let _ = writeln!(w, "{}", line(stamp, self.o.channel));
         }
     }
 
@@ -261,7 +250,10 @@ impl<B: PlantBus> Host<'_, B> {
         }
         for m in &out {
             self.sent += 1;
-            self.log(t_ms, |st, iface| candump::format_line(st, iface, m.spec().id as u32, false, m.as_bytes()));
+            let t = self.time_us(t_ms);
+            if let Some(c) = self.capture.as_mut() {
+                let _ = c.frame(t, m.spec().id as u32, false, m.as_bytes());
+            }
         }
         Ok(())
     }
@@ -271,7 +263,10 @@ impl<B: PlantBus> Host<'_, B> {
     fn take(&mut self, t_ms: u64, tick: u32) -> Option<bool> {
         let f = self.plant.receive_one(t_ms)?;
         self.received += 1;
-        self.log(t_ms, |st, iface| candump::format_frame(st, iface, &f));
+        let t = self.time_us(t_ms);
+        if let Some(c) = self.capture.as_mut() {
+            let _ = c.embedded(t, &f);
+        }
         let embedded_can::Id::Standard(id) = f.id() else { return Some(false) };
         Some(self.seen.note(t_ms, id.as_raw(), f.data(), tick))
     }
@@ -296,7 +291,7 @@ pub fn run(o: PlantHostOptions<'_>) -> Result<PlantRun, HostError> {
 
 /// Runs the plant on `bus` for the scenario's length (reads on it wait at
 /// most a millisecond in lockstep, not at all in real time).
-pub fn run_on<B: PlantBus>(o: PlantHostOptions<'_>, bus: B) -> Result<PlantRun, HostError> {
+pub fn run_on<B: PlantBus>(mut o: PlantHostOptions<'_>, bus: B) -> Result<PlantRun, HostError> {
     let step_ms = (o.params.solver.step_s * 1000.0).round() as u64;
     if step_ms == 0 || 10 % step_ms != 0 {
         return Err(SimError::Step { step_s: o.params.solver.step_s }.into());
@@ -307,8 +302,8 @@ pub fn run_on<B: PlantBus>(o: PlantHostOptions<'_>, bus: B) -> Result<PlantRun, 
         driver: DriverNode::new(),
         scenario_driver: ScenarioDriver::new(o.scenario, o.params),
         seen: Seen { last_mode: String::from("-"), ack_rx: E2eReceiver::new(14), last_command_ms: None },
+        capture: o.log.take().map(|w| candump::Capture::new(w, o.channel)),
         epoch_us: hev_sim::closed_loop::epoch_now_us(),
-        last_stamp_us: None,
         start: Instant::now(),
         step_ms,
         sent: 0,

@@ -31,9 +31,55 @@ pub fn format_line(time_us: u64, channel: &str, id: u32, extended: bool, data: &
     s
 }
 
-/// Formats any `embedded_can` frame as a candump log line (no newline).
-pub fn format_frame<F: embedded_can::Frame>(time_us: u64, channel: &str, f: &F) -> String {
-    format_line(time_us, channel, hev_protocol::id_raw(f.id()), f.is_extended(), f.data())
+/// A trace being written: every frame a candump line on `out`, naming
+/// `channel`, each stamped at its time or 1 µs after the line before,
+/// whichever is later (distinct stamps in send order, as a replay needs).
+/// The one place a trace is written: the closed loop (simulated time), the
+/// plant host (simulated or wall time) and the console (wall time).
+pub struct Capture<W: std::io::Write> {
+    out: W,
+    channel: String,
+    last_us: Option<u64>,
+}
+
+impl<W: std::io::Write> Capture<W> {
+    /// A trace on `out` naming `channel`.
+    pub fn new(out: W, channel: &str) -> Self {
+        Capture { out, channel: channel.to_string(), last_us: None }
+    }
+
+    /// The stamp of a frame at `time_us` (µs since the epoch).
+    pub fn stamp(&mut self, time_us: u64) -> u64 {
+        let t = time_us.max(self.last_us.map_or(0, |l| l + 1));
+        self.last_us = Some(t);
+        t
+    }
+
+    /// Writes a frame at `time_us`.
+    pub fn frame(&mut self, time_us: u64, id: u32, extended: bool, data: &[u8]) -> std::io::Result<()> {
+        let t = self.stamp(time_us);
+        writeln!(self.out, "{}", format_line(t, &self.channel, id, extended, data))
+    }
+
+    /// Writes any `embedded_can` frame at `time_us`.
+    pub fn embedded<F: embedded_can::Frame>(&mut self, time_us: u64, f: &F) -> std::io::Result<()> {
+        self.frame(time_us, hev_protocol::id_raw(f.id()), f.is_extended(), f.data())
+    }
+
+    /// The channel the lines name.
+    pub fn set_channel(&mut self, channel: &str) {
+        self.channel = channel.to_string();
+    }
+
+    /// Flushes the lines.
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.out.flush()
+    }
+
+    /// The writer.
+    pub fn into_inner(self) -> W {
+        self.out
+    }
 }
 
 /// Why a line is not a candump log frame; each says what is wrong.
@@ -154,6 +200,21 @@ pub fn parse_line(line: &str) -> Result<LogFrame, LineError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_capture_stamps_in_send_order_at_least_1_us_apart() {
+        let mut c = Capture::new(Vec::new(), "vcan0");
+        // three frames of one tick, then the next tick's, then a clock that went back
+        for t in [10_000_000, 10_000_000, 10_000_000, 10_010_000, 10_005_000] {
+            c.frame(t, 0x123, false, &[0xAB]).unwrap();
+        }
+        c.set_channel("can0");
+        c.frame(0, 0x1ABCDE, true, &[]).unwrap();
+        let text = String::from_utf8(c.into_inner()).unwrap();
+        let stamps: Vec<&str> = text.lines().map(|l| &l[1..l.find(')').unwrap()]).collect();
+        assert_eq!(stamps, ["10.000000", "10.000001", "10.000002", "10.010000", "10.010001", "10.010002"]);
+        assert!(text.ends_with("(10.010002) can0 001ABCDE#\n"), "{text}");
+    }
 
     #[test]
     fn round_trip() {

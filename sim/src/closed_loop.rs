@@ -241,7 +241,7 @@ pub fn run_with(
     sc: &Scenario,
     params: &VehicleParams,
     cal: Calibration,
-    mut log: Option<Trace<'_>>,
+    log: Option<Trace<'_>>,
     realtime: bool,
 ) -> Result<ClosedLoop, SimError> {
     let mut rig = Rig::with_calibration(params, sc.initial_soc_pct, cal, |p| p)?;
@@ -255,6 +255,8 @@ pub fn run_with(
     let mut frames = 0u64;
     let mut pacer = Pacer::new(std::time::Duration::from_millis(10));
     let mut driver = ScenarioDriver::new(sc, params);
+    // the k-th frame of the tick at t ms at t0 + t·1000 + k µs
+    let mut capture = log.map(|tr| (candump::Capture::new(tr.out, tr.channel), tr.t0_us));
     while rig.time_ms() < total_ms {
         let t = rig.time_ms();
         if realtime {
@@ -262,10 +264,9 @@ pub fn run_with(
         }
         let inputs = driver.inputs(t as f64 / 1000.0, rig.plant.node.plant.vehicle_speed_mps());
         let bus = rig.tick(Some(&inputs))?;
-        if let Some(tr) = log.as_mut() {
-            for (k, f) in bus.iter().enumerate() {
-                let line = candump::format_frame(tr.t0_us + t * 1000 + k as u64, tr.channel, f);
-                writeln!(tr.out, "{line}").map_err(SimError::Trace)?;
+        if let Some((c, t0_us)) = capture.as_mut() {
+            for f in bus {
+                c.embedded(*t0_us + t * 1000, f).map_err(SimError::Trace)?;
             }
         }
         frames += bus.len() as u64;
