@@ -93,3 +93,35 @@ def test_report_renders_in_chromium_with_every_image_and_table_2_from_the_csvs(h
         for p in ("hybrid", "conventional"):
             assert f"| {c} | {p} | {float(cyc[(c, p)]['fuel_g']):.1f} g |" in open(out / "report.md").read(), (c, p)
     assert "EPA combined" in dom
+
+
+def test_report_renders_the_records_it_is_given_without_simulating(hev, tmp_path):
+    """`hev report --results DIR` renders what `hev run all` and `hev
+    cycles` recorded: a figure changed in the record is the figure on the
+    page (a report that ran the simulations again would show its own), and
+    a folder without records is refused, naming the file and the command."""
+    import json
+
+    res = tmp_path / "results"
+    subprocess.run([hev, "run", "all", "--out", str(res)], capture_output=True, check=True)
+    subprocess.run([hev, "cycles", "--out", str(res / "cycles")], capture_output=True, check=True)
+    record = json.loads((res / "runs.json").read_text())
+    syn = next(r for r in record["runs"] if r["name"] == "synergy")
+    syn["summary"]["mileage_km_per_l"] = 12.34
+    (res / "runs.json").write_text(json.dumps(record))
+    out = tmp_path / "report"
+    r = subprocess.run([hev, "report", "--results", str(res), "--out", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    rows = {row["run"]: row for row in csv.DictReader(open(out / "table2.csv"))}
+    assert rows["synergy"]["rig_km_per_l"] == "12.34"
+    assert "| synergy | 313.504 |" in (out / "report.md").read_text()
+    # the CSVs the page links are in the report's folder
+    assert (out / "synergy.csv").read_bytes() == (res / "synergy.csv").read_bytes()
+    # without its cycles' record: refused, naming it and what writes it
+    (res / "cycles" / "cycles.json").unlink()
+    r = subprocess.run([hev, "report", "--results", str(res), "--out", str(out)], capture_output=True, text=True)
+    assert r.returncode != 0 and "cycles.json" in r.stderr, r.stderr
+    # a vehicle of its own does not apply to recorded runs
+    r = subprocess.run([hev, "report", "--results", str(res), "--set", "psd.ring_to_sun_ratio=2.5"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "--results renders the records" in r.stderr, r.stderr

@@ -10,8 +10,30 @@ pub enum Strategy {
     ChargeSustaining,
     /// An equivalent-consumption choice (ECMS): among the admissible modes
     /// the one with the least fuel power plus `s(SOC)` times battery power,
-    /// `s(SOC) = ecms_equivalence_factor + ecms_soc_gain_per_pct · (target − SOC)`.
+    /// `s(SOC) = equivalence_factor + soc_gain_per_pct · (target − SOC)`
+    /// ([`EcmsParams`], `Calibration::ecms`).
     Ecms,
+}
+
+/// The ECMS strategy's own parameters. A group of the calibration, not
+/// data of the [`Strategy`] variant: a calibration page keeps every
+/// parameter at a fixed place (an XCP tool's A2L addresses them), whichever
+/// strategy runs. Serialised in place of the flat `ecms_*` fields they
+/// were, in the same order: a stored record reads the same.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, MaxSize)]
+pub struct EcmsParams {
+    /// The equivalence factor at the target SOC, J of fuel per J of
+    /// battery energy.
+    pub equivalence_factor: f32,
+    /// How much a battery J gains in price per % below the target (and
+    /// loses above it).
+    pub soc_gain_per_pct: f32,
+    /// The fuel power of Charging at a stop (measured: the recharge run's
+    /// 0.385 g/s at 43 MJ/kg).
+    pub charge_fuel_kw: f32,
+    /// The fuel a battery J saves when Synergy assists at speed, J per J
+    /// (measured on HWFET from 70 %: 19 g saved for 563 kJ).
+    pub assist_fuel_per_battery_j: f32,
 }
 
 /// Every threshold of the controller. Defaults are the values the rig's
@@ -72,18 +94,8 @@ pub struct Calibration {
     pub synergy_sun_margin_rpm: f32,
     /// AUTO's energy management.
     pub strategy: Strategy,
-    /// ECMS: the equivalence factor at the target SOC, J of fuel per J of
-    /// battery energy.
-    pub ecms_equivalence_factor: f32,
-    /// ECMS: how much a battery J gains in price per % below the target
-    /// (and loses above it).
-    pub ecms_soc_gain_per_pct: f32,
-    /// ECMS: the fuel power of Charging at a stop (measured: the recharge
-    /// run's 0.385 g/s at 43 MJ/kg).
-    pub ecms_charge_fuel_kw: f32,
-    /// ECMS: the fuel a battery J saves when Synergy assists at speed, J per
-    /// J (measured on HWFET from 70 %: 19 g saved for 563 kJ).
-    pub ecms_assist_fuel_per_battery_j: f32,
+    /// The ECMS strategy's parameters.
+    pub ecms: EcmsParams,
     /// AUTO: after leaving Synergy for its MG's speed (forwards past the
     /// margin, or at the governor's speed), not again before this long.
     pub synergy_retry_ms: u32,
@@ -145,10 +157,12 @@ impl Default for Calibration {
             synergy_sun_margin_rpm: 300.0,
             synergy_retry_ms: 5000,
             strategy: Strategy::ChargeSustaining,
-            ecms_equivalence_factor: 2.5,
-            ecms_soc_gain_per_pct: 0.5,
-            ecms_charge_fuel_kw: 16.6,
-            ecms_assist_fuel_per_battery_j: 1.45,
+            ecms: EcmsParams {
+                equivalence_factor: 2.5,
+                soc_gain_per_pct: 0.5,
+                charge_fuel_kw: 16.6,
+                assist_fuel_per_battery_j: 1.45,
+            },
             engine_stop_brake_pct: 5.0,
             charge_current_a: 20.0,
             synergy_current_a: 150.0,
@@ -187,10 +201,10 @@ impl Calibration {
             self.soc_target_pct,
             self.synergy_assist_min_speed_kph,
             self.synergy_sun_margin_rpm,
-            self.ecms_equivalence_factor,
-            self.ecms_soc_gain_per_pct,
-            self.ecms_charge_fuel_kw,
-            self.ecms_assist_fuel_per_battery_j,
+            self.ecms.equivalence_factor,
+            self.ecms.soc_gain_per_pct,
+            self.ecms.charge_fuel_kw,
+            self.ecms.assist_fuel_per_battery_j,
             self.engine_stop_brake_pct,
             self.charge_current_a,
             self.synergy_current_a,
@@ -220,5 +234,26 @@ impl Calibration {
             && self.mg_torque_constant_nm_per_a > 0.0
             && self.mg_max_current_a <= 3000.0
             && self.battery_limit_margin <= 1.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Calibration;
+
+    /// The default calibration's record as the flat layout (the ECMS
+    /// parameters as `ecms_*` fields, before `EcmsParams` grouped them)
+    /// wrote it: a record stored by an older image reads the same.
+    const FLAT_LAYOUT_DEFAULT: &str = "0ae8070000803f000000410000a041000000400000b4420000c84100000040f4030000fa4400803b4500007a4500409c46000080420020cb45000096430302c80100005c42000070420000964300000020400000003fcdcc84419a99b93f88270000a0400000a04100001643cdcccc3e8fc2753d000048430000a0416666663fac020060864500803b450000fa43";
+
+    #[test]
+    fn the_grouped_layout_stores_the_same_bytes_as_the_flat_one() {
+        let mut buf = [0u8; 256];
+        let b = postcard::to_slice(&Calibration::default(), &mut buf).map_or(&[][..], |b| &*b);
+        assert_eq!(b.len() * 2, FLAT_LAYOUT_DEFAULT.len());
+        for (i, x) in b.iter().enumerate() {
+            let want = FLAT_LAYOUT_DEFAULT.get(2 * i..2 * i + 2).and_then(|h| u8::from_str_radix(h, 16).ok());
+            assert_eq!(Some(*x), want, "byte {i}");
+        }
     }
 }

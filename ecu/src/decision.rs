@@ -4,7 +4,7 @@
 //! two questions the modes ask of it ([`Wish`]).
 use hev_protocol::messages::DriverCommandModeRequest;
 
-use crate::{Ecu, Mode, Strategy};
+use crate::{EcmsParams, Ecu, Mode, Strategy};
 
 /// The decision's state.
 pub(crate) struct Decision {
@@ -161,7 +161,7 @@ impl Ecu {
     fn wants(&self, wish: Wish) -> bool {
         match self.cal.strategy {
             Strategy::ChargeSustaining => self.charge_sustaining(wish),
-            Strategy::Ecms => self.ecms(wish),
+            Strategy::Ecms => self.ecms(&self.cal.ecms, wish),
         }
     }
 
@@ -180,23 +180,17 @@ impl Ecu {
     /// in the battery (the engine stopped costs nothing); a battery J spent
     /// in Synergy saves that much fuel, worth it while s prices it lower.
     /// 5 % hysteresis on both.
-    fn ecms(&self, wish: Wish) -> bool {
-        let c = &self.cal;
+    fn ecms(&self, e: &EcmsParams, wish: Wish) -> bool {
+        // the price of a battery J in fuel J at this SOC (never negative)
+        let s = (e.equivalence_factor + e.soc_gain_per_pct * (self.cal.soc_target_pct - self.inputs.values.soc_pct))
+            .max(0.0);
         match wish {
             Wish::ChargeAtStop => {
-                let p_batt_kw = self.inputs.values.mg.battery_v * c.charge_current_a / 1000.0;
-                let margin = 0.05 * c.ecms_charge_fuel_kw * (1.0 - 2.0 * self.stay(Mode::Charging, 1.0));
-                self.ecms_factor() * p_batt_kw > c.ecms_charge_fuel_kw + margin
+                let p_batt_kw = self.inputs.values.mg.battery_v * self.cal.charge_current_a / 1000.0;
+                let margin = 0.05 * e.charge_fuel_kw * (1.0 - 2.0 * self.stay(Mode::Charging, 1.0));
+                s * p_batt_kw > e.charge_fuel_kw + margin
             }
-            Wish::SpendInSynergy => {
-                self.ecms_factor() < c.ecms_assist_fuel_per_battery_j * (0.95 + 0.1 * self.stay(Mode::Synergy, 1.0))
-            }
+            Wish::SpendInSynergy => s < e.assist_fuel_per_battery_j * (0.95 + 0.1 * self.stay(Mode::Synergy, 1.0)),
         }
-    }
-
-    /// ECMS: the price of a battery J in fuel J at this SOC (never negative).
-    fn ecms_factor(&self) -> f32 {
-        let c = &self.cal;
-        (c.ecms_equivalence_factor + c.ecms_soc_gain_per_pct * (c.soc_target_pct - self.inputs.values.soc_pct)).max(0.0)
     }
 }

@@ -43,7 +43,7 @@ use serde::{Deserialize, Serialize};
 
 use actuation::Latches;
 pub(crate) use actuation::clamp_f32;
-pub use calibration::{Calibration, Strategy};
+pub use calibration::{Calibration, EcmsParams, Strategy};
 use decision::Decision;
 use faults::FaultMemory;
 use inputs::Inputs;
@@ -77,9 +77,26 @@ pub enum Mode {
 }
 
 impl Mode {
+    /// Every mode.
+    pub const ALL: [Mode; 8] = [
+        Mode::Startup,
+        Mode::Standby,
+        Mode::Charging,
+        Mode::IceOnly,
+        Mode::Synergy,
+        Mode::Manual,
+        Mode::Safe,
+        Mode::EngineStop,
+    ];
+
     /// The DBC's name for the mode (ActiveMode's value table).
     pub fn name(self) -> &'static str {
         self.status().name().unwrap_or("?")
+    }
+
+    /// The mode of a DBC name ([`Mode::name`]'s inverse).
+    pub fn from_name(name: &str) -> Option<Mode> {
+        Mode::ALL.into_iter().find(|m| m.name() == name)
     }
 
     fn status(self) -> EcuStatusActiveMode {

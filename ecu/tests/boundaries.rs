@@ -278,8 +278,8 @@ fn ecms_with_a_cheap_battery_still_keeps_the_soc_floor() {
     let at = |soc: f32| {
         let mut cal = Calibration::default();
         cal.strategy = hev_ecu::Strategy::Ecms;
-        cal.ecms_equivalence_factor = 0.0;
-        cal.ecms_soc_gain_per_pct = 0.0;
+        cal.ecms.equivalence_factor = 0.0;
+        cal.ecms.soc_gain_per_pct = 0.0;
         let mut b = Bench::with_calibration(cal);
         b.driver.throttle_pct = 30.0;
         b.car.soc_pct = soc;

@@ -25,6 +25,8 @@ pub enum CliError {
     Lines { count: u64, what: &'static str },
     #[error(transparent)]
     Sim(#[from] hev_sim::SimError),
+    #[error(transparent)]
+    Results(#[from] hev_sim::results::ResultsError),
     #[error("{0}")]
     Step(#[from] hev_plant::StepError),
     #[error(transparent)]

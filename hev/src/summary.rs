@@ -1,6 +1,7 @@
 //! The summary of a run that `hev run`, `hev plant` and `hev fil` print:
 //! settled values, Table 2's figures raw and corrected for the battery.
 use hev_plant::runs::summarise;
+use hev_sim::results::FuelBasis;
 
 /// The summary's header line.
 pub const SUMMARY_HEADER: &str = "run               engine        MG    vehicle       SOC         fuel     g/kWh     km/L    g/kWh*   km/L*  battery  modes";
@@ -12,10 +13,9 @@ pub const SUMMARY_FOOTER: &str = "  * fuel corrected for the battery's net energ
 
 /// One line of the summary: settled values, Table 2's figures raw and
 /// corrected for the charge balance, the mode sequence.
-pub fn summary_line(name: &str, r: &hev_plant::runs::RunResult, modes: &[&str], eta_chg: f64) -> String {
+pub fn summary_line(name: &str, r: &hev_plant::runs::RunResult, modes: &[&str], basis: &FuelBasis) -> String {
     let s = summarise(r);
-    let e = &r.plant.params().engine;
-    let c = s.corrected(eta_chg, e.fuel_density_g_per_l, e.fuel_lower_heating_value_mj_per_kg);
+    let c = basis.correct(&s);
     let mut seq: Vec<&str> = Vec::new();
     for m in modes {
         if seq.last() != Some(m) {

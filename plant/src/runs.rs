@@ -90,6 +90,96 @@ pub fn csv_values(s: &Sample) -> [f64; CSV_COLUMNS] {
     ]
 }
 
+/// A sample from its values in [`CSV_HEADER`]'s order ([`csv_values`]'s
+/// inverse). The fields the CSV does not carry (the MG drive's duty and
+/// limit flag, the battery's current limits, the service brake) are zero.
+pub fn from_csv_values(v: &[f64; CSV_COLUMNS]) -> Sample {
+    Sample {
+        time_s: v[0],
+        engine_speed_rpm: v[1],
+        engine_torque_nm: v[2],
+        turbine_speed_rpm: v[3],
+        mg_speed_rpm: v[4],
+        mg_torque_nm: v[5],
+        mg_current_a: v[6],
+        carrier_speed_rpm: v[7],
+        ring_speed_rpm: v[8],
+        sun_speed_rpm: v[9],
+        rear_wheel_speed_rpm: v[10],
+        front_wheel_speed_rpm: v[11],
+        vehicle_speed_kph: v[12],
+        soc_pct: v[13],
+        fuel_rate_g_per_s: v[14],
+        fuel_used_g: v[15],
+        distance_m: v[16],
+        battery_voltage_v: v[17],
+        battery_current_a: v[18],
+        sun_band_force_n: v[19],
+        ring_band_force_n: v[20],
+        sun_band_torque_nm: v[21],
+        ring_band_torque_nm: v[22],
+        slip_rear: v[23],
+        ..Sample::default()
+    }
+}
+
+/// Why a samples CSV could not be read: the line (1 is the header) and
+/// what was wrong there.
+#[derive(Debug, PartialEq)]
+pub struct CsvError {
+    /// The line, from 1.
+    pub line: usize,
+    /// What was wrong.
+    pub why: String,
+}
+
+impl core::fmt::Display for CsvError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "line {}: {}", self.line, self.why)
+    }
+}
+
+impl std::error::Error for CsvError {}
+
+/// Reads what [`write_csv`] wrote: the header must be [`CSV_HEADER`], and
+/// every row its number of finite values (a NaN or a cut line is refused,
+/// naming its line and column).
+pub fn read_csv<R: io::BufRead>(r: R) -> Result<Vec<Sample>, CsvError> {
+    let mut lines = r.lines();
+    let io_error = |line: usize, e: io::Error| CsvError { line, why: e.to_string() };
+    match lines.next() {
+        Some(Ok(h)) if h == CSV_HEADER => {}
+        Some(Ok(h)) => {
+            return Err(CsvError { line: 1, why: format!("not a samples CSV: the header is {h:?}, not hev's") });
+        }
+        Some(Err(e)) => return Err(io_error(1, e)),
+        None => return Err(CsvError { line: 1, why: "empty: no header".into() }),
+    }
+    let names: Vec<&str> = CSV_HEADER.split(',').collect();
+    let mut samples = Vec::new();
+    for (k, line) in lines.enumerate() {
+        let n = k + 2;
+        let line = line.map_err(|e| io_error(n, e))?;
+        let mut v = [0.0; CSV_COLUMNS];
+        let mut cells = line.split(',');
+        for (i, x) in v.iter_mut().enumerate() {
+            let cell = cells
+                .next()
+                .ok_or_else(|| CsvError { line: n, why: format!("{} values, {CSV_COLUMNS} expected", i) })?;
+            *x = cell
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| CsvError { line: n, why: format!("{} is {cell:?}, not a finite number", names[i]) })?;
+        }
+        if cells.next().is_some() {
+            return Err(CsvError { line: n, why: format!("more than {CSV_COLUMNS} values") });
+        }
+        samples.push(from_csv_values(&v));
+    }
+    Ok(samples)
+}
+
 /// Writes samples as CSV with a header row (full precision; time as
 /// [`exact_time`]).
 pub fn write_csv<W: Write>(mut w: W, samples: &[Sample]) -> io::Result<()> {
@@ -115,6 +205,32 @@ mod tests {
     }
 
     #[test]
+    fn a_csv_reads_back_as_the_samples_it_was_written_from() {
+        let a = crate::model::Sample {
+            time_s: 0.01,
+            engine_speed_rpm: 812.5,
+            soc_pct: 50.0,
+            slip_rear: -0.02,
+            ..Default::default()
+        };
+        let b = crate::model::Sample { time_s: 0.02, ring_speed_rpm: 1e-300, fuel_used_g: 1.0 / 3.0, ..a };
+        let mut buf = Vec::new();
+        super::write_csv(&mut buf, &[a, b]).unwrap();
+        assert_eq!(super::read_csv(&buf[..]).unwrap(), vec![a, b]);
+        // every column to its own field: distinct values come back in place
+        let v: [f64; super::CSV_COLUMNS] = core::array::from_fn(|i| i as f64 + 0.5);
+        assert_eq!(super::csv_values(&super::from_csv_values(&v)), v);
+        // what is wrong is named, with its line
+        let text = String::from_utf8(buf).unwrap();
+        let nan = text.replacen("812.5", "NaN", 1);
+        let e = super::read_csv(nan.as_bytes()).unwrap_err();
+        assert_eq!((e.line, e.to_string().contains("engine_speed_rpm is \"NaN\"")), (2, true), "{e}");
+        let cut = &text[..text.len() - 8];
+        assert_eq!(super::read_csv(cut.as_bytes()).unwrap_err().line, 3);
+        assert_eq!(super::read_csv("a,b\n1,2\n".as_bytes()).unwrap_err().line, 1);
+    }
+
+    #[test]
     fn times_print_as_the_steps_they_stand_for() {
         assert_eq!(exact_time(1.9999999999998905), "2");
         assert_eq!(exact_time(0.010000000000000002), "0.01");
@@ -130,7 +246,7 @@ mod tests {
 }
 
 /// The figures a run is judged by.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Summary {
     /// Mean over the last tenth of the run.
     pub settled_engine_speed_rpm: f64,
@@ -171,7 +287,7 @@ pub struct Summary {
 }
 
 /// How a run's fuel was corrected for the battery's charge balance.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum CorrectionMethod {
     /// SAE J1711's criterion: the net battery energy is within ±1 % of the
     /// fuel energy, so the raw fuel stands.
@@ -192,7 +308,7 @@ pub enum CorrectionMethod {
 }
 
 /// Table 2's figures corrected for the charge balance.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FuelCorrection {
     /// How.
     pub method: CorrectionMethod,

@@ -7,10 +7,9 @@ use std::path::Path;
 
 use hev_plant::VehicleParams;
 use hev_plant::table::interp2;
-use hev_sim::closed_loop::ClosedLoop;
 use hev_sim::cycle::Cycle;
-use hev_sim::cycle_results::{self, CycleResult, Powertrain};
-use hev_sim::scenario::CYCLE_INITIAL_SOC_PCT;
+use hev_sim::cycle_results::{self, Powertrain};
+use hev_sim::results::{CycleResults, Series};
 use plotters::prelude::*;
 
 use crate::{ReportError, mode_strip, panel, write_file};
@@ -18,43 +17,29 @@ use crate::{ReportError, mode_strip, panel, write_file};
 /// The cycles the report drives.
 pub const CYCLES: [&str; 2] = ["udds", "hwfet"];
 
-/// What the section produced.
-pub struct CycleSection {
-    /// Every car on every cycle.
-    pub results: Vec<CycleResult>,
-}
-
-/// Runs the cycles, writes `cycles.csv` and the plots into `dir`.
-pub fn write(
-    dir: &Path,
-    params: &VehicleParams,
-    eta_chg: f64,
-    progress: &mut impl FnMut(&str),
-) -> Result<CycleSection, ReportError> {
-    let mut results = Vec::new();
+/// Plots the cycles of a record (its runs' CSVs beside it) into `dir`,
+/// and writes `cycles.csv`.
+pub fn write(dir: &Path, record: &Path, c: &CycleResults, params: &VehicleParams) -> Result<(), ReportError> {
+    let folder = record.parent().unwrap_or(Path::new("."));
     for name in CYCLES {
         let cycle = Cycle::built_in(name).ok_or_else(|| ReportError::Plot(format!("no built-in cycle {name}")))?;
-        let mut runs = Vec::new();
-        for p in Powertrain::ALL {
-            progress(&format!("{name}, {}", p.name()));
-            let sc = cycle_results::scenario(&cycle, p, CYCLE_INITIAL_SOC_PCT);
-            let (res, r) = cycle_results::run(&sc, p, params, eta_chg)?;
-            results.push(res);
-            runs.push(r);
-        }
+        let series = |p: Powertrain| -> Result<Series, ReportError> {
+            let r = c.find(record, name, p)?;
+            Ok(Series::load(folder, &r.samples_csv, &r.modes)?)
+        };
         // the hybrid (the default rules) against the conventional car
-        plot_cycle(&dir.join(format!("{name}.png")), &cycle, &runs[0], &runs[2])?;
-        plot_bsfc(&dir.join(format!("{name}-bsfc.png")), name, params, &runs[0], &runs[2])?;
+        let (hybrid, conv) = (series(Powertrain::Hybrid)?, series(Powertrain::Conventional)?);
+        plot_cycle(&dir.join(format!("{name}.png")), &cycle, &hybrid, &conv)?;
+        plot_bsfc(&dir.join(format!("{name}-bsfc.png")), name, params, &hybrid, &conv)?;
     }
-    write_file(dir.join("cycles.csv"), cycle_results::to_csv(&results))?;
-    Ok(CycleSection { results })
+    write_file(dir.join("cycles.csv"), cycle_results::to_csv(&c.results()))
 }
 
 /// Speed against the target (both cars), the hybrid's SOC and mode.
-fn plot_cycle(path: &Path, cycle: &Cycle, hybrid: &ClosedLoop, conv: &ClosedLoop) -> Result<(), ReportError> {
-    let s = &hybrid.result.samples;
+fn plot_cycle(path: &Path, cycle: &Cycle, hybrid: &Series, conv: &Series) -> Result<(), ReportError> {
+    let s = &hybrid.samples;
     let t_end = cycle.duration_s();
-    let kph = |r: &ClosedLoop| r.result.samples.iter().map(|x| (x.time_s, x.vehicle_speed_kph)).collect::<Vec<_>>();
+    let kph = |r: &Series| r.samples.iter().map(|x| (x.time_s, x.vehicle_speed_kph)).collect::<Vec<_>>();
     let target: Vec<(f64, f64)> = cycle.time_s.iter().zip(&cycle.speed_mps).map(|(t, v)| (*t, v * 3.6)).collect();
     let root = BitMapBackend::new(path, (1400, 930)).into_drawing_area();
     root.fill(&WHITE).map_err(ReportError::plot)?;
@@ -107,8 +92,8 @@ fn plot_bsfc(
     path: &Path,
     name: &str,
     params: &VehicleParams,
-    hybrid: &ClosedLoop,
-    conv: &ClosedLoop,
+    hybrid: &Series,
+    conv: &Series,
 ) -> Result<(), ReportError> {
     let e = &params.engine;
     let (w_max, t_max) = (e.max_speed_rpm, 220.0);
@@ -156,7 +141,6 @@ fn plot_bsfc(
         [(conv, "conventional", RGBColor(214, 39, 40)), (hybrid, "hybrid", RGBColor(31, 119, 180))]
     {
         let pts: Vec<(f64, f64)> = r
-            .result
             .samples
             .iter()
             .step_by(10)
@@ -189,12 +173,13 @@ fn plot_bsfc(
 }
 
 /// The section in Markdown.
-pub fn markdown(c: &CycleSection) -> String {
+pub fn markdown(c: &CycleResults) -> String {
     let mut s = String::from(
         "## Drive cycles: EPA UDDS (city) and HWFET (highway)\n\nThe DRIVER node follows each trace (feed-forward on the trace plus PI on the speed error); the hybrid has the ECU in AUTO, charge-sustaining around 55 % SOC by its rules; hybrid-ecms the same ECU with the ECMS strategy (the mode with the least fuel power plus s(SOC) times battery power); the conventional car is the same car with ICE only requested throughout (its engine idles at every stop). Closed loop, every frame on the bus. Tracking is judged against the EPA's tolerance (±2 mph within ±1 s).\n\n| cycle | car | fuel | km | km/L | L/100 km | SOC | battery | km/L* | L/100 km* | time share stop/chg/ICE/syn | switches | EPA violations |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
-    for r in &c.results {
+    let results = c.results();
+    for r in &results {
         let m = &r.summary;
         let sh = |i: usize| format!("{:.0}", 100.0 * r.mode_share[i]);
         let _ = writeln!(
@@ -220,7 +205,7 @@ pub fn markdown(c: &CycleSection) -> String {
             r.tracking.violation_s
         );
     }
-    for (p, (raw, cor)) in cycle_results::combined(&c.results) {
+    for (p, (raw, cor)) in cycle_results::combined(&results) {
         let _ = writeln!(
             s,
             "\nEPA combined (55 % city, 45 % highway, on fuel per distance), {}: {raw:.2} L/100 km raw, {cor:.2} L/100 km corrected ({:.2} km/L).",

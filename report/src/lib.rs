@@ -5,19 +5,14 @@ use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use hev_plant::VehicleParams;
-use hev_plant::checks;
-use hev_plant::runs::{Summary, summarise, write_csv};
+use hev_plant::runs::Summary;
+use hev_sim::results::{CYCLES_FILE, Check, CycleResults, PaperResults, RUNS_FILE, ResultsError, Series, Table2Row};
 use plotters::prelude::*;
-
-use hev_sim::closed_loop::{self, ClosedLoop};
-use hev_sim::scenario::Scenario;
 
 pub mod cycles;
 pub mod trace;
 
-/// The paper's Table 2.
-pub const PAPER_TABLE2: [(&str, f64, f64); 2] = [("engine-drive", 370.339, 11.676), ("synergy", 313.504, 16.653)];
+pub use hev_sim::results::PAPER_TABLE2;
 
 /// What the paper says its figures show.
 pub const PAPER_FIGURES: [(&str, &str); 3] = [
@@ -28,41 +23,18 @@ pub const PAPER_FIGURES: [(&str, &str); 3] = [
 
 const CONTRADICTIONS: &str = include_str!("../../docs/contradictions.md");
 
-/// One row of the checks table.
-pub struct CheckRow {
-    /// What is checked.
-    pub name: String,
-    /// Closed form (or the bound).
-    pub expected: String,
-    /// Simulated.
-    pub simulated: String,
-    /// Error.
-    pub error: String,
-    /// Largest accepted error, or "identity" for a figure that holds by
-    /// construction (shown, not counted as a validation).
-    pub tolerance: String,
-    /// PASS, FAIL, or "identity".
-    pub result: String,
-}
-
-/// What `write` produced.
+/// What `write` rendered.
 pub struct Report {
     /// The folder.
     pub dir: PathBuf,
-    /// Per run: name, summary.
-    pub runs: Vec<(String, Summary)>,
-    /// Table 2: (run, our g/kWh, our km/L).
-    pub table2: Vec<(String, f64, f64)>,
-    /// Table 2 corrected for the charge balance: (g/kWh, km/L, net battery kJ).
-    pub table2_corrected: Vec<(f64, f64, f64)>,
-    /// The charge-path efficiency the correction used.
-    pub eta_chg: f64,
+    /// The paper's runs, as recorded.
+    pub paper: PaperResults,
+    /// The cycles, as recorded.
+    pub cycles: CycleResults,
+    /// Table 2.
+    pub table2: Table,
     /// The checks.
-    pub checks: Vec<CheckRow>,
-    /// Fig. 8: MG speed with ξ = 2 and ξ = 2.5.
-    pub fig8_mg_rpm: (f64, f64),
-    /// The drive cycles.
-    pub cycles: cycles::CycleSection,
+    pub checks: Table,
 }
 
 /// What stopped the report.
@@ -82,12 +54,9 @@ pub enum ReportError {
         /// Why.
         source: std::io::Error,
     },
-    /// A run failed.
+    /// A record could not be read.
     #[error(transparent)]
-    Sim(#[from] hev_sim::SimError),
-    /// A check's run failed.
-    #[error("check: {0}")]
-    Check(#[from] hev_plant::StepError),
+    Results(#[from] ResultsError),
 }
 
 impl ReportError {
@@ -130,7 +99,7 @@ fn mode_colour(m: &str) -> RGBColor {
     }
 }
 
-type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
+type Curve<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
 
 /// A horizontal reference line: the value and what it is (a paper figure).
 type Reference<'a> = (f64, &'a str);
@@ -153,7 +122,7 @@ fn tick_text(v: f64, step: f64) -> String {
 }
 
 /// The corner of the plot where the legend covers the fewest points.
-fn legend_corner(series: &[Series<'_>], x: (f64, f64), y: (f64, f64)) -> SeriesLabelPosition {
+fn legend_corner(series: &[Curve<'_>], x: (f64, f64), y: (f64, f64)) -> SeriesLabelPosition {
     let corners = [
         (SeriesLabelPosition::UpperRight, true, true),
         (SeriesLabelPosition::UpperLeft, false, true),
@@ -179,7 +148,7 @@ fn panel(
     title: &str,
     y_label: &str,
     t_end: f64,
-    series: &[Series<'_>],
+    series: &[Curve<'_>],
     refs: &[Reference<'_>],
 ) -> Result<(), ReportError> {
     let (mut lo, mut hi) = (f64::MAX, f64::MIN);
@@ -256,8 +225,8 @@ fn panel(
 
 /// Plots one run: speeds (Figs. 7-9), vehicle speed, SOC, battery current,
 /// band forces, and the ECU's mode as a band along the time axis.
-pub fn plot_run(path: &Path, title: &str, r: &ClosedLoop, paper: &[Reference<'_>]) -> Result<(), ReportError> {
-    let s = &r.result.samples;
+pub fn plot_run(path: &Path, title: &str, r: &Series, paper: &[Reference<'_>]) -> Result<(), ReportError> {
+    let s = &r.samples;
     let t_end = s.last().map(|x| x.time_s).unwrap_or(1.0).max(0.01);
     let col = |f: fn(&hev_plant::Sample) -> f64| s.iter().map(|x| (x.time_s, f(x))).collect::<Vec<_>>();
     let root = BitMapBackend::new(path, (1100, 1530)).into_drawing_area();
@@ -367,160 +336,215 @@ fn mode_strip(
     Ok(())
 }
 
-/// A figure that holds by construction: shown, marked "identity".
-fn identity(name: String, expected: String, simulated: String, error: String) -> CheckRow {
-    CheckRow { name, expected, simulated, error, tolerance: "identity".into(), result: "identity".into() }
+/// A table computed once and rendered as CSV, Markdown, HTML and text:
+/// the same cells in each.
+pub struct Table {
+    /// The columns.
+    pub columns: Vec<Column>,
+    /// The rows.
+    pub rows: Vec<Row>,
 }
 
-fn audit_row(a: &hev_plant::audit::Audit) -> CheckRow {
-    CheckRow {
-        name: a.name.into(),
-        expected: format!("{:.4}", a.expected),
-        simulated: format!("{:.4}", a.simulated),
-        error: format!("{:.2e}", (a.simulated - a.expected).abs()),
-        tolerance: format!("{:.2e}: {}", a.tolerance, a.reason),
-        result: if a.pass { "PASS" } else { "FAIL" }.into(),
-    }
+/// A column of a [`Table`].
+pub struct Column {
+    /// Its heading on a page.
+    pub title: &'static str,
+    /// Its CSV header.
+    pub key: &'static str,
+    /// Where a page's cells carry an id, its last part (`PREFIX-ROW-ID`).
+    pub id: Option<&'static str>,
 }
 
-/// The checks of the runs: the identities (eq. 7 at every sample, eq. 2
-/// across SOC, the booked energy residual), shown as such, then the audit's
-/// checks that could fail, with PASS/FAIL.
-fn check_rows(
-    params: &VehicleParams,
-    runs: &[(String, ClosedLoop)],
-    r25: &ClosedLoop,
-) -> Result<Vec<CheckRow>, ReportError> {
-    let mut checks_rows = Vec::new();
-    let xi_runs = runs.iter().map(|(n, r)| (n.as_str(), r, params.psd.ring_to_sun_ratio));
-    for (name, r, xi) in xi_runs.chain(std::iter::once(("recharge-xi-2.5", r25, 2.5))) {
-        let e = checks::eq7_max_rel_error(&r.result.samples, xi);
-        checks_rows.push(identity(
-            format!("eq. (7), {name}: (1+ξ)ω_c = ω_s + ξω_r at every sample (the sun's speed is eliminated by it)"),
-            "0".into(),
-            format!("max residual {e:.1e}"),
-            format!("{e:.1e}"),
-        ));
-    }
-    let syn = &runs[2].1;
-    let e2 = checks::eq2_max_error_v(params, &syn.result.samples);
-    checks_rows.push(identity(
-        "eq. (2): terminal voltage across SOC (synergy run; the model's own formula)".into(),
-        "V_o(1 − α(1−x)/(1 − β(1−x))) − R·I".into(),
-        format!("max deviation {e2:.4} V"),
-        format!("{e2:.1e} V"),
-    ));
-    for (name, r) in runs {
-        let s = summarise(&r.result);
-        checks_rows.push(identity(
-            format!("booked energy residual, {name} (sums the solve's own forces)"),
-            "sources = Δstored + losses".into(),
-            format!("residual {:.1e} of the sources", s.energy_residual_rel),
-            format!("{:.1e}", s.energy_residual_rel.abs()),
-        ));
-    }
-    // The checks that could fail (plant::audit; `hev audit`).
-    for a in hev_plant::audit::all(params)? {
-        checks_rows.push(audit_row(&a));
-    }
-    Ok(checks_rows)
+/// A row of a [`Table`].
+pub struct Row {
+    /// Its key in the page's ids.
+    pub key: String,
+    /// One text per column.
+    pub cells: Vec<String>,
 }
 
-/// Runs the paper's scenarios closed loop and writes the report folder.
-pub fn write(dir: &Path, params: &VehicleParams, mut progress: impl FnMut(&str)) -> Result<Report, ReportError> {
-    register_font()?;
-    fs::create_dir_all(dir).map_err(|source| ReportError::Io { path: dir.to_path_buf(), source })?;
-    let mut runs: Vec<(String, ClosedLoop)> = Vec::new();
-    for name in ["engine-drive", "recharge", "synergy"] {
-        progress(name);
-        let sc = Scenario::load(name).map_err(hev_sim::SimError::from)?;
-        runs.push((name.to_string(), closed_loop::run(&sc, params, None, false)?));
+impl Table {
+    /// RFC 4180: a cell with a comma, a quote or a line break quoted.
+    pub fn csv(&self) -> String {
+        let cell = |c: &str| {
+            if c.contains([',', '"', '\n']) { format!("\"{}\"", c.replace('"', "\"\"")) } else { c.to_string() }
+        };
+        let mut s = self.columns.iter().map(|c| c.key).collect::<Vec<_>>().join(",");
+        s.push('\n');
+        for r in &self.rows {
+            s.push_str(&r.cells.iter().map(|c| cell(c)).collect::<Vec<_>>().join(","));
+            s.push('\n');
+        }
+        s
     }
-    progress("recharge, xi = 2.5");
-    let mut p25 = params.clone();
-    p25.psd.ring_to_sun_ratio = 2.5;
-    let r25 = closed_loop::run(&Scenario::load("recharge").map_err(hev_sim::SimError::from)?, &p25, None, false)?;
-    progress("analytical checks");
-    let checks_rows = check_rows(params, &runs, &r25)?;
-    progress("plots");
-    let mut summaries = Vec::new();
-    for (name, r) in &runs {
-        let csv = dir.join(format!("{name}.csv"));
-        fs::File::create(&csv)
-            .and_then(|f| write_csv(std::io::BufWriter::new(f), &r.result.samples))
-            .map_err(|source| ReportError::Io { path: csv, source })?;
-        let mut modes = String::from("time_s,ecu_mode\n");
-        let mut last = "";
-        for (x, m) in r.result.samples.iter().zip(&r.modes) {
-            if m.name() != last {
-                let _ = writeln!(modes, "{},{}", x.time_s, m.name());
-                last = m.name();
+
+    /// A Markdown table.
+    pub fn markdown(&self) -> String {
+        let mut s = format!("| {} |\n", self.columns.iter().map(|c| c.title).collect::<Vec<_>>().join(" | "));
+        let _ = writeln!(s, "|{}", "---|".repeat(self.columns.len()));
+        for r in &self.rows {
+            let _ =
+                writeln!(s, "| {} |", r.cells.iter().map(|c| c.replace('|', "\\|")).collect::<Vec<_>>().join(" | "));
+        }
+        s
+    }
+
+    /// An HTML table with id `prefix`; the cells of a column with an id are
+    /// `PREFIX-ROW-ID`, for a test (or a script) to read them.
+    pub fn html(&self, prefix: &str) -> String {
+        let mut s = format!("<table id=\"{prefix}\"><tr>");
+        for c in &self.columns {
+            let _ = write!(s, "<th>{}</th>", esc(c.title));
+        }
+        s.push_str("</tr>");
+        for r in &self.rows {
+            s.push_str("<tr>");
+            for (c, x) in self.columns.iter().zip(&r.cells) {
+                match c.id {
+                    Some(id) => {
+                        let _ = write!(s, "<td id=\"{prefix}-{}-{id}\">{}</td>", esc(&r.key), esc(x));
+                    }
+                    None => {
+                        let _ = write!(s, "<td>{}</td>", esc(x));
+                    }
+                }
             }
+            s.push_str("</tr>");
+        }
+        s.push_str("</table>");
+        s
+    }
+
+    /// Columns aligned for a terminal.
+    pub fn text(&self) -> String {
+        let width = |i: usize| {
+            self.rows.iter().map(|r| r.cells[i].chars().count()).chain([self.columns[i].title.chars().count()]).max()
+        };
+        let widths: Vec<usize> = (0..self.columns.len()).map(|i| width(i).unwrap_or(0)).collect();
+        let line = |cells: Vec<&str>| {
+            let parts: Vec<String> = cells.iter().zip(&widths).map(|(c, w)| format!("{c:<w$}")).collect();
+            parts.join("  ").trim_end().to_string() + "\n"
+        };
+        let mut s = line(self.columns.iter().map(|c| c.title).collect());
+        for r in &self.rows {
+            s.push_str(&line(r.cells.iter().map(String::as_str).collect()));
+        }
+        s
+    }
+}
+
+fn opt(v: Option<f64>, p: usize) -> String {
+    v.map_or_else(|| "-".to_string(), |x| format!("{x:.p$}"))
+}
+
+/// Table 2: the paper's figures beside the rig's, raw and corrected.
+pub fn table2(rows: &[Table2Row]) -> Table {
+    let col = |title, key, id| Column { title, key, id };
+    Table {
+        columns: vec![
+            col("run", "run", None),
+            col("g/kWh, paper", "paper_g_per_kwh", None),
+            col("g/kWh, rig", "rig_g_per_kwh", Some("g_per_kwh")),
+            col("g/kWh*, rig", "rig_corrected_g_per_kwh", Some("corrected_g_per_kwh")),
+            col("km/L, paper", "paper_km_per_l", None),
+            col("km/L, rig", "rig_km_per_l", Some("km_per_l")),
+            col("km/L*, rig", "rig_corrected_km_per_l", Some("corrected_km_per_l")),
+            col("battery net, kJ", "battery_net_kj", None),
+        ],
+        rows: rows
+            .iter()
+            .map(|r| Row {
+                key: r.run.to_string(),
+                cells: vec![
+                    r.run.to_string(),
+                    r.paper_g_per_kwh.to_string(),
+                    opt(r.g_per_kwh, 1),
+                    opt(r.corrected_g_per_kwh, 1),
+                    r.paper_km_per_l.to_string(),
+                    opt(r.km_per_l, 2),
+                    opt(r.corrected_km_per_l, 2),
+                    format!("{:.0}", r.battery_net_kj),
+                ],
+            })
+            .collect(),
+    }
+}
+
+/// The analytical checks; rows keyed by their index.
+pub fn checks_table(checks: &[Check]) -> Table {
+    let col = |title, key, id| Column { title, key, id };
+    Table {
+        columns: vec![
+            col("check", "check", None),
+            col("expected", "expected", None),
+            col("simulated", "simulated", None),
+            col("error", "error", None),
+            col("tolerance", "tolerance", None),
+            col("result", "result", Some("result")),
+        ],
+        rows: checks
+            .iter()
+            .enumerate()
+            .map(|(i, c)| Row {
+                key: i.to_string(),
+                cells: vec![
+                    c.name.clone(),
+                    c.expected.clone(),
+                    c.simulated.clone(),
+                    c.error.clone(),
+                    c.tolerance.clone(),
+                    c.verdict.name().to_string(),
+                ],
+            })
+            .collect(),
+    }
+}
+
+/// The folder whose records a report renders: `hev run all`'s, with `hev
+/// cycles`' in its `cycles/` (as ci/main writes them).
+pub fn records(results: &Path) -> (PathBuf, PathBuf) {
+    (results.join(RUNS_FILE), results.join("cycles").join(CYCLES_FILE))
+}
+
+/// Renders the report of the records in `results` ([`records`]) into
+/// `dir`: simulates nothing. The runs' CSVs the page links are copied in,
+/// so that the folder opens on its own.
+pub fn write(dir: &Path, results: &Path, mut progress: impl FnMut(&str)) -> Result<Report, ReportError> {
+    register_font()?;
+    let (runs_path, cycles_path) = records(results);
+    let paper = PaperResults::load(&runs_path)?;
+    let cycles = CycleResults::load(&cycles_path)?;
+    fs::create_dir_all(dir).map_err(|source| ReportError::Io { path: dir.to_path_buf(), source })?;
+    for (name, fig) in PAPER_FIGURES {
+        progress(name);
+        let Some(rec) = paper.run(name) else { continue };
+        let series = Series::load(results, &rec.samples_csv, &rec.modes)?;
+        let csv = dir.join(format!("{name}.csv"));
+        if results.join(&rec.samples_csv) != csv {
+            fs::copy(results.join(&rec.samples_csv), &csv).map_err(|source| ReportError::Io { path: csv, source })?;
+        }
+        let mut modes = String::from("time_s,ecu_mode\n");
+        for c in &rec.modes {
+            let _ = writeln!(modes, "{},{}", hev_plant::runs::exact_time(c.time_s), c.mode);
         }
         write_file(dir.join(format!("{name}-modes.csv")), modes)?;
-        let fig = PAPER_FIGURES.iter().find(|(n, _)| n == name).map(|(_, f)| *f).unwrap_or("");
         let fig = fig.split(':').next().unwrap_or(fig);
         let how = if name == "synergy" { "Synergy requested" } else { "the ECU in AUTO" };
-        let paper: &[Reference<'_>] = match name.as_str() {
+        let refs: &[Reference<'_>] = match name {
             "engine-drive" => &[(1500.0, "Fig. 7, engine (≈)")],
             "recharge" => &[(1100.0, "Fig. 8, engine"), (3850.0, "Fig. 8, MG")],
             "synergy" => &[(1500.0, "Fig. 9, engine (≈)")],
             _ => &[],
         };
-        plot_run(&dir.join(format!("{name}.png")), &format!("{name}, closed loop with {how} ({fig})"), r, paper)?;
-        summaries.push((name.clone(), summarise(&r.result)));
+        plot_run(&dir.join(format!("{name}.png")), &format!("{name}, closed loop with {how} ({fig})"), &series, refs)?;
     }
-    let r25_summary = summarise(&r25.result);
-    let fig8 = (summaries[1].1.settled_mg_speed_rpm, r25_summary.settled_mg_speed_rpm);
-    let table2: Vec<(String, f64, f64)> = PAPER_TABLE2
-        .iter()
-        .map(|(n, _, _)| {
-            let s = &summaries.iter().find(|(m, _)| m == n).map(|(_, s)| *s);
-            let s = s.unwrap_or_else(|| summaries[0].1);
-            (n.to_string(), s.fuel_consumption_g_per_kwh.unwrap_or(f64::NAN), s.mileage_km_per_l.unwrap_or(f64::NAN))
-        })
-        .collect();
-    let eta_chg = hev_sim::open_loop::charge_path_efficiency(params)?;
-    let table2_corrected: Vec<(f64, f64, f64)> = PAPER_TABLE2
-        .iter()
-        .map(|(n, _, _)| {
-            let s = summaries.iter().find(|(m, _)| m == n).map(|(_, s)| *s).unwrap_or_else(|| summaries[0].1);
-            let e = &params.engine;
-            let c = s.corrected(eta_chg, e.fuel_density_g_per_l, e.fuel_lower_heating_value_mj_per_kg);
-            (
-                c.fuel_consumption_g_per_kwh.unwrap_or(f64::NAN),
-                c.mileage_km_per_l.unwrap_or(f64::NAN),
-                s.battery_net_kwh * 3600.0,
-            )
-        })
-        .collect();
-    let mut t2 = String::from(
-        "run,paper_g_per_kwh,rig_g_per_kwh,paper_km_per_l,rig_km_per_l,rig_corrected_g_per_kwh,rig_corrected_km_per_l,battery_net_kj\n",
-    );
-    for (((n, pg, pk), (_, g, k)), (cg, ck, kj)) in PAPER_TABLE2.iter().zip(&table2).zip(&table2_corrected) {
-        let _ = writeln!(t2, "{n},{pg},{g:.1},{pk},{k:.2},{cg:.1},{ck:.2},{kj:.0}");
-    }
-    write_file(dir.join("table2.csv"), t2)?;
-    let mut ck = String::from("check,expected,simulated,error,tolerance,result\n");
-    for c in &checks_rows {
-        let _ = writeln!(
-            ck,
-            "\"{}\",\"{}\",\"{}\",{},\"{}\",{}",
-            c.name, c.expected, c.simulated, c.error, c.tolerance, c.result
-        );
-    }
-    write_file(dir.join("checks.csv"), ck)?;
-    let cycles = cycles::write(dir, params, eta_chg, &mut progress)?;
-    let report = Report {
-        dir: dir.to_path_buf(),
-        runs: summaries,
-        table2,
-        table2_corrected,
-        eta_chg,
-        checks: checks_rows,
-        fig8_mg_rpm: fig8,
-        cycles,
-    };
+    let table2 = table2(&paper.table2());
+    write_file(dir.join("table2.csv"), table2.csv())?;
+    let checks = checks_table(&paper.checks);
+    write_file(dir.join("checks.csv"), checks.csv())?;
+    progress("cycles");
+    cycles::write(dir, &cycles_path, &cycles, &paper.vehicle)?;
+    let report = Report { dir: dir.to_path_buf(), paper, cycles, table2, checks };
     write_file(dir.join("report.md"), markdown(&report))?;
     write_file(dir.join("report.html"), html(&report))?;
     Ok(report)
@@ -549,37 +573,28 @@ fn markdown(r: &Report) -> String {
         "# The paper's results, reproduced by the rig\n\nECU firmware and plant model closed loop on the in-process bus: the ECU chooses the mode itself (AUTO) in the engine-drive and recharge runs; in the synergy run the driver selects Synergy, as the paper's user does (AUTO launches in ICE only).\n\n",
     );
     for (name, fig) in PAPER_FIGURES {
-        let sum = r.runs.iter().find(|(n, _)| n == name).map(|(_, s)| *s);
         let _ = writeln!(s, "## {name}\n\n{fig}.\n\n![{name}]({name}.png)\n");
-        if let Some(x) = sum {
-            let _ = writeln!(s, "{} Data: [{name}.csv]({name}.csv), [modes]({name}-modes.csv).\n", settled_text(&x));
+        if let Some(x) = r.paper.run(name) {
+            let _ = writeln!(
+                s,
+                "{} Data: [{name}.csv]({name}.csv), [modes]({name}-modes.csv).\n",
+                settled_text(&x.summary)
+            );
         }
     }
+    let fig8 = r.paper.fig8_mg_rpm().unwrap_or((f64::NAN, f64::NAN));
     let _ = writeln!(
         s,
         "### Fig. 8's MG speed\n\n| ring-to-sun ratio ξ | MG speed, rig | Fig. 8 |\n|---|---|---|\n| 2 (appendix) | {:.0} rpm | 3850 rpm |\n| 2.5 | {:.0} rpm | 3850 rpm |\n\n{FIG8_NOTE}\n",
-        r.fig8_mg_rpm.0, r.fig8_mg_rpm.1
+        fig8.0, fig8.1
     );
+    let _ = writeln!(s, "## Table 2\n\n{}", r.table2.markdown());
+    let _ = writeln!(s, "\\* corrected for the charge balance, eta_chg = {:.3}.", r.paper.basis.charge_path_efficiency);
     let _ = writeln!(
         s,
-        "## Table 2\n\n| run | g/kWh, paper | g/kWh, rig | g/kWh*, rig | km/L, paper | km/L, rig | km/L*, rig | battery net |\n|---|---|---|---|---|---|---|---|"
+        "\n{DEFINITIONS}\n\n{DIFFERENCE}\n\nData: [table2.csv](table2.csv).\n\n## Analytical checks\n\nRows marked identity hold by construction and validate nothing; the PASS/FAIL rows are recomputed from the logged signals and closed forms and fail on a broken vehicle (`hev audit --vehicle plant/vehicles/broken/tr3.toml`).\n\n"
     );
-    for (((n, pg, pk), (_, g, k)), (cg, ck, kj)) in PAPER_TABLE2.iter().zip(&r.table2).zip(&r.table2_corrected) {
-        let _ = writeln!(s, "| {n} | {pg} | {g:.1} | {cg:.1} | {pk} | {k:.2} | {ck:.2} | {kj:.0} kJ |");
-    }
-    let _ = writeln!(s, "\n\\* corrected for the charge balance, eta_chg = {:.3}.", r.eta_chg);
-    let _ = writeln!(
-        s,
-        "\n{DEFINITIONS}\n\n{DIFFERENCE}\n\nData: [table2.csv](table2.csv).\n\n## Analytical checks\n\nRows marked identity hold by construction and validate nothing; the PASS/FAIL rows are recomputed from the logged signals and closed forms and fail on a broken vehicle (`hev audit --vehicle plant/vehicles/broken/tr3.toml`).\n\n| check | expected | simulated | error | tolerance | result |\n|---|---|---|---|---|---|"
-    );
-    for c in &r.checks {
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {} | {} | {} |",
-            c.name, c.expected, c.simulated, c.error, c.tolerance, c.result
-        );
-    }
-    let _ = writeln!(s, "\nData: [checks.csv](checks.csv).\n");
+    let _ = writeln!(s, "{}\nData: [checks.csv](checks.csv).\n", r.checks.markdown());
     s.push_str(&cycles::markdown(&r.cycles));
     s.push_str(&CONTRADICTIONS.replacen("# ", "## ", 1));
     s
@@ -619,49 +634,33 @@ fn html(r: &Report) -> String {
     s.push_str("<h1>The paper's results, reproduced by the rig</h1><p>ECU firmware and plant model closed loop on the in-process bus: the ECU chooses the mode itself (AUTO) in the engine-drive and recharge runs; in the synergy run the driver selects Synergy, as the paper's user does (AUTO launches in ICE only).</p>");
     for (name, fig) in PAPER_FIGURES {
         let _ = write!(s, "<h2>{name}</h2><p>{}.</p><img src=\"{name}.png\" alt=\"{name} run\">", esc(fig));
-        if let Some((_, x)) = r.runs.iter().find(|(n, _)| n == name) {
+        if let Some(x) = r.paper.run(name) {
             let _ = write!(
                 s,
                 "<p>{} Data: <a href=\"{name}.csv\">{name}.csv</a>, <a href=\"{name}-modes.csv\">modes</a>.</p>",
-                esc(&settled_text(x))
+                esc(&settled_text(&x.summary))
             );
         }
     }
+    let fig8 = r.paper.fig8_mg_rpm().unwrap_or((f64::NAN, f64::NAN));
     let _ = write!(
         s,
         "<h3>Fig. 8's MG speed</h3><table><tr><th>ring-to-sun ratio ξ</th><th>MG speed, rig</th><th>Fig. 8</th></tr><tr><td>2 (appendix)</td><td id=\"fig8-xi2\">{:.0} rpm</td><td>3850 rpm</td></tr><tr><td>2.5</td><td id=\"fig8-xi25\">{:.0} rpm</td><td>3850 rpm</td></tr></table><p>{}</p>",
-        r.fig8_mg_rpm.0,
-        r.fig8_mg_rpm.1,
+        fig8.0,
+        fig8.1,
         esc(FIG8_NOTE)
     );
-    s.push_str("<h2>Table 2</h2><table id=\"table2\"><tr><th>run</th><th>g/kWh, paper</th><th>g/kWh, rig</th><th>g/kWh*, rig</th><th>km/L, paper</th><th>km/L, rig</th><th>km/L*, rig</th><th>battery net</th></tr>");
-    for (((n, pg, pk), (_, g, k)), (cg, ck, kj)) in PAPER_TABLE2.iter().zip(&r.table2).zip(&r.table2_corrected) {
-        let _ = write!(
-            s,
-            "<tr><td>{n}</td><td>{pg}</td><td id=\"t2-{n}-g_per_kwh\">{g:.1}</td><td id=\"t2-{n}-corrected_g_per_kwh\">{cg:.1}</td><td>{pk}</td><td id=\"t2-{n}-km_per_l\">{k:.2}</td><td id=\"t2-{n}-corrected_km_per_l\">{ck:.2}</td><td>{kj:.0} kJ</td></tr>"
-        );
-    }
+    let _ = write!(s, "<h2>Table 2</h2>{}", r.table2.html("t2"));
     let _ = write!(
         s,
-        "</table><p>* corrected for the charge balance, eta_chg = {:.3}.</p><p>{}</p><p>{}</p><p>Data: <a href=\"table2.csv\">table2.csv</a>.</p>",
-        r.eta_chg,
+        "<p>* corrected for the charge balance, eta_chg = {:.3}.</p><p>{}</p><p>{}</p><p>Data: <a href=\"table2.csv\">table2.csv</a>.</p>",
+        r.paper.basis.charge_path_efficiency,
         esc(DEFINITIONS),
         esc(DIFFERENCE)
     );
-    s.push_str("<h2>Analytical checks</h2><p>Rows marked identity hold by construction and validate nothing; the PASS/FAIL rows are recomputed from the logged signals and closed forms and fail on a broken vehicle (hev audit --vehicle plant/vehicles/broken/tr3.toml).</p><table id=\"checks\"><tr><th>check</th><th>expected</th><th>simulated</th><th>error</th><th>tolerance</th><th>result</th></tr>");
-    for (i, c) in r.checks.iter().enumerate() {
-        let _ = write!(
-            s,
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td id=\"check-{i}-result\">{}</td></tr>",
-            esc(&c.name),
-            esc(&c.expected),
-            esc(&c.simulated),
-            esc(&c.error),
-            esc(&c.tolerance),
-            esc(&c.result)
-        );
-    }
-    s.push_str("</table><p>Data: <a href=\"checks.csv\">checks.csv</a>.</p>");
+    s.push_str("<h2>Analytical checks</h2><p>Rows marked identity hold by construction and validate nothing; the PASS/FAIL rows are recomputed from the logged signals and closed forms and fail on a broken vehicle (hev audit --vehicle plant/vehicles/broken/tr3.toml).</p>");
+    s.push_str(&r.checks.html("check"));
+    s.push_str("<p>Data: <a href=\"checks.csv\">checks.csv</a>.</p>");
     s.push_str(&md_to_html(&cycles::markdown(&r.cycles).replacen("## ", "# ", 1)));
     s.push_str(&md_to_html(CONTRADICTIONS));
     // A self-check a browser runs on load: how many images decoded.
@@ -671,7 +670,26 @@ fn html(r: &Report) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::{legend_corner, md_to_html, tick_text};
+    use super::{Column, Row, Table, legend_corner, md_to_html, tick_text};
+
+    #[test]
+    fn a_table_renders_the_same_cells_everywhere() {
+        let t = Table {
+            columns: vec![
+                Column { title: "run", key: "run", id: None },
+                Column { title: "km/L, rig", key: "rig_km_per_l", id: Some("km_per_l") },
+            ],
+            rows: vec![
+                Row { key: "a".into(), cells: vec!["x, \"y\"".into(), "7.32".into()] },
+                Row { key: "b<".into(), cells: vec!["p|q".into(), "-".into()] },
+            ],
+        };
+        assert_eq!(t.csv(), "run,rig_km_per_l\n\"x, \"\"y\"\"\",7.32\np|q,-\n");
+        assert_eq!(t.markdown(), "| run | km/L, rig |\n|---|---|\n| x, \"y\" | 7.32 |\n| p\\|q | - |\n");
+        let h = t.html("t2");
+        assert!(h.contains("<td id=\"t2-a-km_per_l\">7.32</td>") && h.contains("id=\"t2-b&lt;-km_per_l\""), "{h}");
+        assert_eq!(t.text(), "run     km/L, rig\nx, \"y\"  7.32\np|q     -\n");
+    }
     use plotters::prelude::{RGBColor, SeriesLabelPosition};
 
     #[test]

@@ -10,7 +10,7 @@ use hev_sim::candump;
 use hev_sim::trace::{Timing, TraceDecoder, Value};
 use plotters::prelude::*;
 
-use crate::{ReportError, Series, mode_strip, panel, write_file};
+use crate::{Curve, ReportError, mode_strip, panel, write_file};
 
 /// One message's traffic in the trace.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -136,7 +136,7 @@ fn plot(
     head.draw(&Text::new(title, (10, 10), ("sans-serif", 20).into_font())).map_err(ReportError::plot)?;
     let (body, strip) = body.split_vertically(1160);
     let rows = body.split_evenly((4, 1));
-    let speeds: [Series<'_>; 3] = [
+    let speeds: [Curve<'_>; 3] = [
         ("engine", RGBColor(31, 119, 180), get("PLANT_Engine", "EngineSpeed")),
         ("MG (sun)", RGBColor(214, 39, 40), get("PLANT_MotorGenerator", "MgSpeed")),
         ("carrier", RGBColor(127, 127, 127), get("PLANT_Psd", "CarrierSpeed")),

@@ -211,7 +211,7 @@ impl Cycle {
 }
 
 /// Tracking against the EPA's tolerance (±2 mph within ±1 s).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Tracking {
     /// Times the speed left the envelope.
     pub violations: u32,

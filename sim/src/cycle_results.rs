@@ -12,10 +12,12 @@ use hev_plant::runs::{FuelCorrection, Summary, summarise};
 use crate::SimError;
 use crate::closed_loop::{self, ClosedLoop};
 use crate::cycle::{Cycle, Tracking};
+use crate::results::FuelBasis;
 use crate::scenario::Scenario;
 
 /// Which car drives the cycle.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum Powertrain {
     /// The ECU in AUTO (charge-sustaining, engine stop at a standstill).
     Hybrid,
@@ -57,7 +59,7 @@ pub const MODES: [Mode; 6] =
     [Mode::EngineStop, Mode::Charging, Mode::IceOnly, Mode::Synergy, Mode::Startup, Mode::Safe];
 
 /// One car on one cycle.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct CycleResult {
     /// The cycle's name.
     pub cycle: String,
@@ -114,9 +116,9 @@ pub fn run(
     sc: &Scenario,
     powertrain: Powertrain,
     params: &VehicleParams,
-    charge_efficiency: f64,
+    basis: &FuelBasis,
 ) -> Result<(CycleResult, ClosedLoop), SimError> {
-    run_calibrated(sc, powertrain, powertrain.calibration(), params, charge_efficiency)
+    run_calibrated(sc, powertrain, powertrain.calibration(), params, basis)
 }
 
 /// As [`run`], with the ECU flashed with `cal` (a tuned ECMS, a new
@@ -126,29 +128,22 @@ pub fn run_calibrated(
     powertrain: Powertrain,
     cal: hev_ecu::Calibration,
     params: &VehicleParams,
-    charge_efficiency: f64,
+    basis: &FuelBasis,
 ) -> Result<(CycleResult, ClosedLoop), SimError> {
     let cycle = sc.speed_trace.as_ref().ok_or_else(|| SimError::NoCycle { scenario: sc.name.clone() })?;
     let r = closed_loop::run_with(sc, params, cal, None, false)?;
-    let res = judge(cycle, powertrain, &r, params, charge_efficiency);
+    let res = judge(cycle, powertrain, &r, basis);
     Ok((res, r))
 }
 
 /// The figures of a finished cycle run.
-pub fn judge(
-    cycle: &Cycle,
-    powertrain: Powertrain,
-    r: &ClosedLoop,
-    params: &VehicleParams,
-    charge_efficiency: f64,
-) -> CycleResult {
+pub fn judge(cycle: &Cycle, powertrain: Powertrain, r: &ClosedLoop, basis: &FuelBasis) -> CycleResult {
     let samples = &r.result.samples;
     let times: Vec<f64> = samples.iter().map(|s| s.time_s).collect();
     let speeds: Vec<f64> = samples.iter().map(|s| s.vehicle_speed_kph / 3.6).collect();
     let tracking = cycle.tracking(&times, &speeds);
     let summary = summarise(&r.result);
-    let e = &params.engine;
-    let corrected = summary.corrected(charge_efficiency, e.fuel_density_g_per_l, e.fuel_lower_heating_value_mj_per_kg);
+    let corrected = basis.correct(&summary);
     let (mode_share, switches) = mode_share_and_switches(&r.modes);
     CycleResult {
         cycle: cycle.name.clone(),
@@ -158,7 +153,7 @@ pub fn judge(
         tracking,
         mode_share,
         mode_switches: switches,
-        fuel_density_g_per_l: e.fuel_density_g_per_l,
+        fuel_density_g_per_l: basis.fuel_density_g_per_l,
     }
 }
 

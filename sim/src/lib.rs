@@ -20,6 +20,7 @@ pub mod live;
 pub mod open_loop;
 pub mod pacing;
 pub mod plant_node;
+pub mod results;
 pub mod scenario;
 pub mod trace;
 

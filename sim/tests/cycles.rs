@@ -11,8 +11,8 @@ fn cycle(name: &str) -> Cycle {
 }
 
 fn drive(params: &VehicleParams, sc: &hev_sim::Scenario, p: Powertrain) -> CycleResult {
-    let eta = hev_sim::open_loop::charge_path_efficiency(params).unwrap();
-    let (r, run) = cycle_results::run(sc, p, params, eta).unwrap();
+    let basis = hev_sim::results::FuelBasis::of(params).unwrap();
+    let (r, run) = cycle_results::run(sc, p, params, &basis).unwrap();
     assert_no_subnormal_state(&run.result);
     r
 }
@@ -165,13 +165,13 @@ fn the_ecms_equivalence_factor_sets_how_much_charge_it_keeps() {
     let c = cycle("udds");
     let sc = cycle_results::scenario(&c, Powertrain::HybridEcms, 40.0);
     let p = VehicleParams::paper();
-    let eta = hev_sim::open_loop::charge_path_efficiency(&p).unwrap();
+    let basis = hev_sim::results::FuelBasis::of(&p).unwrap();
     let ends: Vec<f64> = [1.0, 4.0, 8.0]
         .iter()
         .map(|f| {
             let mut cal = Powertrain::HybridEcms.calibration();
-            cal.ecms_equivalence_factor = *f;
-            let r = cycle_results::run_calibrated(&sc, Powertrain::HybridEcms, cal, &p, eta).unwrap().0;
+            cal.ecms.equivalence_factor = *f;
+            let r = cycle_results::run_calibrated(&sc, Powertrain::HybridEcms, cal, &p, &basis).unwrap().0;
             assert_tracks(&r);
             r.summary.soc_end_pct
         })

@@ -5,9 +5,10 @@ use std::path::PathBuf;
 use hev_ecu::Calibration;
 use hev_plant::VehicleParams;
 use hev_plant::runs::summarise;
+use hev_sim::Scenario;
 use hev_sim::closed_loop::{self, ClosedLoop};
 use hev_sim::cycle_results::{self, MODES, Powertrain};
-use hev_sim::{Scenario, open_loop};
+use hev_sim::results::FuelBasis;
 use serde::{Deserialize, Serialize};
 
 /// The scenario fields a `scenario.<field>` key may set.
@@ -212,7 +213,17 @@ fn calibration_with(sets: &[(&str, &str)]) -> Result<Calibration, RunError> {
         return Err(RunError::Parameter("calibration: not a table".into()));
     };
     for (field, v) in sets {
-        let old = table.get(*field).ok_or_else(|| RunError::Parameter(format!("calibration.{field}: no such key")))?;
+        // a group's field by its path (`ecms.equivalence_factor`)
+        let no_key = || RunError::Parameter(format!("calibration.{field}: no such key"));
+        let (groups, leaf) = match field.rsplit_once('.') {
+            Some((g, leaf)) => (g.split('.').collect::<Vec<_>>(), leaf),
+            None => (Vec::new(), *field),
+        };
+        let mut table = &mut *table;
+        for g in groups {
+            table = table.get_mut(g).and_then(|t| t.as_table_mut()).ok_or_else(no_key)?;
+        }
+        let old = table.get(leaf).filter(|v| !v.is_table()).ok_or_else(no_key)?;
         let value = match old {
             toml::Value::Float(_) => v.trim().parse::<f64>().map(toml::Value::Float).ok(),
             toml::Value::Integer(_) => v.trim().parse::<i64>().map(toml::Value::Integer).ok(),
@@ -221,7 +232,7 @@ fn calibration_with(sets: &[(&str, &str)]) -> Result<Calibration, RunError> {
             _ => None,
         }
         .ok_or_else(|| RunError::Parameter(format!("calibration.{field}: {v:?} is not a {}", old.type_str())))?;
-        table.insert(field.to_string(), value);
+        table.insert(leaf.to_string(), value);
     }
     let cal: Calibration =
         doc.try_into().map_err(|e: toml::de::Error| RunError::Parameter(format!("calibration: {}", e.message())))?;
@@ -247,18 +258,19 @@ pub struct Outcome {
 /// Makes one run.
 pub fn run_one(spec: &RunSpec) -> Result<Outcome, RunError> {
     let (params, cal, sc) = spec.prepare()?;
-    let eta_chg = open_loop::charge_path_efficiency(&params).map_err(|e| RunError::Simulation(e.to_string()))?;
+    // the vehicle is the run's own (a sweep varies it): its fuel basis too
+    let basis = FuelBasis::of(&params).map_err(|e| RunError::Simulation(e.to_string()))?;
     let r = closed_loop::run_with(&sc, &params, cal, None, false).map_err(|e| RunError::Simulation(e.to_string()))?;
     let s = summarise(&r.result);
     let e = &params.engine;
-    let c = s.corrected(eta_chg, e.fuel_density_g_per_l, e.fuel_lower_heating_value_mj_per_kg);
+    let c = basis.correct(&s);
     let per_100km =
         |fuel_g: f64| (s.distance_m > 1.0).then(|| fuel_g / e.fuel_density_g_per_l / (s.distance_m / 100_000.0));
     let (share, switches) = cycle_results::mode_share_and_switches(&r.modes);
     let share_of = |m: hev_ecu::Mode| MODES.iter().position(|x| *x == m).map(|i| share[i]);
     let tracking = sc.speed_trace.as_ref().map(|cycle| {
         let p = if sc.mode_request == "AUTO" { Powertrain::Hybrid } else { Powertrain::Conventional };
-        cycle_results::judge(cycle, p, &r, &params, eta_chg).tracking
+        cycle_results::judge(cycle, p, &r, &basis).tracking
     });
     let km_per_l = if s.rolled_back { None } else { s.mileage_km_per_l };
     let metrics = vec![
@@ -350,11 +362,29 @@ mod tests {
 
     #[test]
     fn known_and_unknown_keys() {
-        for k in ["vehicle.mass_kg", "psd.ring_to_sun_ratio", "calibration.soc_target_pct", "scenario.duration_s"] {
+        for k in [
+            "vehicle.mass_kg",
+            "psd.ring_to_sun_ratio",
+            "calibration.soc_target_pct",
+            "calibration.ecms.equivalence_factor",
+            "scenario.duration_s",
+        ] {
             assert!(key_exists(k), "{k}");
         }
-        for k in ["vehicle", "vehicle.mass", "calibration.x", "scenario.name", "engine", "mass_kg"] {
+        for k in ["vehicle", "vehicle.mass", "calibration.x", "calibration.ecms", "scenario.name", "engine", "mass_kg"]
+        {
             assert!(!key_exists(k), "{k}");
+        }
+    }
+
+    #[test]
+    fn a_group_of_the_calibration_is_set_by_its_path() {
+        let cal = calibration_with(&[("ecms.equivalence_factor", "4"), ("soc_target_pct", "60")]).unwrap();
+        assert_eq!((cal.ecms.equivalence_factor, cal.soc_target_pct), (4.0, 60.0));
+        assert_eq!(cal.ecms.charge_fuel_kw, Calibration::default().ecms.charge_fuel_kw);
+        for bad in ["ecms", "ecms.nope", "nope.equivalence_factor"] {
+            let e = calibration_with(&[(bad, "1")]).unwrap_err().to_string();
+            assert!(e.contains(&format!("calibration.{bad}: no such key")), "{e}");
         }
     }
 

@@ -3,6 +3,8 @@ use std::path::{Path, PathBuf};
 
 use hev_plant::VehicleParams;
 
+use hev_sim::results::{self, CycleRecord, CycleResults, FuelBasis};
+
 use crate::args::{VehicleArgs, equivalence_factor, soc_pct};
 use crate::error::{CliError, create_dir, write_samples};
 
@@ -34,34 +36,37 @@ pub struct Args {
 
 /// Runs it.
 pub fn exec(a: Args) -> Result<(), CliError> {
-    run_cycles(&a.cycles, a.initial_soc_pct, a.ecms_equivalence_factor, &a.out, &a.vehicle.load()?)
+    run_cycles(&a.cycles, a.initial_soc_pct, a.ecms_equivalence_factor, &a.out, &a.vehicle.load()?).map(|_| ())
 }
 
-fn run_cycles(
+/// Runs every car on every cycle into `out`: each run's CSV, the table,
+/// cycles.csv and the record of what they found ([`CYCLES_FILE`]).
+pub fn run_cycles(
     cycles: &[String],
     initial_soc_pct: f64,
     ecms_factor: Option<f64>,
     out: &Path,
     params: &VehicleParams,
-) -> Result<(), CliError> {
+) -> Result<CycleResults, CliError> {
     use hev_sim::cycle_results::{self, Powertrain};
     let traces = cycles
         .iter()
         .map(|c| hev_sim::cycle::Cycle::load(c).map_err(|e| CliError::Scenario(e.into())))
         .collect::<Result<Vec<_>, _>>()?;
     create_dir(out)?;
-    let eta_chg = hev_sim::open_loop::charge_path_efficiency(params)?;
-    let mut results = Vec::new();
+    let basis = FuelBasis::of(params)?;
+    let mut records = Vec::new();
     for c in &traces {
         for p in Powertrain::ALL {
             let t0 = std::time::Instant::now();
             let sc = cycle_results::scenario(c, p, initial_soc_pct);
             let mut cal = p.calibration();
             if let (Powertrain::HybridEcms, Some(f)) = (p, ecms_factor) {
-                cal.ecms_equivalence_factor = f as f32;
+                cal.ecms.equivalence_factor = f as f32;
             }
-            let (res, r) = cycle_results::run_calibrated(&sc, p, cal, params, eta_chg)?;
-            let csv = out.join(format!("{}-{}.csv", c.name, p.name()));
+            let (res, r) = cycle_results::run_calibrated(&sc, p, cal, params, &basis)?;
+            let csv_name = format!("{}-{}.csv", c.name, p.name());
+            let csv = out.join(&csv_name);
             write_samples(&csv, &r.result.samples)?;
             eprintln!(
                 "  {} {}: {:.0}x real time, csv {}",
@@ -70,11 +75,21 @@ fn run_cycles(
                 sc.duration_s / t0.elapsed().as_secs_f64(),
                 csv.display()
             );
-            results.push(res);
+            let modes = results::mode_changes(&r.result.samples, &r.modes);
+            records.push(CycleRecord { result: res, samples_csv: csv_name, modes });
         }
     }
+    let record = CycleResults {
+        version: results::RESULTS_VERSION,
+        vehicle: params.clone(),
+        basis,
+        initial_soc_pct,
+        runs: records,
+    };
+    let results = record.results();
     print!("{}", cycle_results::to_table(&results));
     let path = out.join("cycles.csv");
     std::fs::write(&path, cycle_results::to_csv(&results)).map_err(|source| CliError::Output { path, source })?;
-    Ok(())
+    results::save(&out.join(results::CYCLES_FILE), &record)?;
+    Ok(record)
 }

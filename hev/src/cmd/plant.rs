@@ -118,9 +118,9 @@ pub fn print_plant_run(
         write_samples(path, &r.result.samples)?;
     }
     let modes: Vec<&str> = r.modes.iter().map(String::as_str).collect();
-    let eta_chg = hev_sim::open_loop::charge_path_efficiency(params)?;
+    let basis = hev_sim::results::FuelBasis::of(params)?;
     println!("{SUMMARY_HEADER}");
-    println!("{}", summary_line(&sc.name, &r.result, &modes, eta_chg));
+    println!("{}", summary_line(&sc.name, &r.result, &modes, &basis));
     // simulated time reached (a run stopped by a signal ends early) over wall time
     let simulated_s = r.result.samples.last().map_or(0.0, |x| x.time_s);
     let speed = simulated_s / r.wall_s;

@@ -2,8 +2,6 @@
 //! or a recorded trace decoded and plotted.
 use std::path::{Path, PathBuf};
 
-use hev_plant::VehicleParams;
-
 use crate::args::VehicleArgs;
 use crate::error::CliError;
 
@@ -11,7 +9,9 @@ use crate::error::CliError;
 ///
 /// Writes report.html, report.md, PNG plots and CSVs: the paper's runs, Fig.
 /// 8 at ξ = 2 and 2.5, Table 2 raw and corrected, the analytical checks, the
-/// drive cycles, the paper's contradictions. With --from, a recorded trace
+/// drive cycles, the paper's contradictions. With --results, rendered from
+/// what `hev run all` and `hev cycles` recorded, without simulating; else
+/// it runs them first (into OUT/results). With --from, a recorded trace
 /// instead.
 #[derive(clap::Args)]
 pub struct Args {
@@ -22,18 +22,49 @@ pub struct Args {
     /// -L on vcan0 or can0) to decode and plot instead of the paper's
     /// runs: trace.png, trace.md and traffic.csv (per message: count,
     /// rate, period, jitter, longest gap, E2E failures).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "results")]
     from: Option<PathBuf>,
+    /// Renders the records in DIR without simulating: DIR/runs.json (`hev
+    /// run all --out DIR`) and DIR/cycles/cycles.json (`hev cycles --out
+    /// DIR/cycles`), with their vehicle.
+    #[arg(long, value_name = "DIR")]
+    results: Option<PathBuf>,
     #[command(flatten)]
     vehicle: VehicleArgs,
 }
 
 /// Runs it.
 pub fn exec(a: Args) -> Result<(), CliError> {
-    match a.from {
-        Some(trace) => report_trace(&trace, &a.out),
-        None => report(&a.out, &a.vehicle.load()?),
+    if let Some(trace) = a.from {
+        return report_trace(&trace, &a.out);
     }
+    let results = match a.results {
+        Some(dir) => {
+            if a.vehicle.vehicle.is_some() || !a.vehicle.sets.is_empty() || a.vehicle.ring_sun_ratio.is_some() {
+                return Err(CliError::Usage(
+                    "--results renders the records with the vehicle they ran; --vehicle, --set and --ring-sun-ratio do not apply"
+                        .into(),
+                ));
+            }
+            dir
+        }
+        None => {
+            // the same runs as `hev run all` and `hev cycles`, recorded
+            let params = a.vehicle.load()?;
+            let dir = a.out.join("results");
+            crate::cmd::run::closed_loop_runs("all", &dir, None, false, &params)?;
+            let cycles = hev_report::cycles::CYCLES.map(String::from);
+            crate::cmd::cycles::run_cycles(
+                &cycles,
+                hev_sim::scenario::CYCLE_INITIAL_SOC_PCT,
+                None,
+                &dir.join("cycles"),
+                &params,
+            )?;
+            dir
+        }
+    };
+    report(&a.out, &results)
 }
 
 fn report_trace(trace: &Path, out: &Path) -> Result<(), CliError> {
@@ -61,20 +92,21 @@ fn report_trace(trace: &Path, out: &Path) -> Result<(), CliError> {
     Ok(())
 }
 
-fn report(out: &Path, params: &VehicleParams) -> Result<(), CliError> {
-    let bar = indicatif::ProgressBar::new(6);
+fn report(out: &Path, results: &Path) -> Result<(), CliError> {
+    let bar = indicatif::ProgressBar::new(4);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{elapsed:>4} [{bar:30}] {pos}/{len} {msg}")
             .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
-    let r = hev_report::write(out, params, |what| {
+    let r = hev_report::write(out, results, |what| {
         bar.set_message(what.to_string());
         bar.inc(1);
     });
     bar.finish_and_clear();
     let r = r?;
-    println!("report: {}", r.dir.join("report.html").display());
-    for (name, s) in &r.runs {
+    println!("report: {} (from {})", r.dir.join("report.html").display(), results.display());
+    for name in hev_sim::results::PAPER_RUNS {
+        let Some(s) = r.paper.run(name).map(|x| x.summary) else { continue };
         println!(
             "  {name:<13} engine {:>5.0} rpm  MG {:>5.0} rpm  vehicle {:>5.1} km/h  SOC {:.1} -> {:.1} %",
             s.settled_engine_speed_rpm,
@@ -84,16 +116,15 @@ fn report(out: &Path, params: &VehicleParams) -> Result<(), CliError> {
             s.soc_end_pct
         );
     }
-    println!(
-        "  Fig. 8 MG speed: {:.0} rpm with xi = 2, {:.0} rpm with xi = 2.5 (paper: 3850)",
-        r.fig8_mg_rpm.0, r.fig8_mg_rpm.1
-    );
-    println!("  Table 2          g/kWh paper / rig     km/L paper / rig");
-    for ((n, pg, pk), (_, g, k)) in hev_report::PAPER_TABLE2.iter().zip(&r.table2) {
-        println!("  {n:<14} {pg:>9.1} / {g:<9.1} {pk:>8.2} / {k:.2}");
+    if let Some((xi2, xi25)) = r.paper.fig8_mg_rpm() {
+        println!("  Fig. 8 MG speed: {xi2:.0} rpm with xi = 2, {xi25:.0} rpm with xi = 2.5 (paper: 3850)");
     }
-    for c in &r.checks {
-        println!("  check: {} -> {} (error {})", c.name, c.simulated, c.error);
+    println!("  Table 2 (* corrected for the battery)");
+    for line in r.table2.text().lines() {
+        println!("  {line}");
+    }
+    for c in &r.paper.checks {
+        println!("  check: {} -> {} (error {}) {}", c.name, c.simulated, c.error, c.verdict.name());
     }
     Ok(())
 }

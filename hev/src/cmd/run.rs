@@ -7,6 +7,7 @@ use hev_plant::VehicleParams;
 use hev_plant::runs::summarise;
 use hev_sim::closed_loop;
 use hev_sim::open_loop::PaperRun;
+use hev_sim::results::{self, FuelBasis, PaperResults, RunRecord, Verdict};
 use hev_sim::scenario::{BUILT_IN, Scenario};
 
 use crate::args::{ClockArgs, VehicleArgs, sim_length_s};
@@ -59,23 +60,41 @@ pub fn exec(a: Args) -> Result<(), CliError> {
         return run_open_loop(&a.scenario, &a.out, a.duration_s, &params);
     }
     let trace = a.log.then(|| (a.clock.t0_us(), a.channel.as_str(), a.handshake));
-    closed_loop_runs(&a.scenario, &a.out, trace, a.realtime, &params)
+    closed_loop_runs(&a.scenario, &a.out, trace, a.realtime, &params).map(|_| ())
 }
 
-fn closed_loop_runs(
+/// Runs scenarios closed loop into `out`: each run's CSV (and trace), its
+/// summary line, and the record of what it found ([`RUNS_FILE`]). "all"
+/// is the paper's results: its three runs, Fig. 8's with ξ = 2.5, and the
+/// analytical checks, everything `hev report --results` renders.
+pub fn closed_loop_runs(
     which: &str,
     out: &Path,
     log: Option<(u64, &str, bool)>,
     realtime: bool,
     params: &VehicleParams,
-) -> Result<(), CliError> {
+) -> Result<PaperResults, CliError> {
+    let all = which == "all";
     let names: Vec<String> =
-        if which == "all" { BUILT_IN.iter().map(|(n, _)| n.to_string()).collect() } else { vec![which.to_string()] };
-    let scenarios = names.iter().map(|n| Scenario::load(n)).collect::<Result<Vec<_>, _>>()?;
+        if all { BUILT_IN.iter().map(|(n, _)| n.to_string()).collect() } else { vec![which.to_string()] };
+    let mut scenarios = names
+        .iter()
+        .map(|n| Scenario::load(n).map(|sc| (sc, None)))
+        .collect::<Result<Vec<(Scenario, Option<VehicleParams>)>, _>>()?;
+    if all {
+        let (sc, p) = results::fig8_variant(params)?;
+        scenarios.push((sc, Some(p)));
+    }
     create_dir(out)?;
-    let eta_chg = hev_sim::open_loop::charge_path_efficiency(params)?;
+    let basis = FuelBasis::of(params)?;
+    let mut done = Vec::new();
     println!("{SUMMARY_HEADER}");
-    for sc in scenarios {
+    for (sc, variant) in scenarios {
+        let params = variant.as_ref().unwrap_or(params);
+        // a variant is another vehicle: its own fuel basis
+        let basis = if variant.is_some() { FuelBasis::of(params)? } else { basis };
+        // the variant is a check of Fig. 8, not one of the paper's traces
+        let log = log.filter(|_| variant.is_none());
         let mut trace = if log.is_some() { Some(create(&out.join(format!("{}.log", sc.name)))?) } else { None };
         let t0 = std::time::Instant::now();
         let tr = trace.as_mut().zip(log).map(|(w, (t0_us, channel, handshake))| closed_loop::Trace {
@@ -89,18 +108,19 @@ fn closed_loop_runs(
             w.flush().map_err(|source| CliError::Output { path: out.join(format!("{}.log", sc.name)), source })?;
         }
         let wall = t0.elapsed().as_secs_f64();
-        let csv = out.join(format!("{}.csv", sc.name));
+        let csv_name = format!("{}.csv", sc.name);
+        let csv = out.join(&csv_name);
         write_samples(&csv, &r.result.samples)?;
         let s = summarise(&r.result);
         let modes: Vec<&str> = r.modes.iter().map(|m| m.name()).collect();
-        println!("{}", summary_line(&sc.name, &r.result, &modes, eta_chg));
+        println!("{}", summary_line(&sc.name, &r.result, &modes, &basis));
         if let Some(c) = &sc.speed_trace {
             let p = if sc.mode_request == "AUTO" {
                 hev_sim::cycle_results::Powertrain::Hybrid
             } else {
                 hev_sim::cycle_results::Powertrain::Conventional
             };
-            let j = hev_sim::cycle_results::judge(c, p, &r, params, eta_chg);
+            let j = hev_sim::cycle_results::judge(c, p, &r, &basis);
             let t = j.tracking;
             println!(
                 "  {}: EPA tolerance (±2 mph within ±1 s): {} violations, {:.1} s outside; speed error max {:.2} m/s, rms {:.2} m/s; {} mode switches",
@@ -119,9 +139,32 @@ fn closed_loop_runs(
             let (p50, p99, max) = r.lateness_us;
             println!("  {}: real time, 10 ms tick lateness p50 {p50} us, p99 {p99} us, max {max} us", sc.name);
         }
+        done.push((RunRecord::of(&sc.name, &csv_name, &r, &basis), r));
     }
-    println!("{SUMMARY_FOOTER} (eta_chg = {eta_chg:.3})");
-    Ok(())
+    println!("{SUMMARY_FOOTER} (eta_chg = {:.3})", basis.charge_path_efficiency);
+    let paper: Vec<(&RunRecord, &hev_sim::closed_loop::ClosedLoop)> = done.iter().map(|(a, b)| (a, b)).collect();
+    let checks = if all { results::checks(params, &paper)? } else { Vec::new() };
+    let record = PaperResults {
+        version: results::RESULTS_VERSION,
+        vehicle: params.clone(),
+        basis,
+        runs: done.into_iter().map(|(rec, _)| rec).collect(),
+        checks,
+    };
+    if let Some((xi2, xi25)) = record.fig8_mg_rpm() {
+        println!("  Fig. 8's MG speed: {xi2:.0} rpm with xi = 2, {xi25:.0} rpm with xi = 2.5 (the paper: 3850)");
+    }
+    if all {
+        let count = |v| record.checks.iter().filter(|c| c.verdict == v).count();
+        println!(
+            "  checks: {} PASS, {} FAIL, {} identities (hold by construction)",
+            count(Verdict::Pass),
+            count(Verdict::Fail),
+            count(Verdict::Identity)
+        );
+    }
+    results::save(&out.join(results::RUNS_FILE), &record)?;
+    Ok(record)
 }
 
 /// The paper's runs with Table 1's settings straight on the plant.
@@ -134,13 +177,13 @@ fn run_open_loop(which: &str, out: &Path, duration_s: Option<f64>, params: &Vehi
         })?]
     };
     create_dir(out)?;
-    let eta_chg = hev_sim::open_loop::charge_path_efficiency(params)?;
+    let basis = FuelBasis::of(params)?;
     println!("{SUMMARY_HEADER}");
     for run in runs {
         let r = run.run(params, duration_s.unwrap_or(run.default_duration_s()))?;
         write_samples(&out.join(format!("{}-open-loop.csv", run.name())), &r.samples)?;
         let modes = [run.mode().name()];
-        println!("{}", summary_line(run.name(), &r, &modes, eta_chg));
+        println!("{}", summary_line(run.name(), &r, &modes, &basis));
         let s = summarise(&r);
         eprintln!(
             "  {}: open loop, xi = {}, energy residual {:.1e}",
@@ -149,6 +192,6 @@ fn run_open_loop(which: &str, out: &Path, duration_s: Option<f64>, params: &Vehi
             s.energy_residual_rel
         );
     }
-    println!("{SUMMARY_FOOTER} (eta_chg = {eta_chg:.3})");
+    println!("{SUMMARY_FOOTER} (eta_chg = {:.3})", basis.charge_path_efficiency);
     Ok(())
 }
