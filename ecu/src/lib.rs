@@ -37,6 +37,7 @@ pub mod storage;
 pub mod table1;
 #[cfg(any(test, feature = "testbench"))]
 pub mod testbench;
+pub mod uds;
 
 use hev_protocol::messages::{EcuActuatorCommandCmdActiveMode, EcuActuatorCommandMgSwitchCmd, EcuStatusActiveMode};
 use postcard::experimental::max_size::MaxSize;

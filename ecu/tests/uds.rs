@@ -1,0 +1,155 @@
+//! The UDS server core against ISO 14229-1's clauses: each test names the
+//! one it checks. The application is a stand-in with a VIN (F190,
+//! writable in the extended session, 17 ASCII characters) and a software
+//! version (F195, read only).
+use hev_ecu::uds::{Application, Nrc, Outcome, P2_SERVER_MAX_MS, Response, S3_SERVER_MS, Server, Session};
+
+struct Stand {
+    vin: [u8; 17],
+    unlock_needed: bool,
+}
+
+impl Application for Stand {
+    fn read_did(&mut self, did: u16, _: Session, out: &mut Response) -> Result<(), Nrc> {
+        let v: &[u8] = match did {
+            0xF190 => &self.vin,
+            0xF195 => b"0.1.0",
+            0xF1A0 => &[0u8; 600],
+            _ => return Err(Nrc::RequestOutOfRange),
+        };
+        out.extend_from_slice(v).map_err(|_| Nrc::ResponseTooLong)
+    }
+
+    fn write_did(&mut self, did: u16, data: &[u8], _: Session, unlocked: bool) -> Result<(), Nrc> {
+        match did {
+            0xF190 if self.unlock_needed && !unlocked => Err(Nrc::SecurityAccessDenied),
+            0xF190 if data.len() == 17 && data.iter().all(u8::is_ascii_alphanumeric) => {
+                self.vin.copy_from_slice(data);
+                Ok(())
+            }
+            0xF190 => Err(Nrc::RequestOutOfRange),
+            _ => Err(Nrc::RequestOutOfRange),
+        }
+    }
+}
+
+fn stand() -> Stand {
+    Stand { vin: *b"HEVRIG00000000001", unlock_needed: false }
+}
+
+/// (outcome, response bytes) of one physical request at `t` ms.
+fn ask(s: &mut Server, app: &mut Stand, t: u32, req: &[u8]) -> (Outcome, Vec<u8>) {
+    let mut out = Response::new();
+    let o = s.handle(t, req, false, app, &mut out);
+    (o, out.to_vec())
+}
+
+#[test]
+fn session_control_answers_with_its_timing() {
+    // 10.2.2: 0x50, the session, P2server_max in ms, P2*server_max in 10 ms
+    let (mut s, mut a) = (Server::new(), stand());
+    let (o, r) = ask(&mut s, &mut a, 0, &[0x10, 0x03]);
+    assert_eq!(o, Outcome::Respond);
+    assert_eq!(r, [0x50, 0x03, 0x00, P2_SERVER_MAX_MS as u8, 0x01, 0xF4]);
+    assert_eq!(s.session(), Session::Extended);
+    // F186 reads the active session (C.1)
+    assert_eq!(ask(&mut s, &mut a, 1, &[0x22, 0xF1, 0x86]).1, [0x62, 0xF1, 0x86, 0x03]);
+    // a session this server has not: 0x12; a wrong length after a good sub-function: 0x13
+    assert_eq!(ask(&mut s, &mut a, 2, &[0x10, 0x02]).1, [0x7F, 0x10, 0x12]);
+    assert_eq!(ask(&mut s, &mut a, 3, &[0x10, 0x05, 0x00]).1, [0x7F, 0x10, 0x12], "the sub-function first");
+    assert_eq!(ask(&mut s, &mut a, 4, &[0x10, 0x01, 0x00]).1, [0x7F, 0x10, 0x13]);
+    assert_eq!(ask(&mut s, &mut a, 5, &[0x10]).1, [0x7F, 0x10, 0x13]);
+}
+
+#[test]
+fn s3_ends_a_session_at_its_time_and_any_request_restarts_it() {
+    // ISO 14229-2, 7.5: S3server 5000 ms
+    let (mut s, mut a) = (Server::new(), stand());
+    ask(&mut s, &mut a, 1000, &[0x10, 0x03]);
+    assert!(!s.check_s3(1000 + S3_SERVER_MS - 1));
+    // TesterPresent with the positive response suppressed keeps it alive
+    let (o, r) = ask(&mut s, &mut a, 5000, &[0x3E, 0x80]);
+    assert_eq!((o, r.len()), (Outcome::Silent, 0));
+    assert!(!s.check_s3(5000 + S3_SERVER_MS - 1));
+    assert_eq!(s.session(), Session::Extended);
+    assert!(s.check_s3(5000 + S3_SERVER_MS));
+    assert_eq!(s.session(), Session::Default);
+    assert!(!s.check_s3(60_000), "the default session has no S3");
+}
+
+#[test]
+fn tester_present_and_its_suppress_bit() {
+    // 10.5: zeroSubFunction, 0x7E 0x00; 7.5: SPRMIB suppresses only the positive response
+    let (mut s, mut a) = (Server::new(), stand());
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x3E, 0x00]), (Outcome::Respond, vec![0x7E, 0x00]));
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x3E, 0x01]).1, [0x7F, 0x3E, 0x12]);
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x3E, 0x81]).1, [0x7F, 0x3E, 0x12], "an NRC is sent despite the bit");
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x3E, 0x00, 0x00]).1, [0x7F, 0x3E, 0x13]);
+}
+
+#[test]
+fn read_data_by_identifier_one_or_several_and_the_unknown_left_out() {
+    // 11.2: 0x62 then each identifier with its record; an unsupported one
+    // is left out, and 0x31 only if none is supported
+    let (mut s, mut a) = (Server::new(), stand());
+    let (_, r) = ask(&mut s, &mut a, 0, &[0x22, 0xF1, 0x95]);
+    assert_eq!(r, b"\x62\xF1\x950.1.0");
+    let (_, r) = ask(&mut s, &mut a, 0, &[0x22, 0xF1, 0x95, 0x12, 0x34, 0xF1, 0x86]);
+    assert_eq!(r, b"\x62\xF1\x950.1.0\xF1\x86\x01");
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x22, 0x12, 0x34]).1, [0x7F, 0x22, 0x31]);
+    for bad in [&[0x22][..], &[0x22, 0xF1], &[0x22, 0xF1, 0x95, 0x00]] {
+        assert_eq!(ask(&mut s, &mut a, 0, bad).1, [0x7F, 0x22, 0x13], "{bad:02X?}");
+    }
+    // a record longer than the response buffer: 0x14
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x22, 0xF1, 0xA0]).1, [0x7F, 0x22, 0x14]);
+}
+
+#[test]
+fn write_data_by_identifier_needs_the_extended_session_and_a_valid_value() {
+    // 11.7 and Figure 5: 0x7F in the default session, before any format check
+    let (mut s, mut a) = (Server::new(), stand());
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x2E, 0xF1, 0x90]).1, [0x7F, 0x2E, 0x7F]);
+    ask(&mut s, &mut a, 0, &[0x10, 0x03]);
+    let mut req = vec![0x2E, 0xF1, 0x90];
+    req.extend_from_slice(b"WVWZZZ1JZXW000001");
+    assert_eq!(ask(&mut s, &mut a, 0, &req).1, [0x6E, 0xF1, 0x90]);
+    assert_eq!(&ask(&mut s, &mut a, 0, &[0x22, 0xF1, 0x90]).1[3..], b"WVWZZZ1JZXW000001");
+    // a value the application refuses keeps the old one: 0x31
+    assert_eq!(ask(&mut s, &mut a, 0, b"\x2E\xF1\x90short").1, [0x7F, 0x2E, 0x31]);
+    assert_eq!(&ask(&mut s, &mut a, 0, &[0x22, 0xF1, 0x90]).1[3..], b"WVWZZZ1JZXW000001");
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x2E, 0xF1, 0x90]).1, [0x7F, 0x2E, 0x13]);
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x2E, 0xF1, 0x95, 0x00]).1, [0x7F, 0x2E, 0x31]);
+    // a record that needs the server unlocked (SecurityAccess, to come): 0x33
+    a.unlock_needed = true;
+    assert_eq!(ask(&mut s, &mut a, 0, &req).1, [0x7F, 0x2E, 0x33]);
+}
+
+#[test]
+fn ecu_reset_answers_first_then_resets() {
+    // 10.3: 0x51 and the reset type; the reset after the response
+    let (mut s, mut a) = (Server::new(), stand());
+    assert_eq!(
+        ask(&mut s, &mut a, 0, &[0x11, 0x01]),
+        (Outcome::RespondThenReset(hev_ecu::uds::Reset::Hard), vec![0x51, 0x01])
+    );
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x11, 0x83]), (Outcome::RespondThenReset(hev_ecu::uds::Reset::Soft), vec![]));
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x11, 0x02]).1, [0x7F, 0x11, 0x12]);
+}
+
+#[test]
+fn functional_requests_get_no_answer_for_what_this_server_does_not_serve() {
+    // 7.5.3.2: no NRC 0x11, 0x12, 0x31, 0x7E, 0x7F to a functional request
+    let (mut s, mut a) = (Server::new(), stand());
+    let mut out = Response::new();
+    for req in [&[0x85, 0x01][..], &[0x10, 0x02], &[0x22, 0x12, 0x34], &[0x2E, 0xF1, 0x90, 0x00]] {
+        assert_eq!(s.handle(0, req, true, &mut a, &mut out), Outcome::Silent, "{req:02X?}");
+        assert!(out.is_empty());
+    }
+    // the others are sent
+    assert_eq!(s.handle(0, &[0x3E], true, &mut a, &mut out), Outcome::Respond);
+    assert_eq!(out, [0x7F, 0x3E, 0x13]);
+    // and physical requests get every NRC
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x85, 0x01]).1, [0x7F, 0x85, 0x11]);
+    // an empty request is not one
+    assert_eq!(s.handle(0, &[], false, &mut a, &mut out), Outcome::Silent);
+}

@@ -1,0 +1,42 @@
+//! The UDS server on hostile requests: any bytes, physical or functional,
+//! at any time. It must never panic; every response is the request's
+//! positive response (its SID + 0x40) or a negative one (0x7F, its SID, an
+//! NRC), and fits the response buffer.
+#![no_main]
+use hev_ecu::uds::{Application, Nrc, Response, Server, Session};
+use libfuzzer_sys::fuzz_target;
+
+struct Stand([u8; 17]);
+
+impl Application for Stand {
+    fn read_did(&mut self, did: u16, _: Session, out: &mut Response) -> Result<(), Nrc> {
+        match did {
+            0xF190 => out.extend_from_slice(&self.0).map_err(|_| Nrc::ResponseTooLong),
+            0xF1A0 => out.extend_from_slice(&[0; 300]).map_err(|_| Nrc::ResponseTooLong),
+            _ => Err(Nrc::RequestOutOfRange),
+        }
+    }
+    fn write_did(&mut self, did: u16, data: &[u8], _: Session, _: bool) -> Result<(), Nrc> {
+        match (did, <[u8; 17]>::try_from(data)) {
+            (0xF190, Ok(v)) => {
+                self.0 = v;
+                Ok(())
+            }
+            _ => Err(Nrc::RequestOutOfRange),
+        }
+    }
+}
+
+fuzz_target!(|input: &[u8]| {
+    let (mut server, mut app, mut out) = (Server::new(), Stand([b'0'; 17]), Response::new());
+    let mut now = 0u32;
+    for req in input.split(|b| *b == 0xFF) {
+        let Some((&head, req)) = req.split_first() else { continue };
+        now = now.wrapping_add(u32::from(head) * 40);
+        let _ = server.check_s3(now);
+        let _ = server.handle(now, req, head & 1 != 0, &mut app, &mut out);
+        if let (Some(&sid), Some(&first)) = (req.first(), out.first()) {
+            assert!(first == sid.wrapping_add(0x40) || (first == 0x7F && out.get(1) == Some(&sid) && out.len() == 3));
+        }
+    }
+});
