@@ -72,6 +72,12 @@ impl SignalStore {
         self.frames.values().map(|f| f.e2e_errors).sum()
     }
 
+    /// Frames with a signal outside its DBC range (shown, still taken:
+    /// the ECU refuses them, the console shows what the bus carried).
+    pub(crate) fn range_errors(&self) -> u64 {
+        self.frames.values().map(|f| f.range_errors).sum()
+    }
+
     /// Messages that timed out, by CAN ID, without the node prefix.
     pub(crate) fn stale(&self) -> Vec<&'static str> {
         let mut stale: Vec<(u16, &'static str)> = self
@@ -85,5 +91,30 @@ impl SignalStore {
             .collect();
         stale.sort_unstable();
         stale.into_iter().map(|x| x.1).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hev_protocol::messages::DriverCommand;
+
+    #[test]
+    fn frames_out_of_range_and_frames_failing_e2e_are_counted_apart() {
+        let mut s = SignalStore::default();
+        let data_id = DriverCommand::E2E.map(|c| c.data_id).unwrap_or(0);
+        let now = Instant::now();
+        // throttle raw 0xFFF (the DBC's range ends at 100 %), counter 0, a good CRC
+        let mut out_of_range = [0, 0, 0xFF, 0x0F, 0, 0, 0, 0];
+        hev_protocol::e2e::protect(data_id, 0, &mut out_of_range);
+        s.take(DriverCommand::ID, &out_of_range, now);
+        assert_eq!((s.range_errors(), s.e2e_errors()), (1, 0));
+        // the next counter with a flipped CRC
+        let mut bad_crc = [0; 8];
+        hev_protocol::e2e::protect(data_id, 1, &mut bad_crc);
+        bad_crc[0] ^= 0xFF;
+        s.take(DriverCommand::ID, &bad_crc, now);
+        assert_eq!((s.range_errors(), s.e2e_errors()), (1, 1));
+        assert_eq!(s.unknown, 0);
     }
 }

@@ -78,7 +78,13 @@ where
             c.value(EcuStatus::ID, "DtcCount").map(|v| format!("{v:.0}")).unwrap_or("--".into()),
             if faults.is_empty() { "none".to_string() } else { faults.join(",") }
         )),
-        Line::from(format!("E2E errors {}  unknown IDs {}  overruns {}", s.e2e_errors(), s.unknown, c.overruns)),
+        Line::from(format!(
+            "E2E errors {}  out of range {}  unknown IDs {}  overruns {}",
+            s.e2e_errors(),
+            s.range_errors(),
+            s.unknown,
+            c.overruns
+        )),
         Line::from(if stale.is_empty() {
             "Timed out: none".to_string()
         } else {
