@@ -29,7 +29,8 @@ sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 DB = cantools.database.load_file(str(pathlib.Path(__file__).resolve().parent.parent / "dbc" / "hev.dbc"), strict=True)
 
 FRAME_ID = {m.name: m.frame_id for m in DB.messages}
-DATA_ID = {m.name: m.dbc.attributes["E2EDataId"].value for m in DB.messages}
+# the diagnostic frames (DIAG_*, ISO-TP) carry no E2E
+DATA_ID = {m.name: m.dbc.attributes["E2EDataId"].value for m in DB.messages if "E2EDataId" in m.dbc.attributes}
 CYCLE_MS = {m.name: m.cycle_time for m in DB.messages}
 
 

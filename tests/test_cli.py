@@ -76,3 +76,58 @@ def test_a_bad_set_names_the_argument_not_a_file_the_user_never_wrote(hev, tmp_p
         assert r.returncode == 2, (arg, r.stdout, r.stderr)
         assert f"--set {arg}" in r.stderr and why in r.stderr, (arg, r.stderr)
         assert "line " not in r.stderr, (arg, r.stderr)
+
+
+def test_the_diagnostics_doc_is_the_ecus_table(hev):
+    """docs/diagnostics.md is what the ECU's tables (made from
+    dbc/diagnostics.toml) print: a DID or DTC changed in the file and not in
+    the doc fails here."""
+    out = subprocess.run([hev, "diag", "dids", "--markdown"], capture_output=True, text=True, check=True).stdout
+    assert out == (ROOT / "docs" / "diagnostics.md").read_text(), "regenerate: hev diag dids --markdown > docs/diagnostics.md"
+
+
+def test_hev_diag_in_process_reads_writes_and_exits_as_the_others(hev):
+    run = lambda *a: subprocess.run([hev, "diag", "--in-process", "synergy", *a], capture_output=True, text=True)
+    r = run("--at", "3", "read", "ActiveMode", "VehicleSpeed", "SoftwareVersion")
+    assert r.returncode == 0, r.stderr
+    lines = dict(line.split(" = ", 1) for line in r.stdout.splitlines())
+    assert lines["ActiveMode (0x0100)"] == "SYNERGY (4)", r.stdout
+    assert float(lines["VehicleSpeed (0x0103)"].split()[0]) > 1.0 and lines["VehicleSpeed (0x0103)"].endswith(" km/h")
+    version = subprocess.run([hev, "--version"], capture_output=True, text=True).stdout
+    assert lines["SoftwareVersion (0xF195)"].strip('"').split()[-1] in version
+    # a calibration write: in range it is written and read back; out of range the ECU refuses (exit 1)
+    r = run("write", "ChargeCurrent", "50")
+    assert r.returncode == 0 and r.stdout.strip() == "ChargeCurrent (0x021E) = 50 A", (r.stdout, r.stderr)
+    r = run("write", "ChargeCurrent", "500")
+    assert r.returncode == 1 and "NRC 0x31 (requestOutOfRange)" in r.stderr, r.stderr
+    # what the user gets wrong: exit 2, naming it
+    r = run("read", "NoSuchDid")
+    assert r.returncode == 2 and "no data identifier \"NoSuchDid\"" in r.stderr, r.stderr
+    r = run("write", "Soc", "50")
+    assert r.returncode == 2 and "read only" in r.stderr, r.stderr
+    r = run("write", "ChargeCurrent", "lots")
+    assert r.returncode == 2 and "is not a number" in r.stderr, r.stderr
+    assert subprocess.run([hev, "diag", "read", "Soc"], capture_output=True).returncode == 2
+
+
+def test_hev_diag_reads_a_dtc_with_its_freeze_frame_and_clears_it(hev):
+    """In process: every frame to the ECU lost for 200 ms at 5 s of the
+    Synergy run, then the DTCs read 1 s later: lost communication with the
+    powertrain (U0100-87), healed, confirmed, with the freeze frame of its
+    first occurrence."""
+    r = subprocess.run([hev, "diag", "--in-process", "synergy", "--blackout", "5:5.2", "--at", "6", "dtcs"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    out = r.stdout.splitlines()
+    first = next(i for i, line in enumerate(out) if line.startswith("U0100-87 PlantTimeout: status 0x"))
+    status = int(out[first].split("status 0x")[1][:2], 16)
+    assert status & 0x08 and status & 0x20 and not status & 0x01, out[first]  # confirmed, failed since clear, not failing now
+    assert "confirmedDTC" in out[first] and "testFailed," not in out[first]
+    ff = out[first + 1]
+    assert ff.startswith("  freeze frame: EcuTime 5") and "ActiveMode SYNERGY (4)" in ff, ff
+    assert "occurrences 1, aging 0 of 40" in out[first + 2], out[first + 2]
+    # without the blackout: no DTC; a bad window is bad usage
+    r = subprocess.run([hev, "diag", "--in-process", "synergy", "--at", "6", "dtcs"], capture_output=True, text=True)
+    assert r.returncode == 0 and "no DTCs" in r.stdout, r.stdout
+    assert subprocess.run([hev, "diag", "--in-process", "synergy", "--blackout", "5:4", "dtcs"],
+                          capture_output=True).returncode == 2

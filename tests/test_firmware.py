@@ -306,7 +306,7 @@ def test_a_reset_of_the_chip_keeps_its_fault_memory_and_it_rejoins_the_bus(image
     n = len(r.rx)
     r.wait_for(lambda d: len(r.rx) > n and mode(d) == "CHARGING", timeout=1.0)
     r.wait_for(lambda s: s["DtcCount"] >= dtcs, name="ECU_Status", timeout=0.5)
-    # #14's RAM budget, 4 KiB with the stack, over what this test made the
+    # the RAM budget (ci/size: 16 KiB with the stack, since #29), over what this test made the
     # image do: boot on stored records, DTCs set and stored, a reset. A
     # discarded line makes it print its status (the high-water mark since
     # the second boot); the first run's lines came with its DTCs.
@@ -316,7 +316,7 @@ def test_a_reset_of_the_chip_keeps_its_fault_memory_and_it_rejoins_the_bus(image
     assert len(stacks) >= 2, "\n".join(image.lines)
     ram = static_ram_b(FW)
     print(f"RAM: {ram} B static (the records' slots included) + {max(stacks)} B stack = {ram + max(stacks)} B")
-    assert ram + max(stacks) <= 4096, f"{ram} B static + {max(stacks)} B of stack is over 4 KiB"
+    assert ram + max(stacks) <= 16384, f"{ram} B static + {max(stacks)} B of stack is over 16 KiB"
 
 
 def killable_qemu(tmp_path):

@@ -27,8 +27,21 @@ def test_cantools_parses_the_dbc_without_warnings(caplog):
         with caplog.at_level(logging.WARNING):
             db = cantools.database.load_file(str(DBC), strict=True)
     assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
-    assert len(db.messages) == 17
+    assert len(db.messages) == 20
+    diag = [m for m in db.messages if m.name.startswith("DIAG_")]
+    # ISO-TP's normal addressing, the OBD IDs (ISO 15765-4): physical
+    # 0x7E0/0x7E8, functional 0x7DF; event frames without E2E (an ISO-TP
+    # frame's bytes are the transport's)
+    assert sorted(m.frame_id for m in diag) == [0x7DF, 0x7E0, 0x7E8]
+    for m in diag:
+        assert "E2EDataId" not in m.dbc.attributes, m.name
+        assert m.dbc.attributes["GenMsgSendType"].value == 1, m.name
+        assert "ISO 15765-2" in m.comment and "ISO 14229-1" in m.comment, m.name
+        assert [s.name.split("_")[1] for s in m.signals] == ["PciLow", "FrameType"] + [f"Byte{k}" for k in range(1, 8)]
+    assert {r for m in diag for s in m.signals for r in s.receivers} == {"ECU", "TESTER"}
     for m in db.messages:
+        if m in diag:
+            continue
         assert m.cycle_time is not None and m.cycle_time > 0, m.name
         assert m.dbc.attributes["E2EDataId"].value > 0, m.name
         assert m.comment, m.name

@@ -2,11 +2,13 @@
 //! [`embedded_can::nb::Can`] (a chip's CAN peripheral, socketcan's
 //! `CanSocket`), a [`Clock`], and the malfunction indicator lamp as an
 //! `embedded_hal` [`OutputPin`].
-use embedded_can::{Error as _, ErrorKind, Frame, Id, nb::Can};
+use embedded_can::{Error as _, ErrorKind, Frame, Id, StandardId, nb::Can};
 use embedded_hal::digital::OutputPin;
 
+use crate::diag::{self, DIAG_RECORD_VERSION};
 use crate::storage::{self, Block, Storage};
-use crate::{Ecu, faults};
+use crate::uds::Reset;
+use crate::{CALIBRATION_VERSION, Ecu, faults};
 
 /// Monotonic time, as a chip's timer gives it.
 pub trait Clock {
@@ -53,6 +55,8 @@ pub struct Poll {
     pub sent: u32,
     /// Frames the bus would not take (full or failed).
     pub send_failed: u32,
+    /// Diagnostic frames sent (off the step: ISO-TP at its own pace).
+    pub diag_sent: u32,
 }
 
 /// Errors the loop reports (it never stops the controller).
@@ -70,6 +74,8 @@ pub struct EcuDriver<C, K, P> {
     clock: K,
     mil: P,
     start_us: u64,
+    /// A diagnostic frame the device would not take yet: sent first next time.
+    diag_pending: Option<[u8; 8]>,
 }
 
 impl<C, K, P> EcuDriver<C, K, P>
@@ -81,7 +87,7 @@ where
     /// Wraps a controller.
     pub fn new(ecu: Ecu, can: C, mut clock: K, mil: P) -> Self {
         let start_us = clock.now_us();
-        EcuDriver { ecu, can, clock, mil, start_us }
+        EcuDriver { ecu, can, clock, mil, start_us, diag_pending: None }
     }
 
     /// Starts the schedule now: the controller's time 0 and its first
@@ -93,13 +99,46 @@ where
         self.start_us = self.clock.now_us();
     }
 
+    /// Microseconds since the schedule started: the diagnostics' time.
+    fn now_us(&mut self) -> u64 {
+        self.clock.now_us().wrapping_sub(self.start_us)
+    }
+
     fn now_ms(&mut self) -> u32 {
-        (self.clock.now_us().wrapping_sub(self.start_us) / 1000) as u32
+        (self.now_us() / 1000) as u32
     }
 
     /// When the next step is due, in the clock's own microseconds.
     pub fn deadline_us(&self) -> u64 {
         self.start_us.wrapping_add(self.ecu.poll_at() as u64 * 1000)
+    }
+
+    /// When the loop has something to do next, in the clock's own
+    /// microseconds: the next step, or sooner a diagnostic frame (STmin
+    /// apart) or an ISO-TP timeout.
+    pub fn next_wake_us(&self) -> u64 {
+        let diag = self.ecu.diag_deadline_us().map(|d| self.start_us.wrapping_add(d));
+        let step = self.deadline_us();
+        match diag {
+            Some(d) if self.diag_pending.is_some() || (d.wrapping_sub(step) as i64) < 0 => d,
+            _ if self.diag_pending.is_some() => self.start_us,
+            _ => step,
+        }
+    }
+
+    /// Restarts the controller, as a reset does: `ecu` is the one the board
+    /// made from its records; the schedule starts now, and a diagnostic
+    /// frame not yet sent is dropped.
+    pub fn restart(&mut self, ecu: Ecu) {
+        self.ecu = ecu;
+        self.diag_pending = None;
+        self.start_now();
+    }
+
+    /// The reset a tester asked for (0x11), once its response has gone:
+    /// the board stores its records and restarts ([`EcuDriver::restart`]).
+    pub fn take_reset_request(&mut self) -> Option<Reset> {
+        self.ecu.take_reset_request()
     }
 
     /// Takes the parts back: controller, device, lamp pin.
@@ -127,7 +166,39 @@ where
         if now.wrapping_sub(self.ecu.poll_at()) as i32 >= 0 {
             poll = self.run_step(now, poll);
         }
+        self.send_diag(&mut poll);
         poll
+    }
+
+    /// Sends the diagnostic frames due now (a whole block at STmin 0).
+    pub fn send_diag(&mut self, poll: &mut Poll) {
+        let Some(id) = StandardId::new(diag::RESPONSE_ID) else { return };
+        for _ in 0..64 {
+            let data = match self.diag_pending.take() {
+                Some(d) => d,
+                None => {
+                    let now = self.now_us();
+                    match self.ecu.diag_poll(now) {
+                        Some(d) => d,
+                        None => return,
+                    }
+                }
+            };
+            let Some(frame) = C::Frame::new(id, &data) else { return };
+            match self.can.transmit(&frame) {
+                Ok(_) => poll.diag_sent += 1,
+                Err(nb::Error::WouldBlock) => {
+                    // the device's queue is full: the same frame next pass
+                    self.diag_pending = Some(data);
+                    return;
+                }
+                Err(nb::Error::Other(_)) => {
+                    poll.send_failed += 1;
+                    self.diag_pending = Some(data);
+                    return;
+                }
+            }
+        }
     }
 
     /// Takes one frame off the bus into the controller; false if none was
@@ -137,13 +208,18 @@ where
     pub fn receive_one(&mut self) -> bool {
         match self.can.receive() {
             Ok(f) => {
-                let now = self.now_ms();
+                let now_us = self.now_us();
                 let (id, ext) = match f.id() {
                     Id::Standard(s) => (s.as_raw(), false),
                     Id::Extended(_) => (0, true),
                 };
-                if !f.is_remote_frame() {
-                    self.ecu.receive(now, id, ext, f.data());
+                if f.is_remote_frame() {
+                    return true;
+                }
+                if !ext && (id == diag::REQUEST_ID || id == diag::FUNCTIONAL_ID) {
+                    self.ecu.diag_receive(now_us, id, f.data());
+                } else {
+                    self.ecu.receive((now_us / 1000) as u32, id, ext, f.data());
                 }
                 true
             }
@@ -180,13 +256,24 @@ where
         poll
     }
 
-    /// Writes the fault memory if it changed.
+    /// Writes the records that changed: the fault memory, the calibration
+    /// (a tester's 0x2E), the diagnostic record (the VIN). Returns whether
+    /// it wrote any.
     pub fn persist<S: Storage>(&mut self, s: &mut S) -> Result<bool, storage::RecordError> {
-        if !self.ecu.take_faults_dirty() {
-            return Ok(false);
+        let mut wrote = false;
+        if self.ecu.take_faults_dirty() {
+            storage::store(s, Block::FaultMemory, faults::FAULT_MEMORY_VERSION, self.ecu.faults())?;
+            wrote = true;
         }
-        storage::store(s, Block::FaultMemory, faults::FAULT_MEMORY_VERSION, self.ecu.faults())?;
-        Ok(true)
+        if self.ecu.take_calibration_dirty() {
+            storage::store(s, Block::Calibration, CALIBRATION_VERSION, self.ecu.calibration())?;
+            wrote = true;
+        }
+        if self.ecu.take_diag_dirty() {
+            storage::store(s, Block::Diagnostic, DIAG_RECORD_VERSION, self.ecu.diag_record())?;
+            wrote = true;
+        }
+        Ok(wrote)
     }
 }
 

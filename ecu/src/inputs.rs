@@ -291,8 +291,15 @@ impl Ecu {
     /// `ci/ecu-cost` counts their instructions.
     #[inline(never)]
     pub fn receive(&mut self, now_ms: u32, id: u16, extended: bool, data: &[u8]) {
+        // a diagnostic frame: to the ISO-TP connection (a driver with a
+        // finer clock calls `diag_receive` itself, with microseconds)
+        if !extended && (id == crate::diag::REQUEST_ID || id == crate::diag::FUNCTIONAL_ID) {
+            self.diag_receive(u64::from(now_ms) * 1000, id, data);
+            return;
+        }
         let counters = &mut self.inputs.counters;
-        if extended {
+        // 0x28 CommunicationControl: a tester switched reception off
+        if extended || !self.diag.rx_enabled() {
             counters.ignored = counters.ignored.saturating_add(1);
             return;
         }

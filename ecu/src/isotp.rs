@@ -120,15 +120,17 @@ enum Tx {
     },
 }
 
-/// One ISO-TP connection with an `N`-byte buffer each way.
-pub struct IsoTp<const N: usize> {
+/// One ISO-TP connection: an `N`-byte buffer for the messages it receives
+/// and a `T`-byte one for those it sends (a server's requests are short,
+/// its responses long).
+pub struct IsoTp<const N: usize, const T: usize = N> {
     cfg: Config,
     rx: Rx,
     rx_buf: Vec<u8, N>,
     /// A flow control this receiver owes the sender.
     fc_due: Option<Frame>,
     tx: Tx,
-    tx_buf: Vec<u8, N>,
+    tx_buf: Vec<u8, T>,
     tx_pos: usize,
     /// When the last CF went: STmin holds across a block's flow control too.
     last_cf_us: Option<u64>,
@@ -152,7 +154,7 @@ fn padded(bytes: &[u8]) -> Frame {
     f
 }
 
-impl<const N: usize> IsoTp<N> {
+impl<const N: usize, const T: usize> IsoTp<N, T> {
     /// An idle connection.
     pub const fn new(cfg: Config) -> Self {
         IsoTp {
@@ -186,13 +188,47 @@ impl<const N: usize> IsoTp<N> {
         N.min(MAX_MESSAGE)
     }
 
+    /// The send buffer, emptied, to build the next message in place (no
+    /// second copy of a long response); [`IsoTp::commit_send`] sends it.
+    pub fn send_buffer(&mut self) -> Result<&mut Vec<u8, T>, SendError> {
+        if self.tx != Tx::Idle {
+            return Err(SendError::Busy);
+        }
+        self.tx_buf.clear();
+        Ok(&mut self.tx_buf)
+    }
+
+    /// The message received and the emptied send buffer, together: a
+    /// server builds its response beside the request it answers.
+    pub fn request_and_send_buffer(&mut self) -> Result<(&[u8], &mut Vec<u8, T>), SendError> {
+        if self.tx != Tx::Idle {
+            return Err(SendError::Busy);
+        }
+        self.tx_buf.clear();
+        Ok((&self.rx_buf, &mut self.tx_buf))
+    }
+
+    /// Sends what [`IsoTp::send_buffer`] was given.
+    pub fn commit_send(&mut self) -> Result<(), SendError> {
+        if self.tx != Tx::Idle {
+            return Err(SendError::Busy);
+        }
+        if self.tx_buf.is_empty() || self.tx_buf.len() > MAX_MESSAGE {
+            return Err(SendError::Length);
+        }
+        self.tx_pos = 0;
+        self.last_cf_us = None;
+        self.tx = Tx::Start;
+        Ok(())
+    }
+
     /// Queues a message to send (a single frame up to 7 bytes, else a
     /// first frame and consecutive frames as the peer's flow control lets).
     pub fn send(&mut self, payload: &[u8]) -> Result<(), SendError> {
         if self.tx != Tx::Idle {
             return Err(SendError::Busy);
         }
-        if payload.is_empty() || payload.len() > self.largest() {
+        if payload.is_empty() || payload.len() > T.min(MAX_MESSAGE) {
             return Err(SendError::Length);
         }
         self.tx_buf.clear();

@@ -25,6 +25,7 @@
 mod actuation;
 pub mod calibration;
 mod decision;
+pub mod diag;
 pub mod driver;
 pub mod faults;
 pub mod inputs;
@@ -99,6 +100,11 @@ impl Mode {
     /// The mode of a DBC name ([`Mode::name`]'s inverse).
     pub fn from_name(name: &str) -> Option<Mode> {
         Mode::ALL.into_iter().find(|m| m.name() == name)
+    }
+
+    /// The mode's number on the wire (ActiveMode's value table; DID 0x0100).
+    pub fn code(self) -> u8 {
+        self.status().raw() as u8
     }
 
     fn status(self) -> EcuStatusActiveMode {
@@ -177,8 +183,15 @@ impl Command {
 /// The controller.
 pub struct Ecu {
     cal: Calibration,
+    /// The calibration changed (0x2E): to be stored.
+    cal_dirty: bool,
     faults: FaultMemory,
     faults_dirty: bool,
+    /// The key as the last step saw it, and whether the operation cycle it
+    /// began has had its first step (the monitors run): ISO 14229-1's
+    /// operation cycle for the DTC status bits.
+    key_was_on: bool,
+    cycle_monitors_pending: bool,
     inputs: Inputs,
     decision: Decision,
     latches: Latches,
@@ -187,6 +200,7 @@ pub struct Ecu {
     mg_reg: MgRegulator,
     schedule: Schedule,
     tx: Senders,
+    diag: diag::Diag,
 }
 
 impl Ecu {
@@ -197,14 +211,18 @@ impl Ecu {
         Ecu {
             inputs: Inputs::new(&cal),
             cal,
+            cal_dirty: false,
             faults,
             faults_dirty: false,
+            key_was_on: false,
+            cycle_monitors_pending: false,
             decision: Decision::new(),
             latches: Latches::default(),
             cmd: Command::SAFE,
             mg_reg: MgRegulator::default(),
             schedule: Schedule::new(),
             tx: Senders::new(),
+            diag: diag::Diag::new(),
         }
     }
 

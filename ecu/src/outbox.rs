@@ -28,6 +28,10 @@ impl Senders {
 impl Ecu {
     pub(crate) fn outbox(&mut self) -> Outbox {
         let mut out = Outbox::new();
+        // 0x28 CommunicationControl: a tester switched the normal messages off
+        if !self.diag.tx_enabled() {
+            return out;
+        }
         let c = self.cmd;
         let mut m = EcuActuatorCommand::new();
         m.set_sun_band_force_cmd_n_saturating(c.sun_band_force_n);

@@ -53,12 +53,35 @@ impl Ecu {
                 false
             }
         };
+        // the VIN: a record that does not read leaves it unset (no DTC: a
+        // tester writes it again)
+        self.diag.record =
+            storage::load(s, storage::Block::Diagnostic, crate::diag::DIAG_RECORD_VERSION).unwrap_or_default();
+        self.diag.power_up(now_ms);
         if !cal_ok {
             self.set_dtc(Dtc::CalibrationInvalid, now_ms, 0);
         }
         if !fm_ok {
             self.set_dtc(Dtc::FaultMemoryInvalid, now_ms, 0);
         }
+    }
+
+    /// The operation cycle (ISO 14229-1, D.2): a key-on begins one (the
+    /// DTC status bits of the cycle that ended judged, aging), and its first
+    /// step after that completes the monitors.
+    pub(crate) fn operation_cycle(&mut self) {
+        let key = self.inputs.values.key_on;
+        let changed = if key && !self.key_was_on {
+            self.cycle_monitors_pending = true;
+            self.faults.new_operation_cycle()
+        } else if self.cycle_monitors_pending {
+            self.cycle_monitors_pending = false;
+            self.faults.monitors_completed()
+        } else {
+            false
+        };
+        self.key_was_on = key;
+        self.faults_dirty |= changed;
     }
 
     /// Whether the fault memory changed since the last call (store it then).
@@ -80,6 +103,10 @@ impl Ecu {
     }
 
     pub(crate) fn set_dtc(&mut self, dtc: Dtc, now_ms: u32, can_id: u16) {
+        // 0x85 ControlDTCSetting off: the status bits stand still
+        if !self.diag.dtc_setting_on() {
+            return;
+        }
         let ff = self.freeze(now_ms, can_id);
         if self.faults.set(dtc, ff) {
             self.faults_dirty = true;
@@ -87,6 +114,9 @@ impl Ecu {
     }
 
     pub(crate) fn heal_dtc(&mut self, dtc: Dtc) {
+        if !self.diag.dtc_setting_on() {
+            return;
+        }
         if self.faults.heal(dtc) {
             self.faults_dirty = true;
         }

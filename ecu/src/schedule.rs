@@ -59,8 +59,17 @@ impl Ecu {
         s.next_due_ms = Some(next);
         s.step_count = s.step_count.wrapping_add(1);
         self.supervise(now_ms);
+        self.operation_cycle();
         let mode = self.decide_mode(now_ms);
         if mode != self.decision.mode {
+            let v = &self.inputs.values;
+            self.diag.history.push(crate::diag::ModeChange {
+                time_ms: now_ms,
+                from: self.decision.mode,
+                to: mode,
+                vehicle_speed_kph: v.vehicle_kph,
+                throttle_pct: v.throttle_pct,
+            });
             self.decision.mode = mode;
             self.decision.mode_since_ms = now_ms;
         }

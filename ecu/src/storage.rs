@@ -5,6 +5,7 @@ use postcard::experimental::max_size::MaxSize;
 use serde::{Serialize, de::DeserializeOwned};
 
 use crate::Calibration;
+use crate::diag::DiagRecord;
 use crate::faults::FaultMemory;
 
 /// Which record.
@@ -14,6 +15,18 @@ pub enum Block {
     Calibration,
     /// The fault memory.
     FaultMemory,
+    /// The diagnostic record (the VIN).
+    Diagnostic,
+}
+
+impl Block {
+    /// Every block.
+    pub const ALL: [Block; 3] = [Block::Calibration, Block::FaultMemory, Block::Diagnostic];
+
+    /// Its place in [`Block::ALL`].
+    pub const fn index(self) -> usize {
+        self as usize
+    }
 }
 
 /// What went wrong reading or writing a block.
@@ -156,13 +169,21 @@ pub const CALIBRATION_RECORD_MAX: usize = HEADER + Calibration::POSTCARD_MAX_SIZ
 /// The largest fault memory record (every DTC slot used), bytes.
 pub const FAULT_MEMORY_RECORD_MAX: usize = HEADER + FaultMemory::POSTCARD_MAX_SIZE + TRAILER;
 
-const _: () = assert!(CALIBRATION_RECORD_MAX <= RECORD_CAPACITY && FAULT_MEMORY_RECORD_MAX <= RECORD_CAPACITY);
+/// The largest diagnostic record, bytes.
+pub const DIAG_RECORD_MAX: usize = HEADER + DiagRecord::POSTCARD_MAX_SIZE + TRAILER;
+
+const _: () = assert!(
+    CALIBRATION_RECORD_MAX <= RECORD_CAPACITY
+        && FAULT_MEMORY_RECORD_MAX <= RECORD_CAPACITY
+        && DIAG_RECORD_MAX <= RECORD_CAPACITY
+);
 
 /// The largest record of a block: the room a store must give it.
 pub const fn record_max(block: Block) -> usize {
     match block {
         Block::Calibration => CALIBRATION_RECORD_MAX,
         Block::FaultMemory => FAULT_MEMORY_RECORD_MAX,
+        Block::Diagnostic => DIAG_RECORD_MAX,
     }
 }
 
@@ -173,6 +194,8 @@ pub struct RamStorage {
     pub calibration: heapless::Vec<u8, RECORD_CAPACITY>,
     /// Stored fault memory bytes.
     pub faults: heapless::Vec<u8, RECORD_CAPACITY>,
+    /// Stored diagnostic record bytes.
+    pub diagnostic: heapless::Vec<u8, RECORD_CAPACITY>,
 }
 
 impl Storage for RamStorage {
@@ -180,6 +203,7 @@ impl Storage for RamStorage {
         let src = match block {
             Block::Calibration => &self.calibration,
             Block::FaultMemory => &self.faults,
+            Block::Diagnostic => &self.diagnostic,
         };
         if src.is_empty() {
             return Err(StorageError::Empty);
@@ -192,6 +216,7 @@ impl Storage for RamStorage {
         let dst = match block {
             Block::Calibration => &mut self.calibration,
             Block::FaultMemory => &mut self.faults,
+            Block::Diagnostic => &mut self.diagnostic,
         };
         dst.clear();
         dst.extend_from_slice(data).map_err(|_| StorageError::TooLarge)
@@ -217,7 +242,14 @@ mod tests {
             throttle_pct: f32::MAX,
             can_id: u16::MAX,
         };
-        let rec = DtcRecord { dtc: Dtc::MgOverspeed, active: true, occurrences: u16::MAX, freeze, last_ms: u32::MAX };
+        let rec = DtcRecord {
+            dtc: Dtc::MgOverspeed,
+            status: 0xFF,
+            occurrences: u16::MAX,
+            aging_cycles: u8::MAX,
+            freeze,
+            last_ms: u32::MAX,
+        };
         let mut fm = FaultMemory::default();
         for _ in 0..FAULT_CAPACITY {
             assert!(fm.records.push(rec).is_ok());

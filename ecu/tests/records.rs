@@ -20,14 +20,15 @@ const DTCS: [Dtc; 10] = [
 ];
 
 fn record() -> impl Strategy<Value = DtcRecord> {
-    (0usize..DTCS.len(), any::<bool>(), any::<u16>(), any::<u32>(), any::<[f32; 4]>(), any::<u16>(), any::<u32>())
-        .prop_map(|(d, active, occurrences, time_ms, f, can_id, last_ms)| DtcRecord {
+    (0usize..DTCS.len(), any::<u8>(), any::<u16>(), any::<u32>(), any::<[f32; 4]>(), any::<u16>(), any::<u32>())
+        .prop_map(|(d, status, occurrences, time_ms, f, can_id, last_ms)| DtcRecord {
             dtc: DTCS[d],
-            active,
+            status,
             occurrences,
+            aging_cycles: status >> 2,
             freeze: FreezeFrame {
                 time_ms,
-                mode: if active { Mode::Charging } else { Mode::Synergy },
+                mode: if status & 1 != 0 { Mode::Charging } else { Mode::Synergy },
                 engine_speed_rpm: f[0],
                 vehicle_speed_kph: f[1],
                 soc_pct: f[2],

@@ -2,11 +2,16 @@
 //! one it checks. The application is a stand-in with a VIN (F190,
 //! writable in the extended session, 17 ASCII characters) and a software
 //! version (F195, read only).
-use hev_ecu::uds::{Application, Nrc, Outcome, P2_SERVER_MAX_MS, Response, S3_SERVER_MS, Server, Session};
+use hev_ecu::uds::{
+    Application, MAX_ATTEMPTS, Nrc, Outcome, P2_SERVER_MAX_MS, Response, S3_SERVER_MS, SECURITY_DELAY_MS, Server,
+    Session, bench_key,
+};
 
 struct Stand {
     vin: [u8; 17],
     unlock_needed: bool,
+    attempts: u8,
+    cleared: Vec<u32>,
 }
 
 impl Application for Stand {
@@ -14,7 +19,7 @@ impl Application for Stand {
         let v: &[u8] = match did {
             0xF190 => &self.vin,
             0xF195 => b"0.1.0",
-            0xF1A0 => &[0u8; 600],
+            0xF1A0 => &[0u8; 1200],
             _ => return Err(Nrc::RequestOutOfRange),
         };
         out.extend_from_slice(v).map_err(|_| Nrc::ResponseTooLong)
@@ -31,10 +36,142 @@ impl Application for Stand {
             _ => Err(Nrc::RequestOutOfRange),
         }
     }
+
+    /// One stored DTC, U0100-87 with status 0x2F.
+    fn dtcs_by_status(&mut self, mask: u8, out: Option<&mut Response>) -> Result<u16, Nrc> {
+        if mask & 0x2F == 0 {
+            return Ok(0);
+        }
+        if let Some(out) = out {
+            out.extend_from_slice(&[0xC1, 0x00, 0x87, 0x2F]).map_err(|_| Nrc::ResponseTooLong)?;
+        }
+        Ok(1)
+    }
+    fn supported_dtcs(&mut self, out: &mut Response) -> Result<(), Nrc> {
+        out.extend_from_slice(&[0xC1, 0x00, 0x87, 0x2F, 0x02, 0x19, 0x00, 0x50]).map_err(|_| Nrc::ResponseTooLong)
+    }
+    fn dtc_snapshot(&mut self, dtc: u32, _: u8, out: &mut Response) -> Result<(), Nrc> {
+        if dtc != 0xC10087 {
+            return Err(Nrc::RequestOutOfRange);
+        }
+        out.extend_from_slice(&[0xC1, 0x00, 0x87, 0x2F]).map_err(|_| Nrc::ResponseTooLong)
+    }
+    fn dtc_extended_data(&mut self, dtc: u32, record: u8, out: &mut Response) -> Result<(), Nrc> {
+        self.dtc_snapshot(dtc, record, out)
+    }
+    fn clear_dtcs(&mut self, group: u32) -> Result<(), Nrc> {
+        self.cleared.push(group);
+        Ok(())
+    }
+    fn failed_attempts(&self) -> u8 {
+        self.attempts
+    }
+    fn set_failed_attempts(&mut self, n: u8) {
+        self.attempts = n;
+    }
 }
 
 fn stand() -> Stand {
-    Stand { vin: *b"HEVRIG00000000001", unlock_needed: false }
+    Stand { vin: *b"HEVRIG00000000001", unlock_needed: false, attempts: 0, cleared: Vec::new() }
+}
+
+fn seed_of(r: &[u8]) -> u32 {
+    u32::from_be_bytes(r[2..6].try_into().unwrap())
+}
+
+fn key_request(key: u32) -> Vec<u8> {
+    let mut r = vec![0x27, 0x02];
+    r.extend_from_slice(&key.to_be_bytes());
+    r
+}
+
+#[test]
+fn security_access_unlocks_with_the_key_of_a_fresh_seed() {
+    let (mut s, mut a) = (Server::new(), stand());
+    // 10.4: not in the default session
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x27, 0x01]).1, [0x7F, 0x27, 0x7F]);
+    ask(&mut s, &mut a, 1, &[0x10, 0x03]);
+    // a key without a seed: requestSequenceError (0x24)
+    assert_eq!(ask(&mut s, &mut a, 2, &key_request(1)).1, [0x7F, 0x27, 0x24]);
+    let (_, r1) = ask(&mut s, &mut a, 3, &[0x27, 0x01]);
+    let (_, r2) = ask(&mut s, &mut a, 4, &[0x27, 0x01]);
+    assert_eq!(&r1[..2], &[0x67, 0x01]);
+    assert_ne!(seed_of(&r1), seed_of(&r2), "a fresh seed per request");
+    assert_ne!(seed_of(&r2), 0);
+    // the key of the last seed unlocks (the first seed's is spent)
+    assert_eq!(ask(&mut s, &mut a, 5, &key_request(bench_key(seed_of(&r2)))).1, [0x67, 0x02]);
+    assert!(s.unlocked());
+    // 10.4.1: an unlocked server's seed is zero
+    assert_eq!(ask(&mut s, &mut a, 6, &[0x27, 0x01]).1, [0x67, 0x01, 0, 0, 0, 0]);
+    // a session change locks it again (10.2.1)
+    ask(&mut s, &mut a, 7, &[0x10, 0x03]);
+    assert!(!s.unlocked());
+    // lengths: 0x13
+    assert_eq!(ask(&mut s, &mut a, 8, &[0x27, 0x01, 0x00]).1, [0x7F, 0x27, 0x13]);
+    assert_eq!(ask(&mut s, &mut a, 9, &[0x27, 0x02, 0x00]).1, [0x7F, 0x27, 0x13]);
+    assert_eq!(ask(&mut s, &mut a, 10, &[0x27, 0x05]).1, [0x7F, 0x27, 0x12]);
+}
+
+#[test]
+fn three_wrong_keys_give_0x36_then_0x37_until_the_delay_passes_also_after_a_reset() {
+    let (mut s, mut a) = (Server::new(), stand());
+    ask(&mut s, &mut a, 0, &[0x10, 0x03]);
+    for k in 1..=MAX_ATTEMPTS {
+        let (_, r) = ask(&mut s, &mut a, u32::from(k) * 10, &[0x27, 0x01]);
+        let wrong = bench_key(seed_of(&r)) ^ 1;
+        let nrc = if k < MAX_ATTEMPTS { 0x35 } else { 0x36 };
+        assert_eq!(ask(&mut s, &mut a, u32::from(k) * 10 + 1, &key_request(wrong)).1, [0x7F, 0x27, nrc], "key {k}");
+        assert_eq!(a.attempts, k, "the count is the application's: it keeps it across a reset");
+    }
+    let t3 = 31;
+    assert_eq!(ask(&mut s, &mut a, t3 + 1, &[0x27, 0x01]).1, [0x7F, 0x27, 0x37]);
+    // a reset: a new server, the count from the record; the delay runs from power-up
+    let mut s = Server::new();
+    s.power_up(0, a.attempts);
+    ask(&mut s, &mut a, 1, &[0x10, 0x03]);
+    assert_eq!(ask(&mut s, &mut a, SECURITY_DELAY_MS - 1, &[0x27, 0x01]).1, [0x7F, 0x27, 0x37]);
+    let (_, r) = ask(&mut s, &mut a, SECURITY_DELAY_MS, &[0x27, 0x01]);
+    assert_eq!(&r[..2], &[0x67, 0x01], "the delay has passed");
+    assert_eq!(a.attempts, 0, "and the attempts start over");
+    assert_eq!(ask(&mut s, &mut a, SECURITY_DELAY_MS + 1, &key_request(bench_key(seed_of(&r)))).1, [0x67, 0x02]);
+}
+
+#[test]
+fn read_dtc_information_and_clear() {
+    let (mut s, mut a) = (Server::new(), stand());
+    // 11.3.2: 0x01 count with the availability mask and the J2012 format (0x00)
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x19, 0x01, 0x08]).1, [0x59, 0x01, 0xFF, 0x00, 0x00, 0x01]);
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x19, 0x01, 0x40]).1, [0x59, 0x01, 0xFF, 0x00, 0x00, 0x00]);
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x19, 0x02, 0xFF]).1, [0x59, 0x02, 0xFF, 0xC1, 0x00, 0x87, 0x2F]);
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x19, 0x0A]).1.len(), 3 + 8);
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x19, 0x04, 0xC1, 0x00, 0x87, 0x01]).1, [0x59, 0x04, 0xC1, 0x00, 0x87, 0x2F]);
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x19, 0x04, 0x12, 0x34, 0x56, 0x01]).1, [0x7F, 0x19, 0x31]);
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x19, 0x02]).1, [0x7F, 0x19, 0x13]);
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x19, 0x42, 0xFF]).1, [0x7F, 0x19, 0x12]);
+    // 11.2: 0x14 with three bytes of group, in any session
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x14, 0xFF, 0xFF, 0xFF]).1, [0x54]);
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x14, 0xFF, 0xFF]).1, [0x7F, 0x14, 0x13]);
+    assert_eq!(a.cleared, [0xFF_FFFF]);
+}
+
+#[test]
+fn communication_control_and_dtc_setting_are_switched_back_in_the_default_session() {
+    let (mut s, mut a) = (Server::new(), stand());
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x28, 0x03, 0x01]).1, [0x7F, 0x28, 0x7F]);
+    ask(&mut s, &mut a, 1, &[0x10, 0x03]);
+    assert_eq!(ask(&mut s, &mut a, 2, &[0x28, 0x01, 0x01]).1, [0x68, 0x01]);
+    assert!(s.rx_enabled() && !s.tx_enabled());
+    // the network-management messages are not this ECU's: 0x31
+    assert_eq!(ask(&mut s, &mut a, 3, &[0x28, 0x03, 0x02]).1, [0x7F, 0x28, 0x31]);
+    assert_eq!(ask(&mut s, &mut a, 4, &[0x85, 0x02]).1, [0xC5, 0x02]);
+    assert!(!s.dtc_setting_on());
+    // with the SPRMIB: done, nothing said
+    assert_eq!(ask(&mut s, &mut a, 5, &[0x85, 0x81]), (Outcome::Silent, vec![]));
+    assert!(s.dtc_setting_on());
+    ask(&mut s, &mut a, 6, &[0x85, 0x02]);
+    // 10.2.1: the default session switches both back on
+    ask(&mut s, &mut a, 7, &[0x10, 0x01]);
+    assert!(s.tx_enabled() && s.rx_enabled() && s.dtc_setting_on());
 }
 
 /// (outcome, response bytes) of one physical request at `t` ms.
@@ -141,7 +278,7 @@ fn functional_requests_get_no_answer_for_what_this_server_does_not_serve() {
     // 7.5.3.2: no NRC 0x11, 0x12, 0x31, 0x7E, 0x7F to a functional request
     let (mut s, mut a) = (Server::new(), stand());
     let mut out = Response::new();
-    for req in [&[0x85, 0x01][..], &[0x10, 0x02], &[0x22, 0x12, 0x34], &[0x2E, 0xF1, 0x90, 0x00]] {
+    for req in [&[0x31, 0x01][..], &[0x10, 0x02], &[0x22, 0x12, 0x34], &[0x2E, 0xF1, 0x90, 0x00]] {
         assert_eq!(s.handle(0, req, true, &mut a, &mut out), Outcome::Silent, "{req:02X?}");
         assert!(out.is_empty());
     }
@@ -149,7 +286,9 @@ fn functional_requests_get_no_answer_for_what_this_server_does_not_serve() {
     assert_eq!(s.handle(0, &[0x3E], true, &mut a, &mut out), Outcome::Respond);
     assert_eq!(out, [0x7F, 0x3E, 0x13]);
     // and physical requests get every NRC
-    assert_eq!(ask(&mut s, &mut a, 0, &[0x85, 0x01]).1, [0x7F, 0x85, 0x11]);
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x31, 0x01]).1, [0x7F, 0x31, 0x11]);
+    // 0x85 in the default session: 0x7F, physical only
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x85, 0x01]).1, [0x7F, 0x85, 0x7F]);
     // an empty request is not one
     assert_eq!(s.handle(0, &[], false, &mut a, &mut out), Outcome::Silent);
 }

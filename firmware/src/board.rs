@@ -8,7 +8,9 @@ use core::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use cortex_m::peripheral::SYST;
 use cortex_m::peripheral::syst::SystClkSource;
 use hev_ecu::driver::{Clock, systick_clocks};
-use hev_ecu::storage::{Block, CALIBRATION_RECORD_MAX, FAULT_MEMORY_RECORD_MAX, RecordError, Storage, StorageError};
+use hev_ecu::storage::{
+    Block, CALIBRATION_RECORD_MAX, DIAG_RECORD_MAX, FAULT_MEMORY_RECORD_MAX, RecordError, Storage, StorageError,
+};
 
 /// The core clock (MPS2: 25 MHz).
 pub const SYSCLK_HZ: u32 = 25_000_000;
@@ -205,6 +207,8 @@ impl<const N: usize> Slot<N> {
 static mut NV_CALIBRATION: Slot<CALIBRATION_RECORD_MAX> = Slot::EMPTY;
 #[unsafe(link_section = ".uninit.hev_nv")]
 static mut NV_FAULT_MEMORY: Slot<FAULT_MEMORY_RECORD_MAX> = Slot::EMPTY;
+#[unsafe(link_section = ".uninit.hev_nv")]
+static mut NV_DIAGNOSTIC: Slot<DIAG_RECORD_MAX> = Slot::EMPTY;
 
 /// A block's slot: its length and its bytes.
 ///
@@ -227,6 +231,10 @@ unsafe fn slot(block: Block) -> (&'static mut u32, &'static mut [u8]) {
             }
             Block::FaultMemory => {
                 let s = &mut *core::hint::black_box(core::ptr::addr_of_mut!(NV_FAULT_MEMORY));
+                (&mut s.len, &mut s.bytes)
+            }
+            Block::Diagnostic => {
+                let s = &mut *core::hint::black_box(core::ptr::addr_of_mut!(NV_DIAGNOSTIC));
                 (&mut s.len, &mut s.bytes)
             }
         }

@@ -10,6 +10,9 @@
 //! - the malfunction lamp on the FPGA's LED register (an `OutputPin`);
 //! - the calibration and fault memory as postcard records in a RAM region
 //!   kept over a reset ([`board::NvStorage`]);
+//! - diagnostics: UDS over ISO-TP on 0x7E0/0x7DF → 0x7E8 (the core's,
+//!   off the 10 ms task); a tester's 0x11 stores the records and resets
+//!   the chip (SYSRESETREQ), which boots again from them;
 //! - no heap; a panic prints its reason over semihosting and exits.
 //!
 //! Every 10 s, and when lines are discarded or the DTC count changes, it
@@ -26,6 +29,7 @@ use core::sync::atomic::Ordering;
 
 use cortex_m_rt::{entry, exception};
 use cortex_m_semihosting::debug;
+use hev_ecu::diag::Identity;
 use hev_ecu::driver::EcuDriver;
 use hev_ecu::faults::FaultMemory;
 use hev_ecu::{Calibration, Ecu};
@@ -103,6 +107,10 @@ fn main() -> ! {
     let mut driver = EcuDriver::new(ecu, SlcanCan::new(Uart0::new()), BoardClock, Led0);
     // the stored records, into the driver's ECU in place (one ECU on the stack)
     driver.ecu.restore(&mut storage, 0);
+    driver.ecu.set_identity(Identity {
+        serial: "HEVRIG-AN386-0001",
+        software_version: concat!("hev-fw ", env!("CARGO_PKG_VERSION"), " commit ", env!("HEV_GIT_COMMIT")),
+    });
     let dtcs_kept = driver.ecu.faults().records.len();
     let mut l = Report::new();
     l.s("hev-ecu-firmware: mps2-an386, SLCAN on UART0, 10 ms task ");
@@ -155,6 +163,14 @@ fn main() -> ! {
             board::SIM_US.store(now_ms.wrapping_add(10).wrapping_mul(1000), Ordering::Release);
         }
         let _ = driver.persist(&mut storage);
+        if driver.take_reset_request().is_some() {
+            // a tester's 0x11, its response sent: the records are stored
+            // (above), then the chip resets and boots from them
+            let mut l = Report::new();
+            l.s("hev-ecu-firmware: reset by a tester after ").n(u64::from(steps)).s(" steps");
+            l.print();
+            cortex_m::peripheral::SCB::sys_reset();
+        }
         let discarded = driver.can().discarded();
         let dtcs = driver.ecu.faults().records.len();
         if discarded != reported_discards

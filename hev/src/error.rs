@@ -39,6 +39,9 @@ pub enum CliError {
     SweepSpec(#[from] hev_sweep::SpecError),
     #[error(transparent)]
     SweepTable(#[from] hev_sweep::TableError),
+    /// A diagnostic request the ECU refused or did not answer.
+    #[error("{0}")]
+    Diag(String),
 }
 
 impl CliError {

@@ -27,6 +27,11 @@ const VERSION: &str = concat!(
     ")"
 );
 
+/// What the ECU answers to 0x22 F195 (SoftwareVersion): the version and
+/// the commit of `hev --version`.
+pub(crate) const SOFTWARE_VERSION: &str =
+    concat!("hev ", env!("CARGO_PKG_VERSION"), " commit ", env!("HEV_GIT_COMMIT"));
+
 #[derive(Parser)]
 #[command(name = "hev", version = VERSION, about = "HEV hardware-in-the-loop rig: ECU firmware + plant model over CAN")]
 struct Cli {
@@ -49,6 +54,7 @@ enum Cmd {
     Audit(cmd::audit::Args),
     Cycles(cmd::cycles::Args),
     Sweep(cmd::sweep::Args),
+    Diag(cmd::diag::Args),
 }
 
 impl Cmd {
@@ -67,6 +73,7 @@ impl Cmd {
             Cmd::Audit(a) => ("audit", cmd::audit::exec(a)),
             Cmd::Cycles(a) => ("cycles", cmd::cycles::exec(a)),
             Cmd::Sweep(a) => ("sweep", cmd::sweep::exec(a)),
+            Cmd::Diag(a) => ("diag", cmd::diag::exec(a)),
         }
     }
 }

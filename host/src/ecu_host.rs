@@ -5,7 +5,8 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use hev_ecu::driver::{Clock, EcuDriver};
+use hev_ecu::diag::Identity;
+use hev_ecu::driver::{Clock, EcuDriver, Poll};
 use hev_ecu::{Ecu, Mode};
 use hev_sim::closed_loop::SimClock;
 
@@ -74,6 +75,10 @@ pub struct EcuRunReport {
     pub socket_calls: u64,
     /// Times the process blocked and was woken over the run.
     pub wakeups: u64,
+    /// Diagnostic requests served (UDS over ISO-TP, 0x7E0/0x7DF).
+    pub diag_requests: u32,
+    /// Resets a tester asked for (0x11), each a restart from the records.
+    pub resets: u32,
 }
 
 struct Counts {
@@ -85,8 +90,31 @@ struct Counts {
 
 fn store(driver: &mut EcuDriver<SocketBus, impl Clock, LoggedLamp>, storage: &mut QueuedStorage) {
     if let Err(e) = driver.persist(storage) {
-        eprintln!("hev ecu: cannot store the fault memory: {e:?}");
+        eprintln!("hev ecu: cannot store a record: {e:?}");
     }
+}
+
+/// An ECU as at power-up: its records read back (a queued record counts).
+fn boot(storage: &mut QueuedStorage, identity: Identity) -> Ecu {
+    let mut ecu = Ecu::from_storage(storage, 0);
+    ecu.set_identity(identity);
+    ecu
+}
+
+/// A reset a tester asked for (0x11), once its response has gone: the
+/// records stored, then the ECU made again from them, as at power-up.
+/// Returns whether it reset.
+fn reset_if_asked(
+    driver: &mut EcuDriver<SocketBus, impl Clock, LoggedLamp>,
+    storage: &mut QueuedStorage,
+    identity: Identity,
+) -> bool {
+    let Some(r) = driver.take_reset_request() else { return false };
+    store(driver, storage);
+    let requests = driver.ecu.diag_counters().requests;
+    driver.restart(boot(storage, identity));
+    eprintln!("hev ecu: {r:?} reset by a tester after {requests} requests: restarted from the records");
+    true
 }
 
 /// Runs the ECU on a SocketCAN interface for `duration` of wall time
@@ -97,6 +125,7 @@ pub fn run(
     storage_dir: &Path,
     duration: Option<Duration>,
     lockstep: bool,
+    identity: Identity,
 ) -> Result<EcuRunReport, HostError> {
     // Lockstep blocks up to 1 ms for a frame: no busy loop, and the sync
     // frame is answered as soon as it arrives.
@@ -107,7 +136,7 @@ pub fn run(
     // written off the 10 ms task: a durable write's fsyncs take as long as
     // the disk makes them
     let mut storage = QueuedStorage::new(storage_dir.to_path_buf());
-    let ecu = Ecu::from_storage(&mut storage, 0);
+    let ecu = boot(&mut storage, identity);
     // what a supervisor (a test, a script) waits for before it starts the plant
     eprintln!(
         "hev ecu: ready on {iface} ({}), records in {}",
@@ -119,6 +148,7 @@ pub fn run(
     let over = |start: Instant| crate::stop_requested() || duration.is_some_and(|d| start.elapsed() >= d);
     let mut c = Counts { steps: 0, received: 0, sent: 0, send_failed: 0 };
     let mut lateness = Vec::new();
+    let (mut diag_requests, mut resets) = (0u32, 0u32);
     let (ecu, bus) = if lockstep {
         let sim = SimClock::default();
         let mut driver = EcuDriver::new(ecu, socket, sim.clone(), LoggedLamp::default());
@@ -143,7 +173,16 @@ pub fn run(
                 // frames), so that lockstep and in-process runs are the same.
                 sim.set_us((now_ms as u64 + 10) * 1000);
             }
+            // diagnostics on the simulated clock (STmin and the ISO-TP
+            // timeouts count in ticks)
+            driver.send_diag(&mut Poll::default());
+            let served = driver.ecu.diag_counters().requests;
+            if reset_if_asked(&mut driver, &mut storage, identity) {
+                diag_requests += served;
+                resets += 1;
+            }
         }
+        diag_requests += driver.ecu.diag_counters().requests;
         let (ecu, bus, _) = driver.into_parts();
         (ecu, bus)
     } else {
@@ -163,12 +202,21 @@ pub fn run(
                 c.send_failed += (p.send_failed as usize + f.failed) as u64;
                 lateness.push(now.saturating_duration_since(due).as_micros() as u64);
                 store(&mut driver, &mut storage);
+            } else if p.received > 0 {
+                // a tester's write (0x2E) is stored off the step too
+                store(&mut driver, &mut storage);
             }
-            // Wake for the next frame or deadline, whichever is first
-            // (frames are drained every 500 µs).
-            let next = start + Duration::from_micros(driver.deadline_us());
+            let served = driver.ecu.diag_counters().requests;
+            if reset_if_asked(&mut driver, &mut storage, identity) {
+                diag_requests += served;
+                resets += 1;
+            }
+            // Wake for the next frame, step or diagnostic frame (STmin
+            // apart), whichever is first (frames are drained every 500 µs).
+            let next = start + Duration::from_micros(driver.next_wake_us());
             std::thread::sleep(next.saturating_duration_since(Instant::now()).min(Duration::from_micros(500)));
         }
+        diag_requests += driver.ecu.diag_counters().requests;
         let (ecu, bus, _) = driver.into_parts();
         (ecu, bus)
     };
@@ -183,5 +231,7 @@ pub fn run(
         dtcs: ecu.faults().records.len(),
         socket_calls: bus.socket_calls(),
         wakeups: crate::socket::wakeups() - wakeups_at_start,
+        diag_requests,
+        resets,
     })
 }

@@ -20,6 +20,7 @@ impl FileStorage {
         self.0.join(match b {
             Block::Calibration => "calibration.bin",
             Block::FaultMemory => "faults.bin",
+            Block::Diagnostic => "diagnostic.bin",
         })
     }
 }
@@ -38,16 +39,13 @@ impl FileStorage {
 /// record queued and not yet written.
 pub struct QueuedStorage {
     files: FileStorage,
-    queued: [Option<Vec<u8>>; 2],
+    queued: [Option<Vec<u8>>; Block::ALL.len()],
     jobs: Option<mpsc::Sender<(Block, Vec<u8>)>>,
     writer: Option<JoinHandle<()>>,
 }
 
 fn slot(b: Block) -> usize {
-    match b {
-        Block::Calibration => 0,
-        Block::FaultMemory => 1,
-    }
+    b.index()
 }
 
 impl QueuedStorage {
@@ -63,11 +61,11 @@ impl QueuedStorage {
             let files = FileStorage(dir);
             while let Ok(first) = queue.recv() {
                 // the latest record of each block among those waiting
-                let mut latest: [Option<Vec<u8>>; 2] = [None, None];
+                let mut latest: [Option<Vec<u8>>; Block::ALL.len()] = Default::default();
                 for (b, data) in std::iter::once(first).chain(queue.try_iter()) {
                     latest[slot(b)] = Some(data);
                 }
-                for (b, data) in [Block::Calibration, Block::FaultMemory].into_iter().zip(latest) {
+                for (b, data) in Block::ALL.into_iter().zip(latest) {
                     if let Some(data) = data {
                         let path = files.path(b);
                         if let Err(e) = write_durably(&path, &data) {
@@ -77,7 +75,7 @@ impl QueuedStorage {
                 }
             }
         });
-        QueuedStorage { files, queued: [None, None], jobs: Some(jobs), writer: Some(writer) }
+        QueuedStorage { files, queued: Default::default(), jobs: Some(jobs), writer: Some(writer) }
     }
 }
 

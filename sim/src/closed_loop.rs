@@ -9,7 +9,8 @@ use std::rc::Rc;
 
 use embedded_can::nb::Can;
 use hev_ecu::driver::{Clock, EcuDriver};
-use hev_ecu::{Calibration, Ecu, Mode, faults::FaultMemory};
+use hev_ecu::storage::{self, Block, RamStorage};
+use hev_ecu::{CALIBRATION_VERSION, Calibration, Ecu, Mode, faults::FaultMemory};
 use hev_plant::runs::RunResult;
 use hev_plant::{Sample, VehicleParams};
 
@@ -102,6 +103,11 @@ pub struct Rig<E: Can<Frame = BusFrame> = Port> {
     /// Whether the plant sends PLANT_Sync after its frames, as a lockstep
     /// plant process does (the ECU then answers with ECU_SyncAck).
     handshake: bool,
+    /// The ECU's records (calibration, fault memory, diagnostic record),
+    /// as its flash keeps them: what a reset (a tester's 0x11) restores.
+    pub storage: RamStorage,
+    /// Resets the ECU carried out (a tester's 0x11).
+    pub resets: u32,
 }
 
 impl Rig {
@@ -138,6 +144,10 @@ impl<E: Can<Frame = BusFrame>> Rig<E> {
         bus.tap(true);
         let clock = SimClock::default();
         let ecu = Ecu::new(cal, FaultMemory::default());
+        // flashed with the calibration in use: a reset finds it
+        let mut records = RamStorage::default();
+        storage::store(&mut records, Block::Calibration, CALIBRATION_VERSION, ecu.calibration())
+            .map_err(|e| SimError::Records(format!("{e:?}")))?;
         let ecu = EcuDriver::new(ecu, wrap(bus.port()), clock.clone(), Lamp::default());
         let plant = PlantDriver::new(PlantNode::new(params.clone(), initial_soc_pct), bus.port());
         let driver_port = bus.port();
@@ -152,6 +162,8 @@ impl<E: Can<Frame = BusFrame>> Rig<E> {
             t_ms: 0,
             frames: Vec::new(),
             handshake: false,
+            storage: records,
+            resets: 0,
         })
     }
 
@@ -194,6 +206,13 @@ impl<E: Can<Frame = BusFrame>> Rig<E> {
             self.plant.transmit(&sync);
         }
         self.ecu.poll();
+        // the records as the firmware stores them, and a tester's reset:
+        // the ECU made again from them, as at power-up
+        let _ = self.ecu.persist(&mut self.storage);
+        if self.ecu.take_reset_request().is_some() {
+            self.ecu.restart(Ecu::from_storage(&mut self.storage, 0));
+            self.resets += 1;
+        }
         self.plant.receive_all(t);
         for _ in 0..(10 / self.step_ms) {
             self.t_ms += self.step_ms;

@@ -14,6 +14,7 @@ pub mod candump;
 pub mod closed_loop;
 pub mod cycle;
 pub mod cycle_results;
+pub mod diag_tester;
 pub mod driver_model;
 pub mod driver_node;
 pub mod live;
@@ -23,6 +24,7 @@ pub mod plant_node;
 pub mod results;
 pub mod scenario;
 pub mod trace;
+pub mod uds_client;
 
 pub use scenario::{Scenario, ScenarioError};
 
@@ -49,6 +51,9 @@ pub enum SimError {
     /// A scenario did not load.
     #[error(transparent)]
     Scenario(#[from] ScenarioError),
+    /// The ECU's records could not be stored.
+    #[error("the ECU's records: {0}")]
+    Records(String),
     /// A cycle's figures were asked of a scenario without a cycle.
     #[error("{scenario}: not a drive cycle (no `cycle` to follow)")]
     NoCycle {

@@ -40,9 +40,10 @@ pub fn exec(a: Args) -> Result<(), CliError> {
 }
 
 fn ecu(can: &str, duration: Option<Duration>, storage: &Path, lockstep: bool) -> Result<(), CliError> {
-    let r = hev_host::ecu_host::run(can, storage, duration, lockstep)?;
+    let identity = hev_ecu::diag::Identity { software_version: crate::SOFTWARE_VERSION, ..Default::default() };
+    let r = hev_host::ecu_host::run(can, storage, duration, lockstep, identity)?;
     println!(
-        "hev ecu on {can}: {} steps, {} frames in, {} out ({} refused), {} dropped by the kernel, mode {:?}, {} DTCs, step lateness p50 {} us p99 {} us max {} us, per step {:.1} socket calls and {:.1} wake-ups",
+        "hev ecu on {can}: {} steps, {} frames in, {} out ({} refused), {} dropped by the kernel, mode {:?}, {} DTCs, {} diagnostic requests, {} resets, step lateness p50 {} us p99 {} us max {} us, per step {:.1} socket calls and {:.1} wake-ups",
         r.steps,
         r.received,
         r.sent,
@@ -50,6 +51,8 @@ fn ecu(can: &str, duration: Option<Duration>, storage: &Path, lockstep: bool) ->
         r.kernel_drops,
         r.mode,
         r.dtcs,
+        r.diag_requests,
+        r.resets,
         r.lateness_us.0,
         r.lateness_us.1,
         r.lateness_us.2,

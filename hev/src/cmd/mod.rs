@@ -4,6 +4,7 @@ pub mod busload;
 pub mod console;
 pub mod cycles;
 pub mod decode;
+pub mod diag;
 pub mod ecu;
 pub mod encode;
 pub mod fil;

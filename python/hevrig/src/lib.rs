@@ -276,6 +276,51 @@ fn messages() -> Vec<(&'static str, u16, Option<u16>)> {
     MESSAGES.iter().map(|m| (m.name, m.id, m.e2e.map(|c| c.data_id))).collect()
 }
 
+/// The ECU's data identifiers (`dbc/diagnostics.toml`, as the ECU's own
+/// table): (id, name, type, length, group, writable, unit, min, max, value
+/// names, text).
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+fn dids() -> Vec<(
+    u16,
+    &'static str,
+    &'static str,
+    u16,
+    &'static str,
+    bool,
+    &'static str,
+    Option<f64>,
+    Option<f64>,
+    Vec<&'static str>,
+    &'static str,
+)> {
+    use hev_ecu::diag::{DIDS, DidGroup, DidType};
+    DIDS.iter()
+        .map(|d| {
+            let ty = match d.ty {
+                DidType::U8 => "u8",
+                DidType::U16 => "u16",
+                DidType::U32 => "u32",
+                DidType::F32 => "f32",
+                DidType::Ascii => "ascii",
+                DidType::Bytes => "bytes",
+            };
+            let group = match d.group {
+                DidGroup::Identification => "identification",
+                DidGroup::Live => "live",
+                DidGroup::Calibration => "calibration",
+            };
+            (d.id, d.name, ty, d.len, group, d.writable, d.unit, d.min, d.max, d.values.to_vec(), d.text)
+        })
+        .collect()
+}
+
+/// The ECU's DTCs: (three-byte number, SAE J2012 code, name, text).
+#[pyfunction]
+fn dtcs() -> Vec<(u32, &'static str, String, &'static str)> {
+    hev_ecu::diag::DTCS.iter().map(|d| (d.number, d.code, format!("{:?}", d.dtc), d.text)).collect()
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -300,6 +345,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
         wrap_pyfunction!(write_table, m)?,
         wrap_pyfunction!(metrics, m)?,
         wrap_pyfunction!(messages, m)?,
+        wrap_pyfunction!(dids, m)?,
+        wrap_pyfunction!(dtcs, m)?,
     ] {
         m.add_function(f)?;
     }
