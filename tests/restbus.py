@@ -18,6 +18,7 @@ Two timings:
 import os
 import pathlib
 import sys
+import queue
 import threading
 import time
 
@@ -124,7 +125,9 @@ class Restbus:
     SYNC = DB.get_message_by_name("PLANT_Sync")
     ACK = DB.get_message_by_name("ECU_SyncAck")
     # What the receiver records: the ECU's commands, its status, its lockstep answer.
-    ECU_IDS = (0x200, 0x210, ACK.frame_id)
+    # the ECU's frames, and its diagnostic responses (DIAG_PhysicalResponse)
+    DIAG_RESPONSE = DB.get_message_by_name("DIAG_PhysicalResponse").frame_id
+    ECU_IDS = (0x200, 0x210, ACK.frame_id, DIAG_RESPONSE)
     # Lockstep: how long a tick waits for its ECU_SyncAck before it counts
     # as unanswered and the next one goes (an ECU that stopped, a chip in
     # reset: simulated time goes on, as it would for the plant's frames).
@@ -148,6 +151,7 @@ class Restbus:
             "BatteryChargeLimit": 60.0,
         }
         self.plant_on = True
+        self.diag_rx = queue.Queue()  # the ECU's diagnostic frames, for diag_stack
         self.last_plant_tx = 0.0  # time.time() just after the last plant frame went out
         self.tick_tx = []  # time.time() as each tick's frames had gone out
         self.ticks_done = 0  # the sender's completed 10 ms ticks
@@ -207,6 +211,27 @@ class Restbus:
     def send(self, msg):
         with self.tx_lock:
             self.bus.send(msg)
+
+    def diag_stack(self, **params):
+        """A userspace ISO-TP stack (the can-isotp package) on this
+        restbus's bus: the tester's end (0x7E0 out, 0x7E8 in), sharing the
+        link with the restbus's frames (one reader: the restbus's receiver
+        hands it the ECU's diagnostic frames). For udsoncan's
+        PythonIsoTpConnection, over a link that is one serial line (SLCAN)."""
+        import isotp
+
+        def rxfn(timeout):
+            try:
+                m = self.diag_rx.get(timeout=timeout)
+            except queue.Empty:
+                return None
+            return isotp.CanMessage(arbitration_id=m.arbitration_id, data=bytes(m.data), dlc=m.dlc)
+
+        def txfn(m):
+            self.send(can.Message(arbitration_id=m.arbitration_id, data=bytes(m.data), is_extended_id=False))
+
+        address = isotp.Address(isotp.AddressingMode.Normal_11bits, txid=0x7E0, rxid=self.DIAG_RESPONSE)
+        return isotp.TransportLayer(rxfn=rxfn, txfn=txfn, address=address, params={"tx_padding": 0xCC, **params})
 
     def write_raw(self, data):
         """Bytes onto an SLCAN link (a command, junk), between whole frames."""
@@ -301,6 +326,9 @@ class Restbus:
         while not self.stop.is_set():
             msg = self.bus.recv(0.1)
             if msg is None or msg.arbitration_id not in self.ECU_IDS:
+                continue
+            if msg.arbitration_id == self.DIAG_RESPONSE:
+                self.diag_rx.put(msg)
                 continue
             m = DB.get_message_by_frame_id(msg.arbitration_id)
             if m is self.ACK:

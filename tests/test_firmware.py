@@ -414,3 +414,43 @@ def test_the_controllers_tests_pass_on_the_target():
     results = re.findall(r"^test (\w+) \.\.\. (.*)$", r.stdout, re.M)
     assert len(results) >= 7 and all(res == "ok" for _, res in results), results
     assert "target tests: all passed" in r.stdout
+
+
+def test_udsoncan_reads_the_images_dtc_back_clears_it_and_it_stays_cleared_after_a_reset(image, restbus):
+    """#29's must-show against the firmware image: the plant falls silent,
+    then udsoncan (over the userspace can-isotp stack on the image's SLCAN
+    link) reads U0100-87 with its status byte and freeze frame, clears the
+    memory, resets the chip with 0x11 (SYSRESETREQ: it boots again from its
+    kept records), and finds the memory still empty."""
+    import udsoncan
+    from udsoncan.client import Client
+    from udsoncan.connections import PythonIsoTpConnection
+    from hevrig import uds
+
+    r = restbus
+    check_plant_timeout(r)
+    stack = r.diag_stack()
+    with Client(PythonIsoTpConnection(stack), config=uds.client_config(request_timeout=20, p2_timeout=10)) as c:
+        version = c.read_data_by_identifier_first(uds.did("SoftwareVersion"))
+        assert version.startswith("hev-fw 0.1.0 commit "), version
+        dtcs = {d.id: d for d in c.get_dtc_by_status_mask(0xFF).service_data.dtcs}
+        assert 0xC10087 in dtcs, [hex(i) for i in dtcs]
+        st = dtcs[0xC10087].status
+        assert st.confirmed and st.test_failed_this_operation_cycle and not st.test_failed, st.get_byte()
+        snap = c.get_dtc_snapshot_by_dtc_number(0xC10087, record_number=1).service_data.dtcs[0]
+        ff = {s.did: s.data for s in snap.snapshots}
+        assert ff[uds.did("ActiveMode")] == "CHARGING" and ff[uds.did("Soc")] == pytest.approx(50.0, abs=0.1), ff
+        c.clear_dtc(0xFFFFFF)
+        assert c.get_number_of_dtc_by_status_mask(0xFF).service_data.dtc_count == 0
+        r.tolerate_unanswered = True
+        c.ecu_reset(udsoncan.services.ECUReset.ResetType.hardReset)
+    # the chip boots again (its banner a second time), then the link is opened as after any reset
+    end = time.monotonic() + 30
+    while sum("hev-ecu-firmware: mps2-an386" in line for line in image.lines) < 2:
+        assert time.monotonic() < end, "\n".join(image.lines)
+        time.sleep(0.05)
+    r.write_raw(b"O\r")
+    with Client(PythonIsoTpConnection(r.diag_stack()), config=uds.client_config(request_timeout=20, p2_timeout=10)) as c:
+        n = c.get_number_of_dtc_by_status_mask(0x08).service_data.dtc_count
+        print("\n".join(image.lines))
+        assert n == 0, "no confirmed DTC after the clear and the reset"

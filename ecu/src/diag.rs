@@ -233,6 +233,56 @@ impl ModeHistory {
     }
 }
 
+/// RoutineControl's actuator test (0x31, RID 0x0201, vehicle-manufacturer
+/// specific per ISO 14229-1 Annex F): with the car standing, the sun band
+/// applied for [`ACTUATOR_TEST_PHASE_MS`], then the ring band as long,
+/// then both released; the MG grounded and the throttle at idle meanwhile.
+/// It stops if the car moves (aborted). Its routineStatusRecord: the state
+/// (0 running, 1 completed, 2 aborted: the car moved, 3 stopped by the
+/// tester, 0xFF never run), the phase (0 sun band, 1 ring band, 2 both
+/// released) and the ms since it started (u16, saturating).
+pub const ROUTINE_BAND_TEST: u16 = 0x0201;
+/// How long each band of the actuator test is applied.
+pub const ACTUATOR_TEST_PHASE_MS: u32 = 1000;
+
+/// The actuator test's state.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(crate) enum ActuatorTest {
+    #[default]
+    NeverRun,
+    Running {
+        since_ms: u32,
+    },
+    Completed {
+        since_ms: u32,
+    },
+    Aborted {
+        since_ms: u32,
+        at_ms: u32,
+    },
+    Stopped {
+        since_ms: u32,
+        at_ms: u32,
+    },
+}
+
+impl ActuatorTest {
+    /// The routineStatusRecord at `now_ms`.
+    fn status(self, now_ms: u32) -> [u8; 4] {
+        let (state, since, until) = match self {
+            ActuatorTest::NeverRun => return [0xFF, 0, 0, 0],
+            ActuatorTest::Running { since_ms } => (0, since_ms, now_ms),
+            ActuatorTest::Completed { since_ms } => (1, since_ms, since_ms.wrapping_add(2 * ACTUATOR_TEST_PHASE_MS)),
+            ActuatorTest::Aborted { since_ms, at_ms } => (2, since_ms, at_ms),
+            ActuatorTest::Stopped { since_ms, at_ms } => (3, since_ms, at_ms),
+        };
+        let t = until.wrapping_sub(since);
+        let phase = (t / ACTUATOR_TEST_PHASE_MS).min(2) as u8;
+        let ms = (t.min(u32::from(u16::MAX)) as u16).to_be_bytes();
+        [state, phase, ms[0], ms[1]]
+    }
+}
+
 /// The diagnostic stack's state.
 pub(crate) struct Diag {
     tp: IsoTp<REQUEST_CAPACITY, { crate::uds::RESPONSE_CAPACITY }>,
@@ -246,6 +296,7 @@ pub(crate) struct Diag {
     identity: Identity,
     counters: DiagCounters,
     pub(crate) history: ModeHistory,
+    pub(crate) actuator_test: ActuatorTest,
 }
 
 /// The freeze frame's snapshot record (0x19 0x04, record 0x01): these
@@ -292,6 +343,7 @@ impl Diag {
             identity: Identity::default(),
             counters: DiagCounters::default(),
             history: ModeHistory::default(),
+            actuator_test: ActuatorTest::default(),
         }
     }
 }
@@ -325,7 +377,19 @@ impl Ecu {
 
     fn serve(&mut self, now_us: u64, functional: bool) {
         let Ecu { diag, cal, cal_dirty, inputs, decision, cmd, schedule, faults, faults_dirty, .. } = self;
-        let Diag { tp, server, record, record_dirty, identity, counters, history, reset_after_response, .. } = diag;
+        let cal_standstill = cal.standstill_speed_kph;
+        let Diag {
+            tp,
+            server,
+            record,
+            record_dirty,
+            identity,
+            counters,
+            history,
+            reset_after_response,
+            actuator_test,
+            ..
+        } = diag;
         let Ok((request, out)) = tp.request_and_send_buffer() else {
             counters.busy = counters.busy.saturating_add(1);
             return;
@@ -346,6 +410,8 @@ impl Ecu {
             faults,
             faults_dirty,
             now_ms: ms(now_us),
+            actuator_test,
+            standstill_kph: cal_standstill,
         };
         let outcome = server.handle(ms(now_us), request, functional, &mut view, out);
         let respond = !out.is_empty();
@@ -378,6 +444,33 @@ impl Ecu {
             d.reset_due = d.reset_after_response.take().or(d.reset_due);
         }
         frame
+    }
+
+    /// The actuator test's command at `now_ms`, while it runs (the step
+    /// takes it in place of Table 1's, through the same interlocks); it
+    /// ends when its phases are done, and is aborted if the car moves.
+    pub(crate) fn actuator_test_target(&mut self, now_ms: u32) -> Option<crate::Command> {
+        let ActuatorTest::Running { since_ms } = self.diag.actuator_test else { return None };
+        if self.inputs.values.vehicle_kph.abs() >= self.cal.standstill_speed_kph {
+            self.diag.actuator_test = ActuatorTest::Aborted { since_ms, at_ms: now_ms };
+            return None;
+        }
+        let t = now_ms.wrapping_sub(since_ms);
+        let mut c = crate::Command::SAFE;
+        if t < ACTUATOR_TEST_PHASE_MS {
+            c.sun_band_force_n = self.cal.sun_band_apply_n;
+        } else if t < 2 * ACTUATOR_TEST_PHASE_MS {
+            c.ring_band_force_n = self.cal.ring_band_apply_n;
+        } else {
+            self.diag.actuator_test = ActuatorTest::Completed { since_ms };
+        }
+        Some(c)
+    }
+
+    /// The frame [`Ecu::diag_poll`] gave went on the bus at `now_us`: the
+    /// next consecutive frame keeps STmin from then.
+    pub fn diag_frame_sent(&mut self, now_us: u64) {
+        self.diag.tp.frame_sent(now_us);
     }
 
     /// When [`Ecu::diag_poll`] has something to do next (µs, the driver's
@@ -443,6 +536,8 @@ struct View<'a> {
     faults: &'a mut FaultMemory,
     faults_dirty: &'a mut bool,
     now_ms: u32,
+    actuator_test: &'a mut ActuatorTest,
+    standstill_kph: f32,
 }
 
 impl View<'_> {
@@ -496,7 +591,7 @@ impl Application for View<'_> {
         }
         let (code, rec) = self.dtc_of(dtc)?;
         put_dtc(out, code, rec.map_or(faults::status::NOT_STORED, |r| r.status))?;
-        // 11.3.2.4: a DTC not stored has no record: its number and status only
+        // 12.3.2.4: a DTC not stored has no record: its number and status only
         let Some(r) = rec else { return Ok(()) };
         let f = r.freeze;
         put(out, &[0x01, SNAPSHOT_DIDS.len() as u8])?;
@@ -529,7 +624,7 @@ impl Application for View<'_> {
     }
 
     fn clear_dtcs(&mut self, group: u32) -> Result<(), Nrc> {
-        // 11.2.2: 0xFFFFFF all groups; else one DTC's number
+        // 12.2.2: 0xFFFFFF all groups; else one DTC's number
         if group == 0xFF_FFFF {
             if !self.faults.records.is_empty() {
                 self.faults.clear();
@@ -542,6 +637,35 @@ impl Application for View<'_> {
         self.faults.records.retain(|r| r.dtc != code);
         *self.faults_dirty |= self.faults.records.len() != before;
         Ok(())
+    }
+
+    fn routine(&mut self, sub: u8, rid: u16, options: &[u8], out: &mut Response) -> Result<(), Nrc> {
+        if rid != ROUTINE_BAND_TEST {
+            return Err(Nrc::RequestOutOfRange);
+        }
+        if !options.is_empty() {
+            return Err(Nrc::IncorrectMessageLengthOrInvalidFormat);
+        }
+        let now = self.now_ms;
+        match sub {
+            0x01 => {
+                // 14.2.4: refused unless the car stands (and not twice at once)
+                let standing = self.values.vehicle_kph.abs() < self.standstill_kph;
+                if !standing || matches!(self.actuator_test, ActuatorTest::Running { .. }) {
+                    return Err(Nrc::ConditionsNotCorrect);
+                }
+                *self.actuator_test = ActuatorTest::Running { since_ms: now };
+            }
+            0x02 => match *self.actuator_test {
+                ActuatorTest::Running { since_ms } => {
+                    *self.actuator_test = ActuatorTest::Stopped { since_ms, at_ms: now };
+                }
+                // 14.2.4: a stop of a routine not running is out of sequence
+                _ => return Err(Nrc::RequestSequenceError),
+            },
+            _ => {}
+        }
+        put(out, &self.actuator_test.status(now))
     }
 
     fn failed_attempts(&self) -> u8 {

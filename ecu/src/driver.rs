@@ -127,12 +127,14 @@ where
     }
 
     /// Restarts the controller, as a reset does: `ecu` is the one the board
-    /// made from its records; the schedule starts now, and a diagnostic
-    /// frame not yet sent is dropped.
+    /// made from its records; a diagnostic frame not yet sent is dropped.
+    /// Its clock runs on: a board on the wall clock calls
+    /// [`EcuDriver::start_now`] after it (the schedule from the restart), a
+    /// lockstep one does not (the steps come at the plant's ticks, and the
+    /// frames must be stamped on the same clock).
     pub fn restart(&mut self, ecu: Ecu) {
         self.ecu = ecu;
         self.diag_pending = None;
-        self.start_now();
     }
 
     /// The reset a tester asked for (0x11), once its response has gone:
@@ -151,8 +153,19 @@ where
         &mut self.can
     }
 
-    /// Takes every frame waiting, runs the step if it is due, sends.
+    /// Takes every frame waiting, runs the step if it is due, sends; then
+    /// the diagnostic frames due ([`EcuDriver::send_diag`]).
     pub fn poll(&mut self) -> Poll {
+        let mut poll = self.poll_step();
+        self.send_diag(&mut poll);
+        poll
+    }
+
+    /// [`EcuDriver::poll`] without the diagnostic frames: a board that
+    /// batches the step's frames sends those first, then calls
+    /// [`EcuDriver::send_diag`] unbatched (a consecutive frame goes on the
+    /// bus when its STmin has passed, not when a batch is flushed).
+    pub fn poll_step(&mut self) -> Poll {
         let mut poll = Poll::default();
         // Drain the receive queue; a receive error is counted as nothing
         // received (the bus tells again with the next frame).
@@ -166,7 +179,6 @@ where
         if now.wrapping_sub(self.ecu.poll_at()) as i32 >= 0 {
             poll = self.run_step(now, poll);
         }
-        self.send_diag(&mut poll);
         poll
     }
 
@@ -186,7 +198,11 @@ where
             };
             let Some(frame) = C::Frame::new(id, &data) else { return };
             match self.can.transmit(&frame) {
-                Ok(_) => poll.diag_sent += 1,
+                Ok(_) => {
+                    poll.diag_sent += 1;
+                    let now = self.now_us();
+                    self.ecu.diag_frame_sent(now);
+                }
                 Err(nb::Error::WouldBlock) => {
                     // the device's queue is full: the same frame next pass
                     self.diag_pending = Some(data);

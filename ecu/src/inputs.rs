@@ -370,6 +370,9 @@ impl Ecu {
     /// timeout (DTCs set), and heals the DTCs of inputs all good again.
     pub(crate) fn supervise(&mut self, now_ms: u32) {
         let cycles = self.cal.timeout_cycles as u32;
+        // the ECU's start: its first step (after a reset the clock may not
+        // start at 0: a lockstep board, the in-process rig)
+        let since_start = now_ms.wrapping_sub(self.schedule.first_step_ms.unwrap_or(0));
         let mut timed_out = [false; INPUTS];
         for (i, s) in self.inputs.sup.iter_mut().enumerate() {
             let cycle = INPUT_LIST.get(i).map(|x| x.cycle_time_ms() as u32).unwrap_or(10);
@@ -377,7 +380,7 @@ impl Ecu {
             let stale = match s.last_ok_ms {
                 Some(t) => now_ms.wrapping_sub(t) > timeout,
                 // Never received: time out once the first timeout has passed since start.
-                None => now_ms > timeout + 1000,
+                None => since_start > timeout + 1000,
             };
             if stale && s.status != InputStatus::TimedOut {
                 s.status = InputStatus::TimedOut;

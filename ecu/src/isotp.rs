@@ -399,6 +399,22 @@ impl<const N: usize, const T: usize> IsoTp<N, T> {
         }
     }
 
+    /// The frame [`IsoTp::poll`] gave went on the bus at `now_us` (after the
+    /// device took it): STmin counts from then, so that a frame the device
+    /// sent late does not bring the next one closer than STmin on the bus
+    /// (9.6.5.4: the time between two consecutive frames as sent).
+    pub fn frame_sent(&mut self, now_us: u64) {
+        if let Some(t) = self.last_cf_us.as_mut()
+            && now_us > *t
+        {
+            let late = now_us - *t;
+            *t = now_us;
+            if let Tx::Sending { at_us, .. } = &mut self.tx {
+                *at_us += late;
+            }
+        }
+    }
+
     fn start_frame(&mut self, now_us: u64) -> Frame {
         let len = self.tx_buf.len();
         if len <= 7 {

@@ -7,6 +7,8 @@ use crate::{Ecu, Outbox};
 /// The step schedule and its books.
 pub(crate) struct Schedule {
     last_step_ms: Option<u32>,
+    /// The first step's time: the ECU's start.
+    pub(crate) first_step_ms: Option<u32>,
     /// Absolute schedule: first step + k × period.
     next_due_ms: Option<u32>,
     pub(crate) step_count: u32,
@@ -16,7 +18,7 @@ pub(crate) struct Schedule {
 
 impl Schedule {
     pub(crate) const fn new() -> Self {
-        Schedule { last_step_ms: None, next_due_ms: None, step_count: 0, deadline_misses: 0 }
+        Schedule { last_step_ms: None, first_step_ms: None, next_due_ms: None, step_count: 0, deadline_misses: 0 }
     }
 }
 
@@ -51,6 +53,7 @@ impl Ecu {
             None => period,
         };
         s.last_step_ms = Some(now_ms);
+        s.first_step_ms.get_or_insert(now_ms);
         let mut next = s.next_due_ms.map_or(now_ms, |d| d).wrapping_add(period);
         if now_ms.wrapping_sub(next) as i32 >= 0 {
             // more than a period behind: resume from now instead of bursting
@@ -73,7 +76,8 @@ impl Ecu {
             self.decision.mode = mode;
             self.decision.mode_since_ms = now_ms;
         }
-        let target = self.target(mode);
+        // a tester's actuator test (0x31) in place of Table 1, through the interlocks
+        let target = self.actuator_test_target(now_ms).unwrap_or_else(|| self.target(mode));
         self.apply(target, dt_ms as f32 / 1000.0, now_ms);
         self.outbox()
     }

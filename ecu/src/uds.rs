@@ -4,7 +4,8 @@
 //! ClearDiagnosticInformation (0x14), ReadDTCInformation (0x19: 0x01,
 //! 0x02, 0x04, 0x06, 0x0A), ReadDataByIdentifier (0x22), SecurityAccess
 //! (0x27), CommunicationControl (0x28), WriteDataByIdentifier (0x2E),
-//! TesterPresent (0x3E) and ControlDTCSetting (0x85), over an
+//! RoutineControl (0x31), TesterPresent (0x3E) and ControlDTCSetting
+//! (0x85), over an
 //! [`Application`] that holds the data identifiers and the DTCs.
 //! Sans-IO and bounded: a request in, its response written into a fixed
 //! buffer; the S3 and security delay timers checked at a time given. It
@@ -121,6 +122,10 @@ pub trait Application {
     fn failed_attempts(&self) -> u8;
     /// Keeps the count of wrong keys (stored: it survives a reset).
     fn set_failed_attempts(&mut self, n: u8);
+    /// 0x31: starts (0x01), stops (0x02) or reports (0x03) routine `rid`,
+    /// appending its routineStatusRecord; `RequestOutOfRange` for a routine
+    /// it does not have, `ConditionsNotCorrect` where the state forbids it.
+    fn routine(&mut self, sub: u8, rid: u16, options: &[u8], out: &mut Response) -> Result<(), Nrc>;
 }
 
 /// Wrong keys before the delay timer runs (ISO 14229-1, 10.4.1:
@@ -290,6 +295,7 @@ impl Server {
             0x27 => self.security_access(now_ms, request, app, out),
             0x28 => self.communication_control(request, out),
             0x2E => self.write_data(request, app, out),
+            0x31 => self.routine_control(request, app, out),
             0x3E => tester_present(request, out),
             0x85 => self.control_dtc_setting(request, out),
             _ => Err(Nrc::ServiceNotSupported),
@@ -483,10 +489,30 @@ impl Server {
             0x02 => false,
             _ => return Err(Nrc::SubFunctionNotSupported),
         };
-        // 10.7.2: DTCSettingControlOptionRecord is optional; none taken here
+        // 10.10.2: DTCSettingControlOptionRecord is optional; none taken here
         exact_length(req, 2)?;
         self.dtc_setting_on = on;
         push(out, &[0xC5, sub])?;
+        Ok(Outcome::Respond)
+    }
+
+    fn routine_control(&mut self, req: &[u8], app: &mut impl Application, out: &mut Response) -> Result<Outcome, Nrc> {
+        // 14.2: in the extended session, unlocked (an actuator test moves the car's parts)
+        if self.session == Session::Default {
+            return Err(Nrc::ServiceNotSupportedInActiveSession);
+        }
+        let sub = sub_function(req)?;
+        if !matches!(sub, 0x01..=0x03) {
+            return Err(Nrc::SubFunctionNotSupported);
+        }
+        let (Some(&hi), Some(&lo)) = (req.get(2), req.get(3)) else {
+            return Err(Nrc::IncorrectMessageLengthOrInvalidFormat);
+        };
+        if !self.unlocked {
+            return Err(Nrc::SecurityAccessDenied);
+        }
+        push(out, &[0x71, sub, hi, lo])?;
+        app.routine(sub, u16::from_be_bytes([hi, lo]), req.get(4..).unwrap_or(&[]), out)?;
         Ok(Outcome::Respond)
     }
 
@@ -513,7 +539,7 @@ fn three_bytes(req: &[u8], at: usize) -> u32 {
 }
 
 fn clear_dtcs(req: &[u8], app: &mut impl Application, out: &mut Response) -> Result<Outcome, Nrc> {
-    // 11.2.2: groupOfDTC, three bytes (no memory selection here)
+    // 12.2.2: groupOfDTC, three bytes (no memory selection here)
     exact_length(req, 4)?;
     app.clear_dtcs(three_bytes(req, 1))?;
     push(out, &[0x54])?;
@@ -524,7 +550,7 @@ fn read_dtc_information(req: &[u8], app: &mut impl Application, out: &mut Respon
     let sub = sub_function(req)?;
     let avail = crate::faults::status::AVAILABILITY_MASK;
     match sub {
-        // 11.3.2.2: DTCStatusMask
+        // 12.3.2.2: DTCStatusMask
         0x01 => {
             exact_length(req, 3)?;
             let mask = req.get(2).copied().unwrap_or(0);
@@ -560,7 +586,7 @@ fn read_dtc_information(req: &[u8], app: &mut impl Application, out: &mut Respon
 }
 
 fn tester_present(req: &[u8], out: &mut Response) -> Result<Outcome, Nrc> {
-    // 10.5.2: zeroSubFunction only
+    // 10.7.2: zeroSubFunction only
     if sub_function(req)? != 0 {
         return Err(Nrc::SubFunctionNotSupported);
     }
@@ -582,7 +608,7 @@ fn exact_length(req: &[u8], n: usize) -> Result<(), Nrc> {
 
 /// Whether the service's second byte is a sub-function (with the SPRMIB).
 fn has_sub_function(sid: u8) -> bool {
-    matches!(sid, 0x10 | 0x11 | 0x19 | 0x27 | 0x28 | 0x3E | 0x85)
+    matches!(sid, 0x10 | 0x11 | 0x19 | 0x27 | 0x28 | 0x31 | 0x3E | 0x85)
 }
 
 fn push(out: &mut Response, bytes: &[u8]) -> Result<(), Nrc> {

@@ -503,15 +503,20 @@ fn inputs_time_out_after_three_cycles_not_before() {
 
 #[test]
 fn inputs_never_received_time_out_one_second_after_their_timeout() {
-    let mut ecu = Ecu::new(Calibration::default(), FaultMemory::default());
     // PLANT_Engine (10 ms, the shortest cycle) never received: it times out
-    // only once 3 cycles plus 1 s have passed since start
+    // only once 3 cycles plus 1 s have passed since start (the first step)
     let timeout = 3 * PlantEngine::SPEC.cycle_time_ms as u32 + 1000;
-    ecu.step(timeout);
-    assert_eq!(ecu.mode(), Mode::Startup);
-    ecu.step(timeout + 1);
-    assert_eq!(ecu.mode(), Mode::Safe);
-    assert!(ecu.faults().is_active(Dtc::PlantTimeout));
+    for start in [0, 5_000] {
+        // an ECU whose clock does not start at 0: restarted by a tester in
+        // lockstep or in process, where the plant's clock runs on
+        let mut ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+        ecu.step(start);
+        ecu.step(start + timeout);
+        assert_eq!(ecu.mode(), Mode::Startup, "start {start}");
+        ecu.step(start + timeout + 1);
+        assert_eq!(ecu.mode(), Mode::Safe, "start {start}");
+        assert!(ecu.faults().is_active(Dtc::PlantTimeout));
+    }
 }
 
 #[test]

@@ -246,3 +246,25 @@ proptest! {
         prop_assert_eq!(got, msg);
     }
 }
+
+#[test]
+fn st_min_counts_from_when_a_frame_went_on_the_bus() {
+    // 9.6.5.4: STmin is the gap between two CFs as sent. A CF the device put
+    // on the bus 700 us after the layer gave it (a busy bus, a late
+    // syscall) moves the next one by as much: else the two would be 4.3 ms
+    // apart on the wire under an STmin of 5 ms
+    let msg: Vec<u8> = (0..40u8).collect();
+    let mut tx = Tp::new(Config::default());
+    tx.send(&msg).unwrap();
+    assert_eq!(tx.poll(0).map(|f| f[0] >> 4), Some(1));
+    assert_eq!(tx.on_frame(100, &[0x30, 0, 0x05, 0, 0, 0, 0, 0], false), None);
+    assert_eq!(tx.poll(100).map(|f| f[0]), Some(0x21));
+    tx.frame_sent(800);
+    assert_eq!(tx.poll(5_100), None, "5 ms after it was given, 4.3 ms after it went");
+    assert_eq!(tx.poll(5_799), None);
+    assert_eq!(tx.poll(5_800).map(|f| f[0]), Some(0x22));
+    // a frame sent as soon as it was given changes nothing
+    tx.frame_sent(5_800);
+    assert_eq!(tx.poll(10_799), None);
+    assert_eq!(tx.poll(10_800).map(|f| f[0]), Some(0x23));
+}

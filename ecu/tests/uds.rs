@@ -69,6 +69,13 @@ impl Application for Stand {
     fn set_failed_attempts(&mut self, n: u8) {
         self.attempts = n;
     }
+    fn routine(&mut self, sub: u8, rid: u16, _: &[u8], out: &mut Response) -> Result<(), Nrc> {
+        match (rid, sub) {
+            (0x0201, 0x01) if self.unlock_needed => Err(Nrc::ConditionsNotCorrect),
+            (0x0201, _) => out.push(0).map_err(|_| Nrc::ResponseTooLong),
+            _ => Err(Nrc::RequestOutOfRange),
+        }
+    }
 }
 
 fn stand() -> Stand {
@@ -155,6 +162,24 @@ fn read_dtc_information_and_clear() {
 }
 
 #[test]
+fn routine_control_needs_the_extended_session_and_the_server_unlocked() {
+    let (mut s, mut a) = (Server::new(), stand());
+    // 14.2: not in the default session; then the sub-function, the length, the security
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x31, 0x01, 0x02, 0x01]).1, [0x7F, 0x31, 0x7F]);
+    ask(&mut s, &mut a, 1, &[0x10, 0x03]);
+    assert_eq!(ask(&mut s, &mut a, 2, &[0x31, 0x04, 0x02, 0x01]).1, [0x7F, 0x31, 0x12]);
+    assert_eq!(ask(&mut s, &mut a, 3, &[0x31, 0x01, 0x02]).1, [0x7F, 0x31, 0x13]);
+    assert_eq!(ask(&mut s, &mut a, 4, &[0x31, 0x01, 0x02, 0x01]).1, [0x7F, 0x31, 0x33]);
+    let (_, r) = ask(&mut s, &mut a, 5, &[0x27, 0x01]);
+    ask(&mut s, &mut a, 6, &key_request(bench_key(seed_of(&r))));
+    assert_eq!(ask(&mut s, &mut a, 7, &[0x31, 0x01, 0x02, 0x01]).1, [0x71, 0x01, 0x02, 0x01, 0x00]);
+    assert_eq!(ask(&mut s, &mut a, 8, &[0x31, 0x03, 0x12, 0x34]).1, [0x7F, 0x31, 0x31]);
+    // the application's conditions (the car must stand): 0x22
+    a.unlock_needed = true;
+    assert_eq!(ask(&mut s, &mut a, 9, &[0x31, 0x01, 0x02, 0x01]).1, [0x7F, 0x31, 0x22]);
+}
+
+#[test]
 fn communication_control_and_dtc_setting_are_switched_back_in_the_default_session() {
     let (mut s, mut a) = (Server::new(), stand());
     assert_eq!(ask(&mut s, &mut a, 0, &[0x28, 0x03, 0x01]).1, [0x7F, 0x28, 0x7F]);
@@ -216,7 +241,7 @@ fn s3_ends_a_session_at_its_time_and_any_request_restarts_it() {
 
 #[test]
 fn tester_present_and_its_suppress_bit() {
-    // 10.5: zeroSubFunction, 0x7E 0x00; 7.5: SPRMIB suppresses only the positive response
+    // 10.7: zeroSubFunction, 0x7E 0x00; 7.5: SPRMIB suppresses only the positive response
     let (mut s, mut a) = (Server::new(), stand());
     assert_eq!(ask(&mut s, &mut a, 0, &[0x3E, 0x00]), (Outcome::Respond, vec![0x7E, 0x00]));
     assert_eq!(ask(&mut s, &mut a, 0, &[0x3E, 0x01]).1, [0x7F, 0x3E, 0x12]);
@@ -278,7 +303,7 @@ fn functional_requests_get_no_answer_for_what_this_server_does_not_serve() {
     // 7.5.3.2: no NRC 0x11, 0x12, 0x31, 0x7E, 0x7F to a functional request
     let (mut s, mut a) = (Server::new(), stand());
     let mut out = Response::new();
-    for req in [&[0x31, 0x01][..], &[0x10, 0x02], &[0x22, 0x12, 0x34], &[0x2E, 0xF1, 0x90, 0x00]] {
+    for req in [&[0x23, 0x01][..], &[0x10, 0x02], &[0x22, 0x12, 0x34], &[0x2E, 0xF1, 0x90, 0x00]] {
         assert_eq!(s.handle(0, req, true, &mut a, &mut out), Outcome::Silent, "{req:02X?}");
         assert!(out.is_empty());
     }
@@ -286,7 +311,7 @@ fn functional_requests_get_no_answer_for_what_this_server_does_not_serve() {
     assert_eq!(s.handle(0, &[0x3E], true, &mut a, &mut out), Outcome::Respond);
     assert_eq!(out, [0x7F, 0x3E, 0x13]);
     // and physical requests get every NRC
-    assert_eq!(ask(&mut s, &mut a, 0, &[0x31, 0x01]).1, [0x7F, 0x31, 0x11]);
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x23, 0x01]).1, [0x7F, 0x23, 0x11]);
     // 0x85 in the default session: 0x7F, physical only
     assert_eq!(ask(&mut s, &mut a, 0, &[0x85, 0x01]).1, [0x7F, 0x85, 0x7F]);
     // an empty request is not one

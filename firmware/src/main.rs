@@ -146,6 +146,9 @@ fn main() -> ! {
             }
         } else {
             driver.receive_one();
+            // diagnostics on the simulated clock (STmin and the ISO-TP
+            // timeouts count in ticks)
+            driver.send_diag(&mut hev_ecu::driver::Poll::default());
         }
         if let Some(tick) = driver.ecu.sync_pending() {
             // Lockstep from the first PLANT_Sync on: one step per tick at its

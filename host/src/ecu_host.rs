@@ -108,11 +108,16 @@ fn reset_if_asked(
     driver: &mut EcuDriver<SocketBus, impl Clock, LoggedLamp>,
     storage: &mut QueuedStorage,
     identity: Identity,
+    lockstep: bool,
 ) -> bool {
     let Some(r) = driver.take_reset_request() else { return false };
     store(driver, storage);
     let requests = driver.ecu.diag_counters().requests;
     driver.restart(boot(storage, identity));
+    if !lockstep {
+        // on the wall clock the schedule starts from the restart
+        driver.start_now();
+    }
     eprintln!("hev ecu: {r:?} reset by a tester after {requests} requests: restarted from the records");
     true
 }
@@ -177,7 +182,7 @@ pub fn run(
             // timeouts count in ticks)
             driver.send_diag(&mut Poll::default());
             let served = driver.ecu.diag_counters().requests;
-            if reset_if_asked(&mut driver, &mut storage, identity) {
+            if reset_if_asked(&mut driver, &mut storage, identity, true) {
                 diag_requests += served;
                 resets += 1;
             }
@@ -193,8 +198,10 @@ pub fn run(
             let due = start + Duration::from_micros(driver.deadline_us());
             let now = Instant::now();
             driver.can().cork();
-            let p = driver.poll();
+            let mut p = driver.poll_step();
             let f = driver.can().uncork();
+            // the diagnostic frames one by one, as they fall due (STmin)
+            driver.send_diag(&mut p);
             c.received += p.received as u64;
             if p.stepped {
                 c.steps += 1;
@@ -207,7 +214,7 @@ pub fn run(
                 store(&mut driver, &mut storage);
             }
             let served = driver.ecu.diag_counters().requests;
-            if reset_if_asked(&mut driver, &mut storage, identity) {
+            if reset_if_asked(&mut driver, &mut storage, identity, false) {
                 diag_requests += served;
                 resets += 1;
             }

@@ -129,3 +129,59 @@ fn a_calibration_write_out_of_range_is_refused_and_one_in_range_kept_across_a_re
     let r = ask(&mut rig, &sc, &mut t, &[0x22, id[0], id[1]]);
     assert_eq!(f32::from_be_bytes(r[3..7].try_into().unwrap()), 30.0);
 }
+
+fn unlock(rig: &mut FaultyRig, sc: &Scenario, t: &mut DiagTester) {
+    assert_eq!(&ask(rig, sc, t, &[0x10, 0x03])[..2], &[0x50, 0x03]);
+    let seed = ask(rig, sc, t, &[0x27, 0x01]);
+    let key = bench_key(u32::from_be_bytes(seed[2..6].try_into().unwrap())).to_be_bytes();
+    assert_eq!(ask(rig, sc, t, &[0x27, 0x02, key[0], key[1], key[2], key[3]]), [0x67, 0x02]);
+}
+
+#[test]
+fn the_band_actuator_test_applies_each_band_in_turn_and_only_with_the_car_standing() {
+    // moving (Synergy at 6 s): refused with 0x22 (ISO 14229-1 14.2.4)
+    let (mut rig, sc, mut t) = rig();
+    run_to(&mut rig, &sc, 6_000);
+    unlock(&mut rig, &sc, &mut t);
+    assert_eq!(ask(&mut rig, &sc, &mut t, &[0x31, 0x01, 0x02, 0x01]), [0x7F, 0x31, 0x22]);
+    // standing with the key on and no throttle: the recharge run at rest
+    let sc = Scenario::load("recharge").unwrap();
+    let mut rig = Rig::with_ecu_bus(&VehicleParams::paper(), sc.initial_soc_pct, |p| {
+        FaultInjector::new(p, FaultConfig::default(), 4)
+    })
+    .unwrap();
+    let mut t = DiagTester::new(rig.port(), Config::default());
+    run_to(&mut rig, &sc, 1_000);
+    unlock(&mut rig, &sc, &mut t);
+    let r = ask(&mut rig, &sc, &mut t, &[0x31, 0x01, 0x02, 0x01]);
+    assert_eq!(&r[..6], &[0x71, 0x01, 0x02, 0x01, 0x00, 0x00], "running, phase 0");
+    let start = rig.time_ms();
+    let cal = *rig.ecu.ecu.calibration();
+    let (mut sun_max, mut ring_max, mut both) = (0.0f32, 0.0f32, false);
+    let mut ring_while_sun_phase = 0.0f32;
+    while rig.time_ms() < start + 2_500 {
+        let i = DriverInputs::from_scenario(&sc, rig.time_ms() as f64 / 1000.0);
+        rig.tick(Some(&i)).unwrap();
+        let c = rig.ecu.ecu.command();
+        let dt = rig.time_ms() - start;
+        if dt < 1_000 {
+            sun_max = sun_max.max(c.sun_band_force_n);
+            ring_while_sun_phase = ring_while_sun_phase.max(c.ring_band_force_n);
+        } else if (1_300..2_000).contains(&dt) {
+            ring_max = ring_max.max(c.ring_band_force_n);
+        }
+        both |= c.sun_band_force_n > cal.band_released_n && c.ring_band_force_n > cal.band_released_n;
+        if dt < 2_000 {
+            assert_eq!(c.mg_switch, hev_ecu::MgSwitch::Grounded, "{dt} ms: the MG grounded during the test");
+        }
+    }
+    assert_eq!(sun_max, cal.sun_band_apply_n, "the sun band applied in phase 0");
+    // Charging held the ring band before: it ramps off while the sun band waits (the interlock)
+    assert!(ring_while_sun_phase > 0.0);
+    assert_eq!(ring_max, cal.ring_band_apply_n, "then the ring band");
+    assert!(!both, "never both bands");
+    let r = ask(&mut rig, &sc, &mut t, &[0x31, 0x03, 0x02, 0x01]);
+    assert_eq!(&r[..6], &[0x71, 0x03, 0x02, 0x01, 0x01, 0x02], "completed, both released");
+    // a stop of a routine not running: out of sequence
+    assert_eq!(ask(&mut rig, &sc, &mut t, &[0x31, 0x02, 0x02, 0x01]), [0x7F, 0x31, 0x24]);
+}

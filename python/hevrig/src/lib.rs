@@ -321,6 +321,13 @@ fn dtcs() -> Vec<(u32, &'static str, String, &'static str)> {
     hev_ecu::diag::DTCS.iter().map(|d| (d.number, d.code, format!("{:?}", d.dtc), d.text)).collect()
 }
 
+/// The bench's SecurityAccess secret (level 1): the key is the CRC-32 of
+/// the secret and the seed.
+#[pyfunction]
+fn bench_secret() -> Vec<u8> {
+    hev_ecu::uds::BENCH_SECRET.to_vec()
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -347,6 +354,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
         wrap_pyfunction!(messages, m)?,
         wrap_pyfunction!(dids, m)?,
         wrap_pyfunction!(dtcs, m)?,
+        wrap_pyfunction!(bench_secret, m)?,
     ] {
         m.add_function(f)?;
     }
