@@ -497,18 +497,22 @@ impl Server {
     }
 
     fn routine_control(&mut self, req: &[u8], app: &mut impl Application, out: &mut Response) -> Result<Outcome, Nrc> {
-        // 14.2: in the extended session, unlocked (an actuator test moves the car's parts)
-        if self.session == Session::Default {
-            return Err(Nrc::ServiceNotSupportedInActiveSession);
-        }
+        // 14.2: a routine's results (0x03) read in any session; starting
+        // and stopping it (an actuator test moves the car's parts) in the
+        // extended session only (0x7E in the default one, Figure 6's
+        // sub-function-in-session check), and unlocked
         let sub = sub_function(req)?;
         if !matches!(sub, 0x01..=0x03) {
             return Err(Nrc::SubFunctionNotSupported);
         }
+        let acts = sub != 0x03;
+        if acts && self.session == Session::Default {
+            return Err(Nrc::SubFunctionNotSupportedInActiveSession);
+        }
         let (Some(&hi), Some(&lo)) = (req.get(2), req.get(3)) else {
             return Err(Nrc::IncorrectMessageLengthOrInvalidFormat);
         };
-        if !self.unlocked {
+        if acts && !self.unlocked {
             return Err(Nrc::SecurityAccessDenied);
         }
         push(out, &[0x71, sub, hi, lo])?;

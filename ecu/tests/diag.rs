@@ -10,6 +10,9 @@ use hev_ecu::storage::{Block, RamStorage};
 use hev_ecu::uds::{Reset, Session};
 use hev_ecu::{Calibration, Ecu, faults::FaultMemory};
 
+mod common;
+use common::Bench;
+
 /// A tester: its own ISO-TP connection (the ECU's responses in, its
 /// requests out) against the ECU's entry points, on a simulated clock.
 struct Tester {
@@ -276,4 +279,242 @@ impl embedded_hal::digital::OutputPin for NoPin {
     fn set_high(&mut self) -> Result<(), Self::Error> {
         Ok(())
     }
+}
+
+/// An ECU whose inputs never came: after 1030 ms its supervision times them
+/// out (Startup → Safe, two lost-communication DTCs with freeze frames).
+fn timed_out() -> Tester {
+    let mut t = tester();
+    for k in 0..=110 {
+        let _ = t.ecu.step(k * 10);
+    }
+    assert_eq!(t.ecu.mode(), hev_ecu::Mode::Safe);
+    t
+}
+
+#[test]
+fn a_mode_change_is_in_the_history_with_its_time_and_modes() {
+    let mut t = timed_out();
+    let r = t.request(&[0x22, 0x01, 0x0E]).unwrap();
+    assert_eq!(u32::from_be_bytes(r[3..7].try_into().unwrap()), 1, "one change");
+    let e = &r[7..23];
+    let at = u32::from_be_bytes(e[..4].try_into().unwrap());
+    assert!((1030..=1100).contains(&at), "{at}");
+    assert_eq!((e[4], e[5]), (hev_ecu::Mode::Startup.code(), hev_ecu::Mode::Safe.code()));
+    assert!(r[23..].iter().all(|b| *b == 0));
+}
+
+#[test]
+fn the_dtcs_of_a_timeout_read_by_status_snapshot_and_extended_data_and_cleared_one_by_one() {
+    use hev_ecu::diag::{DtcSpec, dtc_number};
+    use hev_ecu::faults::Dtc;
+    let mut t = timed_out();
+    let plant = dtc_number(Dtc::PlantTimeout).to_be_bytes();
+    assert_eq!(DtcSpec::by_number(dtc_number(Dtc::PlantTimeout)).map(|d| d.dtc), Some(Dtc::PlantTimeout));
+    // 12.3: 0x02 lists both, failing now (testFailed, warningIndicatorRequested, confirmed, ...)
+    let r = t.request(&[0x19, 0x02, 0x01]).unwrap();
+    assert_eq!(r.len(), 3 + 2 * 4, "{r:02X?}");
+    assert!(r[3..].chunks(4).all(|e| e[3] == 0xAF), "{r:02X?}");
+    assert_eq!(t.request(&[0x19, 0x01, 0x01]).unwrap(), [0x59, 0x01, 0xFF, 0x00, 0x00, 0x02]);
+    // 0x04: the freeze frame of its first occurrence, six DIDs
+    let r = t.request(&[0x19, 0x04, plant[1], plant[2], plant[3], 0x01]).unwrap();
+    assert_eq!(&r[..8], &[0x59, 0x04, plant[1], plant[2], plant[3], 0xAF, 0x01, 6]);
+    assert_eq!(r.len(), 8 + 6 * 2 + 4 + 1 + 4 * 4);
+    // 0x06: one occurrence, aging 0 of 40, the CAN ID behind it (PLANT_Engine, 0x300)
+    let r = t.request(&[0x19, 0x06, plant[1], plant[2], plant[3], 0xFF]).unwrap();
+    assert_eq!(&r[6..11], &[0x01, 0x00, 0x01, 0x00, 40]);
+    assert_eq!(&r[15..17], &[0x03, 0x00]);
+    // a record number it has not: 0x31; a DTC it has not: 0x31
+    assert_eq!(t.request(&[0x19, 0x06, plant[1], plant[2], plant[3], 0x02]).unwrap(), [0x7F, 0x19, 0x31]);
+    assert_eq!(t.request(&[0x19, 0x04, 0x12, 0x34, 0x56, 0x01]).unwrap(), [0x7F, 0x19, 0x31]);
+    // 12.2: one DTC cleared, the other kept; stored (the memory is dirty)
+    assert!(t.ecu.take_faults_dirty());
+    assert_eq!(t.request(&[0x14, plant[1], plant[2], plant[3]]).unwrap(), [0x54]);
+    assert!(t.ecu.take_faults_dirty());
+    assert_eq!(t.request(&[0x19, 0x01, 0xFF]).unwrap(), [0x59, 0x01, 0xFF, 0x00, 0x00, 0x01]);
+    // the cleared one reads as never stored (0x50), in 0x04 without a record
+    let r = t.request(&[0x19, 0x04, plant[1], plant[2], plant[3], 0x01]).unwrap();
+    assert_eq!(r, [0x59, 0x04, plant[1], plant[2], plant[3], 0x50]);
+    assert_eq!(t.request(&[0x14, 0x12, 0x34, 0x56]).unwrap(), [0x7F, 0x14, 0x31]);
+}
+
+/// A request to a bench's ECU at the bench's time (single frames, or a
+/// multi-frame response taken whole with FC.CTS 0/0).
+fn ask(b: &mut Bench, req: &[u8]) -> Vec<u8> {
+    let mut tp: IsoTp<4095> = IsoTp::new(Config::default());
+    tp.send(req).unwrap();
+    let now = u64::from(b.now_ms) * 1000;
+    for k in 0..200u64 {
+        while let Some(f) = tp.poll(now + k) {
+            b.ecu.diag_receive(now + k, diag::REQUEST_ID, &f);
+        }
+        while let Some(f) = b.ecu.diag_poll(now + k) {
+            if let Some(Indication::Message) = tp.on_frame(now + k, &f, false) {
+                return tp.message().to_vec();
+            }
+        }
+    }
+    panic!("no response to {req:02X?}")
+}
+
+fn unlock_bench(b: &mut Bench) {
+    assert_eq!(&ask(b, &[0x10, 0x03])[..2], &[0x50, 0x03]);
+    let seed = ask(b, &[0x27, 0x01]);
+    let key = hev_ecu::uds::bench_key(u32::from_be_bytes(seed[2..6].try_into().unwrap())).to_be_bytes();
+    assert_eq!(ask(b, &[0x27, 0x02, key[0], key[1], key[2], key[3]]), [0x67, 0x02]);
+}
+
+#[test]
+fn the_actuator_test_runs_its_phases_reports_them_and_stops_if_the_car_moves() {
+    use hev_ecu::diag::{ACTUATOR_TEST_PHASE_MS, ROUTINE_BAND_TEST};
+    let mut b = Bench::new();
+    b.run_ms(1_500);
+    unlock_bench(&mut b);
+    let rid = ROUTINE_BAND_TEST.to_be_bytes();
+    assert_eq!(ask(&mut b, &[0x31, 0x03, rid[0], rid[1]]), [0x71, 0x03, rid[0], rid[1], 0xFF, 0, 0, 0], "never run");
+    assert_eq!(ask(&mut b, &[0x31, 0x01, rid[0], rid[1]]), [0x71, 0x01, rid[0], rid[1], 0, 0, 0, 0]);
+    let cal = *b.ecu.calibration();
+    b.run_ms(900);
+    assert_eq!(b.ecu.command().sun_band_force_n, cal.sun_band_apply_n, "phase 0: the sun band");
+    assert_eq!(b.ecu.command().mg_switch, hev_ecu::MgSwitch::Grounded);
+    let r = ask(&mut b, &[0x31, 0x03, rid[0], rid[1]]);
+    assert_eq!(&r[4..6], &[0, 0]);
+    assert_eq!(u16::from_be_bytes([r[6], r[7]]), 900);
+    b.run_ms(ACTUATOR_TEST_PHASE_MS);
+    assert_eq!(b.ecu.command().ring_band_force_n, cal.ring_band_apply_n, "phase 1: the ring band");
+    assert!(b.ecu.command().sun_band_force_n <= cal.band_released_n);
+    assert_eq!(&ask(&mut b, &[0x31, 0x03, rid[0], rid[1]])[4..8], &[0, 1, 0x07, 0x6C], "1900 ms, phase 1");
+    b.run_ms(200);
+    assert_eq!(&ask(&mut b, &[0x31, 0x03, rid[0], rid[1]])[4..8], &[1, 2, 0x07, 0xD0], "completed at 2000 ms");
+    // started again, then the car rolls: aborted, Table 1 back
+    ask(&mut b, &[0x31, 0x01, rid[0], rid[1]]);
+    b.run_ms(300);
+    b.car.vehicle_kph = 5.0;
+    b.run_ms(100);
+    let r = ask(&mut b, &[0x31, 0x03, rid[0], rid[1]]);
+    assert_eq!(r[4], 2, "aborted: {r:02X?}");
+    // and it is not started while the car moves (14.2.4: 0x22)
+    assert_eq!(ask(&mut b, &[0x31, 0x01, rid[0], rid[1]]), [0x7F, 0x31, 0x22]);
+    assert_eq!(ask(&mut b, &[0x31, 0x01, 0x12, 0x34]), [0x7F, 0x31, 0x31]);
+    assert_eq!(ask(&mut b, &[0x31, 0x01, rid[0], rid[1], 0x00]), [0x7F, 0x31, 0x13]);
+}
+
+#[test]
+fn control_dtc_setting_off_holds_the_dtcs_and_on_lets_them_set() {
+    let mut b = Bench::new();
+    b.run_ms(1_500);
+    ask(&mut b, &[0x10, 0x03]);
+    assert_eq!(ask(&mut b, &[0x85, 0x02]), [0xC5, 0x02]);
+    b.plant_on = false;
+    b.run_ms(200);
+    assert_eq!(b.ecu.mode(), hev_ecu::Mode::Safe, "the supervision acts");
+    assert!(b.ecu.faults().records.is_empty(), "but no DTC is set (10.10)");
+    assert_eq!(ask(&mut b, &[0x85, 0x01]), [0xC5, 0x01]);
+    b.plant_on = true;
+    b.run_ms(300);
+    b.plant_on = false;
+    b.run_ms(200);
+    assert!(b.ecu.faults().is_active(hev_ecu::faults::Dtc::PlantTimeout));
+}
+
+#[test]
+fn communication_control_stops_what_the_ecu_sends_and_what_it_takes() {
+    let mut b = Bench::new();
+    b.run_ms(1_500);
+    assert!(!b.last.is_empty());
+    ask(&mut b, &[0x10, 0x03]);
+    // 10.5: enableRxAndDisableTx, normal communication messages
+    assert_eq!(ask(&mut b, &[0x28, 0x01, 0x01]), [0x68, 0x01]);
+    b.run_ms(50);
+    assert!(b.last.is_empty(), "no frames while Tx is off");
+    assert_eq!(ask(&mut b, &[0x28, 0x00, 0x01]), [0x68, 0x00]);
+    b.run_ms(20);
+    assert!(!b.last.is_empty());
+    // disableRxAndTx: the inputs are not taken, so they time out
+    let ignored = b.ecu.counters().ignored;
+    assert_eq!(ask(&mut b, &[0x28, 0x03, 0x01]), [0x68, 0x03]);
+    b.run_ms(100);
+    assert!(b.ecu.counters().ignored > ignored + 20);
+    assert_eq!(b.ecu.mode(), hev_ecu::Mode::Safe);
+}
+
+#[test]
+fn the_security_delay_runs_again_at_power_up_with_the_attempts_on_record() {
+    let mut store = RamStorage::default();
+    let rec = diag::DiagRecord { failed_attempts: hev_ecu::uds::MAX_ATTEMPTS, ..Default::default() };
+    hev_ecu::storage::store(&mut store, Block::Diagnostic, diag::DIAG_RECORD_VERSION, &rec).unwrap();
+    let mut b = Bench::with(Ecu::from_storage(&mut store, 0));
+    ask(&mut b, &[0x10, 0x03]);
+    assert_eq!(ask(&mut b, &[0x27, 0x01]), [0x7F, 0x27, 0x37]);
+    b.run_ms(hev_ecu::uds::SECURITY_DELAY_MS - 10);
+    ask(&mut b, &[0x3E, 0x00]);
+    assert_eq!(ask(&mut b, &[0x27, 0x01]), [0x7F, 0x27, 0x37]);
+    b.run_ms(10);
+    assert_eq!(&ask(&mut b, &[0x27, 0x01])[..2], &[0x67, 0x01]);
+    assert!(b.ecu.take_diag_dirty(), "the attempts start over, stored");
+    assert_eq!(b.ecu.diag_record().failed_attempts, 0);
+}
+
+#[test]
+fn the_transports_books_and_deadlines() {
+    let mut t = tester();
+    // another ID is not the ECU's
+    t.ecu.diag_receive(0, 0x123, &[0x02, 0x3E, 0x00, 0xCC, 0xCC, 0xCC, 0xCC, 0xCC]);
+    assert_eq!(t.ecu.diag_poll(0), None);
+    assert_eq!(t.ecu.diag_deadline_us(), None, "idle");
+    // a long response nobody takes: the FF, then N_Bs (1000 ms), counted
+    t.ecu.diag_receive(0, diag::REQUEST_ID, &[0x03, 0x22, 0x01, 0x0E, 0xCC, 0xCC, 0xCC, 0xCC]);
+    assert_eq!(t.ecu.diag_deadline_us(), Some(0), "a response to send");
+    assert_eq!(t.ecu.diag_poll(0).map(|f| f[0] >> 4), Some(1));
+    assert_eq!(t.ecu.diag_deadline_us(), Some(1_000_000), "N_Bs");
+    assert_eq!(t.ecu.diag_poll(999_999), None);
+    assert_eq!(t.ecu.diag_counters().tx_failed, 0);
+    assert_eq!(t.ecu.diag_poll(1_000_000), None);
+    assert_eq!(t.ecu.diag_counters().tx_failed, 1);
+    assert_eq!(t.ecu.diag_counters().responses, 1);
+    // 0x11 with the SPRMIB: no response, the reset all the same (and no transport failure)
+    t.ecu.diag_receive(2_000_000, diag::REQUEST_ID, &[0x02, 0x11, 0x81, 0xCC, 0xCC, 0xCC, 0xCC, 0xCC]);
+    assert_eq!(t.ecu.diag_deadline_us(), Some(0), "the reset to hand over");
+    assert_eq!(t.ecu.diag_poll(2_000_000), None);
+    assert_eq!(t.ecu.take_reset_request(), Some(Reset::Hard));
+    assert_eq!(t.ecu.diag_counters().tx_failed, 1);
+    assert_eq!(t.ecu.diag_deadline_us(), None);
+}
+
+#[test]
+fn st_min_counts_from_when_the_driver_sent_the_frame() {
+    let mut t = tester();
+    t.ecu.diag_receive(0, diag::REQUEST_ID, &[0x03, 0x22, 0x01, 0x0E, 0xCC, 0xCC, 0xCC, 0xCC]);
+    assert_eq!(t.ecu.diag_poll(0).map(|f| f[0] >> 4), Some(1));
+    t.ecu.diag_receive(100, diag::REQUEST_ID, &[0x30, 0x00, 0x05, 0xCC, 0xCC, 0xCC, 0xCC, 0xCC]);
+    assert_eq!(t.ecu.diag_poll(100).map(|f| f[0]), Some(0x21));
+    // the device put it on the bus 700 us later
+    t.ecu.diag_frame_sent(800);
+    assert_eq!(t.ecu.diag_poll(5_100), None);
+    assert_eq!(t.ecu.diag_poll(5_800).map(|f| f[0]), Some(0x22));
+}
+
+#[test]
+fn the_identity_the_board_gives_and_the_calibration_written_to_be_stored() {
+    let mut t = tester();
+    t.ecu.set_identity(diag::Identity { serial: "AN386-7", software_version: "hev 9.9" });
+    let r = t.request(&[0x22, 0xF1, 0x8C, 0xF1, 0x95]).unwrap();
+    assert_eq!(&r[3..19], b"AN386-7         ");
+    assert_eq!(&r[21..28], b"hev 9.9");
+    // a VIN is the diagnostic record's, not the calibration's
+    t.request(&[0x10, 0x03]).unwrap();
+    let mut w = vec![0x2E, 0xF1, 0x90];
+    w.extend_from_slice(b"1HEVRXG0000000029");
+    assert_eq!(t.request(&w).unwrap(), [0x6E, 0xF1, 0x90]);
+    assert!(!t.ecu.take_calibration_dirty());
+    assert!(t.ecu.take_diag_dirty());
+    let seed = t.request(&[0x27, 0x01]).unwrap();
+    let key = hev_ecu::uds::bench_key(u32::from_be_bytes(seed[2..6].try_into().unwrap())).to_be_bytes();
+    t.request(&[0x27, 0x02, key[0], key[1], key[2], key[3]]).unwrap();
+    let v = 42.0f32.to_be_bytes();
+    assert_eq!(t.request(&[0x2E, 0x02, 0x1E, v[0], v[1], v[2], v[3]]).unwrap(), [0x6E, 0x02, 0x1E]);
+    assert_eq!(t.ecu.calibration().charge_current_a, 42.0);
+    assert!(t.ecu.take_calibration_dirty(), "to be stored");
+    assert!(!t.ecu.take_calibration_dirty());
+    assert!(!t.ecu.take_diag_dirty());
 }

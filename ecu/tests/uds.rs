@@ -164,9 +164,15 @@ fn read_dtc_information_and_clear() {
 #[test]
 fn routine_control_needs_the_extended_session_and_the_server_unlocked() {
     let (mut s, mut a) = (Server::new(), stand());
-    // 14.2: not in the default session; then the sub-function, the length, the security
-    assert_eq!(ask(&mut s, &mut a, 0, &[0x31, 0x01, 0x02, 0x01]).1, [0x7F, 0x31, 0x7F]);
+    // 14.2: start not in the default session (0x7E: the sub-function is
+    // supported, not in this session); its results are read in any
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x31, 0x01, 0x02, 0x01]).1, [0x7F, 0x31, 0x7E]);
+    assert_eq!(ask(&mut s, &mut a, 0, &[0x31, 0x03, 0x02, 0x01]).1, [0x71, 0x03, 0x02, 0x01, 0x00]);
+    // a functional request gets no 0x7E (7.5.3.2)
+    let mut out = Response::new();
+    assert_eq!(s.handle(0, &[0x31, 0x01, 0x02, 0x01], true, &mut a, &mut out), Outcome::Silent);
     ask(&mut s, &mut a, 1, &[0x10, 0x03]);
+    // then the sub-function, the length, the security
     assert_eq!(ask(&mut s, &mut a, 2, &[0x31, 0x04, 0x02, 0x01]).1, [0x7F, 0x31, 0x12]);
     assert_eq!(ask(&mut s, &mut a, 3, &[0x31, 0x01, 0x02]).1, [0x7F, 0x31, 0x13]);
     assert_eq!(ask(&mut s, &mut a, 4, &[0x31, 0x01, 0x02, 0x01]).1, [0x7F, 0x31, 0x33]);

@@ -301,6 +301,38 @@ def test_n_cr_ends_a_request_whose_tester_stopped_and_n_bs_a_response_nobody_tak
         bus.shutdown()
 
 
+def test_responses_come_within_p2_server_max(ecu):
+    """P2server_max, 50 ms (the 0x50 response says so): the time from a
+    request's last frame to the response's first, 40 times, raw frames and
+    the kernel's timestamps (a TesterPresent and a one-DID read, single
+    frames both ways)."""
+    bus = can.interface.Bus(interface="socketcan", channel=CHANNEL, receive_own_messages=True,
+                            can_filters=[{"can_id": i, "can_mask": 0x7FF} for i in (uds.REQUEST_ID, uds.RESPONSE_ID)])
+    lat_ms = []
+    try:
+        for k in range(40):
+            req = [0x02, 0x3E, 0x00] if k % 2 else [0x03, 0x22, 0x01, 0x01]
+            _raw(bus, req)
+            sent = answer = None
+            end = time.monotonic() + 2
+            while answer is None and time.monotonic() < end:
+                m = bus.recv(0.5)
+                if m is None:
+                    continue
+                if m.arbitration_id == uds.REQUEST_ID:
+                    sent = m.timestamp
+                elif sent is not None:
+                    answer = m.timestamp
+            assert sent is not None and answer is not None, f"request {k} unanswered"
+            lat_ms.append((answer - sent) * 1000)
+    finally:
+        bus.shutdown()
+    lat_ms.sort()
+    print(f"request to response: median {lat_ms[20]:.2f} ms, 95th percentile {lat_ms[37]:.2f} ms, "
+          f"max {lat_ms[-1]:.2f} ms (P2server_max 50 ms)")
+    assert lat_ms[37] < 50.0, lat_ms
+
+
 def _ecu_summary(p):
     p.wait(60)
     line = [x for x in p.stdout.read().splitlines() if x.startswith("hev ecu on")][-1]
