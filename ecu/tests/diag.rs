@@ -243,7 +243,7 @@ fn the_driver_sends_a_frame_the_device_refused_again_and_loses_none() {
     use embedded_can::{Frame as _, StandardId};
     let clock = std::rc::Rc::new(std::cell::Cell::new(0u64));
     let ecu = Ecu::new(Calibration::default(), FaultMemory::default());
-    let mut d = EcuDriver::new(ecu, SmallCan::default(), FakeClock(clock.clone()), NoPin);
+    let mut d = EcuDriver::new(ecu, SmallCan::default(), FakeClock(clock.clone()), common::NullPin);
     let id = StandardId::new(diag::REQUEST_ID).unwrap();
     // the mode history: 149 frames, the device takes 10 a pass
     d.can().rx.push_back(hev_protocol::CanFrame::new(id, &[0x03, 0x22, 0x01, 0x0E, 0xCC, 0xCC, 0xCC, 0xCC]).unwrap());
@@ -265,19 +265,6 @@ fn the_driver_sends_a_frame_the_device_refused_again_and_loses_none() {
     assert_eq!(frames.len(), 1 + 147);
     for (k, f) in frames.iter().skip(1).enumerate() {
         assert_eq!(f[0], 0x20 | ((k as u8 + 1) & 0x0F), "CF {k}: no SN skipped");
-    }
-}
-
-struct NoPin;
-impl embedded_hal::digital::ErrorType for NoPin {
-    type Error = core::convert::Infallible;
-}
-impl embedded_hal::digital::OutputPin for NoPin {
-    fn set_low(&mut self) -> Result<(), Self::Error> {
-        Ok(())
-    }
-    fn set_high(&mut self) -> Result<(), Self::Error> {
-        Ok(())
     }
 }
 
