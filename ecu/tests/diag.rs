@@ -367,12 +367,15 @@ fn the_actuator_test_runs_its_phases_reports_them_and_stops_if_the_car_moves() {
     let r = ask(&mut b, &[0x31, 0x03, rid[0], rid[1]]);
     assert_eq!(&r[4..6], &[0, 0]);
     assert_eq!(u16::from_be_bytes([r[6], r[7]]), 900);
-    b.run_ms(ACTUATOR_TEST_PHASE_MS);
+    // at 1000 ms exactly the sun band's phase is over: it ramps off
+    b.run_ms(100);
+    assert!(b.ecu.command().sun_band_force_n < cal.sun_band_apply_n, "phase 0 ends at 1000 ms");
+    b.run_ms(ACTUATOR_TEST_PHASE_MS - 100);
     assert_eq!(b.ecu.command().ring_band_force_n, cal.ring_band_apply_n, "phase 1: the ring band");
     assert!(b.ecu.command().sun_band_force_n <= cal.band_released_n);
     assert_eq!(&ask(&mut b, &[0x31, 0x03, rid[0], rid[1]])[4..8], &[0, 1, 0x07, 0x6C], "1900 ms, phase 1");
-    b.run_ms(200);
-    assert_eq!(&ask(&mut b, &[0x31, 0x03, rid[0], rid[1]])[4..8], &[1, 2, 0x07, 0xD0], "completed at 2000 ms");
+    b.run_ms(100);
+    assert_eq!(&ask(&mut b, &[0x31, 0x03, rid[0], rid[1]])[4..8], &[1, 2, 0x07, 0xD0], "completed at 2000 ms exactly");
     // started again, then the car rolls: aborted, Table 1 back
     ask(&mut b, &[0x31, 0x01, rid[0], rid[1]]);
     b.run_ms(300);
