@@ -546,6 +546,19 @@ impl View<'_> {
         let spec = DtcSpec::by_number(number).ok_or(Nrc::RequestOutOfRange)?;
         Ok((spec.dtc, self.faults.records.iter().find(|r| r.dtc == spec.dtc)))
     }
+
+    /// What 0x19 0x04 and 0x06 begin with: the record number checked (0x01
+    /// or all, 0xFF; else 0x31), the DTC and its status appended; the stored
+    /// record, None for a DTC not stored (12.3.2.4: then its number and
+    /// status only).
+    fn dtc_record_header(&self, dtc: u32, record: u8, out: &mut Response) -> Result<Option<faults::DtcRecord>, Nrc> {
+        if !matches!(record, 0x01 | 0xFF) {
+            return Err(Nrc::RequestOutOfRange);
+        }
+        let (code, rec) = self.dtc_of(dtc)?;
+        put_dtc(out, code, self.faults.status_of(code))?;
+        Ok(rec.copied())
+    }
 }
 
 impl Application for View<'_> {
@@ -586,13 +599,7 @@ impl Application for View<'_> {
     }
 
     fn dtc_snapshot(&mut self, dtc: u32, record: u8, out: &mut Response) -> Result<(), Nrc> {
-        if !matches!(record, 0x01 | 0xFF) {
-            return Err(Nrc::RequestOutOfRange);
-        }
-        let (code, rec) = self.dtc_of(dtc)?;
-        put_dtc(out, code, rec.map_or(faults::status::NOT_STORED, |r| r.status))?;
-        // 12.3.2.4: a DTC not stored has no record: its number and status only
-        let Some(r) = rec else { return Ok(()) };
+        let Some(r) = self.dtc_record_header(dtc, record, out)? else { return Ok(()) };
         let f = r.freeze;
         put(out, &[0x01, SNAPSHOT_DIDS.len() as u8])?;
         for id in SNAPSHOT_DIDS {
@@ -610,12 +617,7 @@ impl Application for View<'_> {
     }
 
     fn dtc_extended_data(&mut self, dtc: u32, record: u8, out: &mut Response) -> Result<(), Nrc> {
-        if !matches!(record, 0x01 | 0xFF) {
-            return Err(Nrc::RequestOutOfRange);
-        }
-        let (code, rec) = self.dtc_of(dtc)?;
-        put_dtc(out, code, rec.map_or(faults::status::NOT_STORED, |r| r.status))?;
-        let Some(r) = rec else { return Ok(()) };
+        let Some(r) = self.dtc_record_header(dtc, record, out)? else { return Ok(()) };
         put(out, &[0x01])?;
         put(out, &r.occurrences.to_be_bytes())?;
         put(out, &[r.aging_cycles, AGING_THRESHOLD_CYCLES])?;
