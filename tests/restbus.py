@@ -6,8 +6,15 @@ what the ECU sends, decoded with cantools.
 Two timings:
 - real time: the plant's frames at their cycle times on the wall clock,
   as a restbus simulator on a bench plays them; for the checks of reaction
-  times, and load-sensitive by nature (a host that stalls the sender past
-  the ECU's 30 ms timeout puts it in SAFE);
+  times. On SocketCAN the kernel sends them: each cyclic frame is a task of
+  the broadcast manager (CAN_BCM, `send_periodic`) with its 15 Profile 11
+  counters as a sequence, so their timing is the kernel's hrtimers and no
+  Python thread (the GIL, the receiver, a test's polling) can delay them.
+  A Python sender thread under emulation, beside the receiver, was late by
+  tens of ms, put the ECU in SAFE for its own timeouts and spoiled every
+  attempt of the reaction tests (the CI of stop 37, reproduced). On a
+  serial link (SLCAN, the image) a thread sends them, load-sensitive by
+  nature;
 - lockstep (`lockstep=True`, the ECU started with `--lockstep` or the
   image with its `lockstep` argument): each 10 ms tick's frames, then
   PLANT_Sync, and the next tick only once the ECU's ECU_SyncAck for it has
@@ -15,10 +22,12 @@ Two timings:
   so a loaded machine slows a test but cannot change what the ECU sees;
   `wait_for`'s timeouts are then simulated seconds. Paced to at most real
   time, so that a test's polling keeps up."""
+import bisect
 import os
 import pathlib
-import sys
 import queue
+import socket
+import sys
 import threading
 import time
 
@@ -33,6 +42,7 @@ FRAME_ID = {m.name: m.frame_id for m in DB.messages}
 # the diagnostic frames (DIAG_*, ISO-TP) carry no E2E
 DATA_ID = {m.name: m.dbc.attributes["E2EDataId"].value for m in DB.messages if "E2EDataId" in m.dbc.attributes}
 CYCLE_MS = {m.name: m.cycle_time for m in DB.messages}
+SO_RCVBUFFORCE = 33  # socket.h; not in Python's socket module
 
 
 def _crc_table():
@@ -128,6 +138,8 @@ class Restbus:
     # the ECU's frames, and its diagnostic responses (DIAG_PhysicalResponse)
     DIAG_RESPONSE = DB.get_message_by_name("DIAG_PhysicalResponse").frame_id
     ECU_IDS = (0x200, 0x210, ACK.frame_id, DIAG_RESPONSE)
+    DRIVER = "DRIVER_Command"
+    OWN_IDS = tuple(FRAME_ID[n] for n in PLANT + [DRIVER])
     # Lockstep: how long a tick waits for its ECU_SyncAck before it counts
     # as unanswered and the next one goes (an ECU that stopped, a chip in
     # reset: simulated time goes on, as it would for the plant's frames).
@@ -136,8 +148,13 @@ class Restbus:
     def __init__(self, bus, lockstep=False):
         self.bus = bus
         self.lockstep = lockstep
+        # real time on SocketCAN: the kernel's broadcast manager sends
+        self.kernel_timed = not lockstep and isinstance(bus, can.interfaces.socketcan.SocketcanBus)
         # The kernel filters: this socket sees only the ECU's frames, so a
-        # flood on the bus cannot starve the restbus itself.
+        # flood on the bus cannot starve the restbus itself. (This
+        # restbus's own frames are looked at only through a `watch`: a
+        # receiver taking 1,000 frames a second under emulation kept the
+        # machine busy enough to stall it 25-60 ms, measured.)
         bus.set_filters([{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in self.ECU_IDS])
         self.values = {
             "ThrottlePedal": 0.0,
@@ -152,8 +169,12 @@ class Restbus:
         }
         self.plant_on = True
         self.diag_rx = queue.Queue()  # the ECU's diagnostic frames, for diag_stack
-        self.last_plant_tx = 0.0  # time.time() just after the last plant frame went out
-        self.tick_tx = []  # time.time() as each tick's frames had gone out
+        self._last_plant_tx = 0.0  # time.time() just after the last plant frame went out (thread)
+        self.tick_tx = []  # time.time() as each tick's frames had gone out (thread)
+        # kernel-timed: when each frame's task ran (time.time(): started,
+        # stopped or None), and when the plant's tasks were all stopped
+        self.runs = {i: [] for i in self.OWN_IDS}
+        self.plant_stopped_at = None
         self.ticks_done = 0  # the sender's completed 10 ms ticks
         self.waited_s = 0.0  # lockstep: how long the last wait_for took, simulated s
         self.acked = -1  # lockstep: the last tick the ECU answered
@@ -174,7 +195,7 @@ class Restbus:
         self.tx_lock = threading.Lock()
         self.stop = threading.Event()
         self.error = None  # what stopped a thread (its exception), for a failure's message
-        sender = self._send_lockstep if lockstep else self._send
+        sender = self._send_lockstep if lockstep else self._send_kernel if self.kernel_timed else self._send
         self.threads = [threading.Thread(target=self._guarded, args=(f,), daemon=True) for f in (sender, self._recv)]
         for t in self.threads:
             t.start()
@@ -253,7 +274,7 @@ class Restbus:
         if self.plant_on:
             names += [n for n in self.PLANT if ms % CYCLE_MS[n] == 0]
         if self.driver_on and ms % 20 == 0:
-            names.append("DRIVER_Command")
+            names.append(self.DRIVER)
         return names
 
     def sync(self, tick):
@@ -270,7 +291,7 @@ class Restbus:
         for n in self.tick_frames(ms):
             self.send(self.frame(n, values))
             if n in self.PLANT:
-                self.last_plant_tx = time.time()
+                self._last_plant_tx = time.time()
         self.tick_tx.append(time.time())
 
     def _send_lockstep(self):
@@ -296,6 +317,101 @@ class Restbus:
                 time.sleep(delay)
             else:
                 t0 -= delay
+
+    def _sequence(self, name, values, first_counter):
+        """`name`'s payload from `values` as 15 frames, one per Profile 11
+        counter from `first_counter` on: the sequence a broadcast-manager
+        task cycles through, a frame per period."""
+        base = self.frame(name, values)
+        data = bytes(base.data)
+        frames = []
+        for j in range(15):
+            d = protect(DATA_ID[name], (first_counter + j) % 15, data)
+            if name in self.corrupt:
+                d = bytes([d[0] ^ 0x5A]) + d[1:]
+            frames.append(can.Message(arbitration_id=base.arbitration_id, is_extended_id=False, data=d))
+        return frames
+
+    def _send_kernel(self):
+        """Real time on SocketCAN: one broadcast-manager task per cyclic
+        frame, at its DBC cycle time, made, changed (new values, a CRC
+        spoiled) and stopped as `values`, `plant_on`, `driver_on` and
+        `corrupt` say, looked at every 10 ms. A changed payload keeps the
+        task's place in its counter sequence (the kernel goes on from its
+        current frame). A task made again goes on one past the counter its
+        run should have reached (the frames its run's length makes, as an
+        estimate: one more, so that a short stop skips a counter rather
+        than repeats one; after a stop past the ECU's timeout any counter
+        is accepted)."""
+        tasks = {}  # name -> [task, first counter, payload key]
+        next_counter = {}
+        try:
+            while not self.stop.is_set():
+                values = tuple(self.values.items())
+                wanted = (list(self.PLANT) if self.plant_on else []) + ([self.DRIVER] if self.driver_on else [])
+                for name in [n for n in tasks if n not in wanted]:
+                    run = self.runs[FRAME_ID[name]][-1]
+                    run[1] = time.time()  # every frame it sent is stamped before this
+                    task, first, _ = tasks.pop(name)
+                    task.stop()
+                    sent = round((run[1] - run[0]) * 1000 / CYCLE_MS[name])
+                    next_counter[name] = (first + sent + 1) % 15
+                if not self.plant_on and self.plant_stopped_at is None:
+                    self.plant_stopped_at = max((self.runs[FRAME_ID[n]][-1][1] for n in self.PLANT
+                                                 if self.runs[FRAME_ID[n]]), default=time.time())
+                if self.plant_on:
+                    self.plant_stopped_at = None
+                for name in wanted:
+                    key = (values, name in self.corrupt)
+                    if name in tasks:
+                        if tasks[name][2] != key:
+                            task, first, _ = tasks[name]
+                            task.modify_data(self._sequence(name, values, first))
+                            tasks[name][2] = key
+                        continue
+                    first = next_counter.get(name, 0)
+                    # kept here, not by the bus (which would stop it again at shutdown)
+                    task = self.bus.send_periodic(self._sequence(name, values, first), CYCLE_MS[name] / 1000,
+                                                  store_task=False)
+                    tasks[name] = [task, first, key]
+                    self.runs[FRAME_ID[name]].append([time.time(), None])
+                self.ticks_done += 1
+                self.stop.wait(0.01)
+        finally:
+            for task, _, _ in tasks.values():
+                task.stop()
+
+    def watch(self):
+        """A look at this restbus's own frames as the kernel sent them
+        (kernel-timed only): a second socket that takes them from now on,
+        held in its receive queue (4 MiB, some seconds of them) and read
+        only when asked (`Watch.stamps`), so that watching costs the
+        (emulated) machine nothing while a reaction is being timed."""
+        assert self.kernel_timed, "a watch looks at the broadcast manager's frames: SocketCAN in real time"
+        return Watch(self.bus.channel, self.OWN_IDS)
+
+    def plant_silent_since(self, watch):
+        """Once the plant has been stopped (`plant_on` False): when its
+        silence began, as the ECU sees it: the kernel's stamp of the oldest
+        last frame among the plant's fastest frames (10 ms; their 30 ms
+        timeouts are the first to run out), every frame sent before the
+        stop read first (a driver frame stamped after it has come)."""
+        end = time.monotonic() + 2.0
+        while self.plant_stopped_at is None:
+            if time.monotonic() > end:
+                raise AssertionError(f"the plant's frames did not stop ({self.account()})")
+            time.sleep(0.005)
+        stamps = watch.stamps(until=self.plant_stopped_at)
+        fastest = min(CYCLE_MS[n] for n in self.PLANT)
+        last = [stamps[FRAME_ID[n]][-1] for n in self.PLANT if CYCLE_MS[n] == fastest and stamps[FRAME_ID[n]]]
+        assert last, "no plant frame was seen before the plant stopped"
+        return min(last)
+
+    @property
+    def last_plant_tx(self):
+        """A thread sender: time.time() just after its last tick's plant
+        frames went out (kernel-timed: `plant_silent_since`)."""
+        return self._last_plant_tx
 
     def _send(self):
         # This thread plays the plant's 10 ms frames for a 30 ms timeout:
@@ -325,7 +441,9 @@ class Restbus:
     def _recv(self):
         while not self.stop.is_set():
             msg = self.bus.recv(0.1)
-            if msg is None or msg.arbitration_id not in self.ECU_IDS:
+            if msg is None:
+                continue
+            if msg.arbitration_id not in self.ECU_IDS:
                 continue
             if msg.arbitration_id == self.DIAG_RESPONSE:
                 self.diag_rx.put(msg)
@@ -404,14 +522,34 @@ class Restbus:
                 raise AssertionError(f"the restbus sender stopped ticking ({self.account()})")
             time.sleep(0.005)
 
-    def tx_gap_ms(self, t0, t1):
-        """The longest time between two ticks' frames going out within
-        [t0, t1] (time.time()'s clock), the edges included: how long this
-        sender stalled there."""
-        with self.lock:
-            ts = [t for t in self.tick_tx if t0 <= t <= t1]
-        ts = [t0] + ts + [t1]
-        return max(1000 * (b - a) for a, b in zip(ts, ts[1:]))
+    def tx_late_ms(self, t0, t1, watch=None):
+        """How late, at worst, this restbus's frames went out within
+        [t0, t1] (time.time()'s clock), ms past their cycle: how long the
+        sender stalled there. A thread sender: the longest time between two
+        ticks (the edges included) less the 10 ms tick. Kernel-timed, from
+        a `watch` opened before t0: for each frame, the longest time
+        between two of its stamps on the bus (the edges of the window and
+        of the task's run included) less its cycle time: a late hrtimer,
+        i.e. the whole machine stalled."""
+        if watch is None:
+            with self.lock:
+                ts = [t for t in self.tick_tx if t0 <= t <= t1]
+            ts = [t0] + ts + [t1]
+            return max(1000 * (b - a) for a, b in zip(ts, ts[1:])) - 10
+        assert watch.opened_at <= t0, "the watch opened after the window began"
+        stamps = watch.stamps(until=t1)
+        late = 0.0
+        for name in self.PLANT + [self.DRIVER]:
+            i = FRAME_ID[name]
+            for start, stop in self.runs[i]:
+                lo, hi = max(t0, start), min(t1, stop if stop is not None else t1)
+                if lo >= hi:
+                    continue
+                own = stamps[i]
+                inside = own[bisect.bisect_right(own, lo):bisect.bisect_left(own, hi)]
+                ts = [lo] + inside + [hi]
+                late = max(late, max(1000 * (b - a) for a, b in zip(ts, ts[1:])) - CYCLE_MS[name])
+        return late
 
     def last_before(self, t0, name="ECU_ActuatorCommand"):
         """The last `name` frame stamped before `t0`, decoded (None if none)."""
@@ -422,3 +560,46 @@ class Restbus:
         self.stop.set()
         for t in self.threads:
             t.join(1)
+
+
+class Watch:
+    """This restbus's own frames on a socket of their own, read only when
+    asked: the kernel stamps and queues them meanwhile. A context manager."""
+
+    RCVBUF = 4 << 20
+
+    def __init__(self, channel, ids):
+        self.bus = can.interface.Bus(interface="socketcan", channel=channel, receive_own_messages=False,
+                                     can_filters=[{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in ids])
+        try:  # past rmem_max as root (the VM), else as much as it allows
+            self.bus.socket.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, self.RCVBUF)
+        except OSError:
+            self.bus.socket.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self.RCVBUF)
+        self.opened_at = time.time()  # every frame it holds was stamped after this
+        self.seen = {i: [] for i in ids}
+        self.latest = 0.0
+
+    def stamps(self, until, timeout=2.0):
+        """The kernel's stamps of each frame ID taken so far, read until a
+        frame stamped after `until` has come (all frames before it are then
+        in: one queue, in order)."""
+        end = time.monotonic() + timeout
+        while self.latest <= until:
+            if time.monotonic() > end:
+                raise AssertionError(f"no frame of the restbus's stamped after {until:.3f} within {timeout} s")
+            msg = self.bus.recv(0.05)
+            # (a frame of another ID may be queued between the socket's
+            # bind and its filters)
+            if msg is not None and msg.arbitration_id in self.seen:
+                self.seen[msg.arbitration_id].append(msg.timestamp)
+                self.latest = msg.timestamp
+        return self.seen
+
+    def close(self):
+        self.bus.shutdown()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

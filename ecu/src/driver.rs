@@ -273,21 +273,21 @@ where
     }
 
     /// Writes the records that changed: the fault memory, the calibration
-    /// (a tester's 0x2E), the diagnostic record (the VIN). Returns whether
-    /// it wrote any.
-    pub fn persist<S: Storage>(&mut self, s: &mut S) -> Result<bool, storage::RecordError> {
-        let mut wrote = false;
+    /// (a tester's 0x2E), the diagnostic record (the VIN). Returns how many
+    /// it wrote.
+    pub fn persist<S: Storage>(&mut self, s: &mut S) -> Result<u8, storage::RecordError> {
+        let mut wrote = 0;
         if self.ecu.take_faults_dirty() {
             storage::store(s, Block::FaultMemory, faults::FAULT_MEMORY_VERSION, self.ecu.faults())?;
-            wrote = true;
+            wrote += 1;
         }
         if self.ecu.take_calibration_dirty() {
             storage::store(s, Block::Calibration, CALIBRATION_VERSION, self.ecu.calibration())?;
-            wrote = true;
+            wrote += 1;
         }
         if self.ecu.take_diag_dirty() {
             storage::store(s, Block::Diagnostic, DIAG_RECORD_VERSION, self.ecu.diag_record())?;
-            wrote = true;
+            wrote += 1;
         }
         Ok(wrote)
     }

@@ -638,13 +638,13 @@ fn the_driver_gives_its_deadline_in_its_clocks_microseconds_and_persists_only_ch
     assert_eq!(p.send_failed, 0);
     assert_eq!(d.deadline_us(), 5_000_000 + 10_000, "then every 10 ms, in the clock's µs");
     let mut s = RamStorage::default();
-    assert!(!d.persist(&mut s).unwrap(), "nothing changed: nothing written");
+    assert_eq!(d.persist(&mut s).unwrap(), 0, "nothing changed: nothing written");
     d.ecu.report_step_time(0, 5000);
-    assert!(d.persist(&mut s).unwrap());
+    assert_eq!(d.persist(&mut s).unwrap(), 1, "the fault memory alone");
     let fm: FaultMemory =
         storage::load(&mut s, storage::Block::FaultMemory, hev_ecu::faults::FAULT_MEMORY_VERSION).unwrap();
     assert!(fm.is_active(Dtc::DeadlineMiss));
-    assert!(!d.persist(&mut s).unwrap());
+    assert_eq!(d.persist(&mut s).unwrap(), 0);
 }
 
 #[test]

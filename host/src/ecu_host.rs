@@ -79,6 +79,8 @@ pub struct EcuRunReport {
     pub diag_requests: u32,
     /// Resets a tester asked for (0x11), each a restart from the records.
     pub resets: u32,
+    /// Records handed to the storage (each a durable write off the task).
+    pub records_written: u64,
 }
 
 struct Counts {
@@ -86,11 +88,17 @@ struct Counts {
     received: u64,
     sent: u64,
     send_failed: u64,
+    records: u64,
 }
 
-fn store(driver: &mut EcuDriver<SocketBus, impl Clock, LoggedLamp>, storage: &mut QueuedStorage) {
-    if let Err(e) = driver.persist(storage) {
-        eprintln!("hev ecu: cannot store a record: {e:?}");
+/// Stores the records that changed; returns how many went to the storage.
+fn store(driver: &mut EcuDriver<SocketBus, impl Clock, LoggedLamp>, storage: &mut QueuedStorage) -> u64 {
+    match driver.persist(storage) {
+        Ok(n) => n as u64,
+        Err(e) => {
+            eprintln!("hev ecu: cannot store a record: {e:?}");
+            0
+        }
     }
 }
 
@@ -109,9 +117,10 @@ fn reset_if_asked(
     storage: &mut QueuedStorage,
     identity: Identity,
     lockstep: bool,
+    c: &mut Counts,
 ) -> bool {
     let Some(r) = driver.take_reset_request() else { return false };
-    store(driver, storage);
+    c.records += store(driver, storage);
     let requests = driver.ecu.diag_counters().requests;
     driver.restart(boot(storage, identity));
     if !lockstep {
@@ -151,7 +160,7 @@ pub fn run(
     let start = Instant::now();
     let wakeups_at_start = crate::socket::wakeups();
     let over = |start: Instant| crate::stop_requested() || duration.is_some_and(|d| start.elapsed() >= d);
-    let mut c = Counts { steps: 0, received: 0, sent: 0, send_failed: 0 };
+    let mut c = Counts { steps: 0, received: 0, sent: 0, send_failed: 0, records: 0 };
     let mut lateness = Vec::new();
     let (mut diag_requests, mut resets) = (0u32, 0u32);
     let (ecu, bus) = if lockstep {
@@ -171,7 +180,7 @@ pub fn run(
                 c.steps += 1;
                 c.sent += f.sent as u64;
                 c.send_failed += (p.send_failed as usize + f.failed) as u64;
-                store(&mut driver, &mut storage);
+                c.records += store(&mut driver, &mut storage);
                 // The frames that arrive from now on belong to the next
                 // tick: they are received at its time, as on the
                 // in-process bus (where the clock is set before the tick's
@@ -182,7 +191,7 @@ pub fn run(
             // timeouts count in ticks)
             driver.send_diag(&mut Poll::default());
             let served = driver.ecu.diag_counters().requests;
-            if reset_if_asked(&mut driver, &mut storage, identity, true) {
+            if reset_if_asked(&mut driver, &mut storage, identity, true, &mut c) {
                 diag_requests += served;
                 resets += 1;
             }
@@ -208,13 +217,13 @@ pub fn run(
                 c.sent += f.sent as u64;
                 c.send_failed += (p.send_failed as usize + f.failed) as u64;
                 lateness.push(now.saturating_duration_since(due).as_micros() as u64);
-                store(&mut driver, &mut storage);
+                c.records += store(&mut driver, &mut storage);
             } else if p.received > 0 {
                 // a tester's write (0x2E) is stored off the step too
-                store(&mut driver, &mut storage);
+                c.records += store(&mut driver, &mut storage);
             }
             let served = driver.ecu.diag_counters().requests;
-            if reset_if_asked(&mut driver, &mut storage, identity, false) {
+            if reset_if_asked(&mut driver, &mut storage, identity, false, &mut c) {
                 diag_requests += served;
                 resets += 1;
             }
@@ -240,5 +249,6 @@ pub fn run(
         wakeups: crate::socket::wakeups() - wakeups_at_start,
         diag_requests,
         resets,
+        records_written: c.records,
     })
 }

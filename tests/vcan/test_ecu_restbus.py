@@ -92,8 +92,9 @@ def safe_for(r, t_safe, cause):
 
 def reaction_ms(r, settle, act, held, cause):
     """From an event to the first SAFE command after it, in ms of the kernel's
-    stamps. `settle` brings the ECU to the mode `held`; `act` causes the event
-    and returns its time; `cause` is the ECU_Status flag the event sets.
+    stamps. `settle` brings the ECU to the mode `held`; `act(watch)` causes
+    the event and returns its time (`watch`: the restbus's own frames, seen
+    from 50 ms before it on); `cause` is the ECU_Status flag the event sets.
 
     The ECU sends a command every 10 ms. When the (emulated, loaded) machine
     stalls as a whole, every process stops, and there is no reaction left to
@@ -101,14 +102,16 @@ def reaction_ms(r, settle, act, held, cause):
     times), when the ECU did not settle in `held` within 3 s or had left it
     before the event (a stall of the restbus past the ECU's timeouts), when
     no command at all came in the second after the event, or when its
-    commands or the restbus's ticks show a stall (a gap over 25 ms) in the
-    window being timed (a restbus stalled past the ECU's timeouts would give
-    SAFE for a cause of its own, which is not the reaction), or when the
-    status after SAFE shows an input fault besides `cause`. An
-    ECU that goes on commanding `held` for a second after the event fails
-    at once. The bound itself is never relaxed; what the ECU decides, and in
-    how much of its own time, is checked in lockstep, where no stall can
-    spoil it (`test_..._in_lockstep`)."""
+    commands show a stall (a gap over 25 ms) or the restbus's frames went
+    out over 15 ms late (`tx_late_ms`: the kernel sends them, so only a
+    stall of the whole machine makes them late) in the window being timed
+    (a restbus stalled past the ECU's timeouts would give SAFE for a cause
+    of its own, which is not the reaction), or when the status after SAFE
+    shows an input fault besides `cause`. An ECU that goes on commanding
+    `held` for a second after the event fails at once. The bound itself is
+    never relaxed; what the ECU decides, and in how much of its own time, is
+    checked in lockstep, where no stall can spoil it
+    (`test_..._in_lockstep`)."""
     spoiled = []
     for _ in range(ATTEMPTS):
         settle()
@@ -118,39 +121,49 @@ def reaction_ms(r, settle, act, held, cause):
             spoiled.append(f"the ECU never settled in {held}: {e}")
             print(f"attempt spoiled: {spoiled[-1]}")
             continue
-        t_event = act()
-        try:
-            t_safe, _ = r.first_after(t_event, lambda d: mode(d) == "SAFE", timeout=1.0)
-        except AssertionError:
-            before = r.last_before(t_event)
-            with r.lock:
-                after = sum(1 for t, n, _ in r.rx if n == "ECU_ActuatorCommand" and t > t_event)
-            if before is not None and mode(before) == held and after:
-                raise  # the ECU ran on after the event and did not go to SAFE: its failure
-            # the ECU (or this receiver) silent for a second: the machine stalled
-            spoiled.append(f"no SAFE within 1 s: the ECU {mode(before) if before else 'silent'} before "
-                           f"the event, {after} commands after it")
-            print(f"attempt spoiled: {spoiled[-1]}")
-            continue
+        with r.watch() as w:
+            # the watch spans the 30 ms before the event (a plant's silence
+            # begins up to a cycle before its tasks stop): 50 ms and more
+            r.wait_ticks(6)
+            t_event = act(w)
+            timed = _one_attempt(r, w, t_event, held, cause)
+        if isinstance(timed, float):
+            return timed
+        spoiled.append(timed)
+        print(f"attempt spoiled: {timed}")
+    raise AssertionError(f"{ATTEMPTS} attempts spoiled by stalls: {spoiled}")
+
+
+def _one_attempt(r, w, t_event, held, cause):
+    """After the event of an attempt of `reaction_ms`: the reaction in ms,
+    or why the attempt is spoiled; raises if the ECU failed it."""
+    try:
+        t_safe, _ = r.first_after(t_event, lambda d: mode(d) == "SAFE", timeout=1.0)
+    except AssertionError:
         before = r.last_before(t_event)
         with r.lock:
-            stamps = [t for t, n, _ in r.rx if n == "ECU_ActuatorCommand" and t_event - 0.03 <= t <= t_safe]
-        gap_ms = max((1000 * (b - a) for a, b in zip(stamps, stamps[1:])), default=0.0)
-        # a restbus stalled past the ECU's timeouts gives SAFE for its own cause
-        tx_gap_ms = r.tx_gap_ms(t_event - 0.03, t_safe)
-        if before is None or mode(before) != held:
-            spoiled.append(f"the ECU was {mode(before) if before else 'silent'} before the event")
-        elif gap_ms > 25:
-            spoiled.append(f"the machine stalled {gap_ms:.0f} ms while the reaction was timed")
-        elif tx_gap_ms > 25:
-            spoiled.append(f"the restbus stalled {tx_gap_ms:.0f} ms while the reaction was timed")
-        else:
-            why = safe_for(r, t_safe, cause)
-            if why is None:
-                return 1000 * (t_safe - t_event)
-            spoiled.append(why)
-        print(f"attempt spoiled: {spoiled[-1]}")
-    raise AssertionError(f"{ATTEMPTS} attempts spoiled by stalls: {spoiled}")
+            after = sum(1 for t, n, _ in r.rx if n == "ECU_ActuatorCommand" and t > t_event)
+        if before is not None and mode(before) == held and after:
+            raise  # the ECU ran on after the event and did not go to SAFE: its failure
+        # the ECU (or this receiver) silent for a second: the machine stalled
+        return (f"no SAFE within 1 s: the ECU {mode(before) if before else 'silent'} before "
+                f"the event, {after} commands after it")
+    before = r.last_before(t_event)
+    with r.lock:
+        stamps = [t for t, n, _ in r.rx if n == "ECU_ActuatorCommand" and t_event - 0.03 <= t <= t_safe]
+    gap_ms = max((1000 * (b - a) for a, b in zip(stamps, stamps[1:])), default=0.0)
+    # a restbus stalled past the ECU's timeouts gives SAFE for its own cause
+    tx_late_ms = r.tx_late_ms(t_event - 0.03, t_safe, w)
+    if before is None or mode(before) != held:
+        return f"the ECU was {mode(before) if before else 'silent'} before the event"
+    if gap_ms > 25:
+        return f"the machine stalled {gap_ms:.0f} ms while the reaction was timed"
+    if tx_late_ms > 15:
+        return f"the restbus's frames went out {tx_late_ms:.0f} ms late while the reaction was timed"
+    why = safe_for(r, t_safe, cause)
+    if why is None:
+        return 1000 * (t_safe - t_event)
+    return why
 
 
 def test_plant_timeout_leads_to_the_safe_state_within_100_ms(restbus):
@@ -160,14 +173,13 @@ def test_plant_timeout_leads_to_the_safe_state_within_100_ms(restbus):
         r.plant_on = True
         r.values.update(ThrottlePedal=5.0)
 
-    def stop_the_plant():
+    def stop_the_plant(watch):
         r.plant_on = False
-        # the sender reads the flag once a tick: after two more ticks the
-        # last plant frame on the bus is known
-        r.wait_ticks(2)
-        return r.last_plant_tx
+        # the kernel's stamp of the plant's oldest last 10 ms frame
+        return r.plant_silent_since(watch)
 
     ms = reaction_ms(r, settle, stop_the_plant, "CHARGING", "FaultPlantTimeout")
+    print(f"SAFE {ms:.1f} ms after the plant's last frame")
     # 30 ms of timeout plus one 10 ms task: 100 ms is the requirement's bound
     assert ms < 100, f"safe {ms:.0f} ms after the last plant frame"
     st = r.wait_for(lambda s: s["FaultPlantTimeout"] == 1, name="ECU_Status", timeout=1.0)
@@ -190,10 +202,11 @@ def test_a_wrong_dlc_gives_the_safe_state_within_100_ms(restbus, bus):
     def settle():
         r.values.update(ThrottlePedal=30.0, BatterySoc=20.0)
 
-    def send_a_wrong_dlc():
+    def send_a_wrong_dlc(_watch):
         t_bad = time.time()  # the clock of the kernel's stamps in r.rx
         bus.send(can.Message(arbitration_id=0x302, is_extended_id=False, data=bytes(5)))
         return t_bad
 
     ms = reaction_ms(r, settle, send_a_wrong_dlc, "ICE_ONLY", "FaultPlantE2e")
+    print(f"SAFE {ms:.1f} ms after a wrong DLC")
     assert ms < 100, f"safe {ms:.0f} ms after a wrong DLC"

@@ -43,7 +43,7 @@ fn ecu(can: &str, duration: Option<Duration>, storage: &Path, lockstep: bool) ->
     let identity = hev_ecu::diag::Identity { software_version: crate::SOFTWARE_VERSION, ..Default::default() };
     let r = hev_host::ecu_host::run(can, storage, duration, lockstep, identity)?;
     println!(
-        "hev ecu on {can}: {} steps, {} frames in, {} out ({} refused), {} dropped by the kernel, mode {:?}, {} DTCs, {} diagnostic requests, {} resets, step lateness p50 {} us p99 {} us max {} us, per step {:.1} socket calls and {:.1} wake-ups",
+        "hev ecu on {can}: {} steps, {} frames in, {} out ({} refused), {} dropped by the kernel, mode {:?}, {} DTCs, {} diagnostic requests, {} resets, {} records written, step lateness p50 {} us p99 {} us max {} us, per step {:.1} socket calls and {:.1} wake-ups",
         r.steps,
         r.received,
         r.sent,
@@ -53,6 +53,7 @@ fn ecu(can: &str, duration: Option<Duration>, storage: &Path, lockstep: bool) ->
         r.dtcs,
         r.diag_requests,
         r.resets,
+        r.records_written,
         r.lateness_us.0,
         r.lateness_us.1,
         r.lateness_us.2,
