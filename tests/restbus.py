@@ -171,8 +171,9 @@ class Restbus:
         self.diag_rx = queue.Queue()  # the ECU's diagnostic frames, for diag_stack
         self._last_plant_tx = 0.0  # time.time() just after the last plant frame went out (thread)
         self.tick_tx = []  # time.time() as each tick's frames had gone out (thread)
-        # kernel-timed: when each frame's task ran (time.time(): started,
-        # stopped or None), and when the plant's tasks were all stopped
+        # kernel-timed: when each frame's task ran (time.time(): started;
+        # just before and just after it was stopped, or None), and when the
+        # plant's tasks were all stopped
         self.runs = {i: [] for i in self.OWN_IDS}
         self.plant_stopped_at = None
         self.ticks_done = 0  # the sender's completed 10 ms ticks
@@ -351,13 +352,16 @@ class Restbus:
                 wanted = (list(self.PLANT) if self.plant_on else []) + ([self.DRIVER] if self.driver_on else [])
                 for name in [n for n in tasks if n not in wanted]:
                     run = self.runs[FRAME_ID[name]][-1]
-                    run[1] = time.time()  # every frame it sent is stamped before this
+                    run[1] = time.time()  # it ran on schedule until here
                     task, first, _ = tasks.pop(name)
                     task.stop()
+                    # TX_DELETE waits for a send in progress: every frame
+                    # of the task is stamped before this
+                    run[2] = time.time()
                     sent = round((run[1] - run[0]) * 1000 / CYCLE_MS[name])
                     next_counter[name] = (first + sent + 1) % 15
                 if not self.plant_on and self.plant_stopped_at is None:
-                    self.plant_stopped_at = max((self.runs[FRAME_ID[n]][-1][1] for n in self.PLANT
+                    self.plant_stopped_at = max((self.runs[FRAME_ID[n]][-1][2] for n in self.PLANT
                                                  if self.runs[FRAME_ID[n]]), default=time.time())
                 if self.plant_on:
                     self.plant_stopped_at = None
@@ -374,7 +378,7 @@ class Restbus:
                     task = self.bus.send_periodic(self._sequence(name, values, first), CYCLE_MS[name] / 1000,
                                                   store_task=False)
                     tasks[name] = [task, first, key]
-                    self.runs[FRAME_ID[name]].append([time.time(), None])
+                    self.runs[FRAME_ID[name]].append([time.time(), None, None])
                 self.ticks_done += 1
                 self.stop.wait(0.01)
         finally:
@@ -541,7 +545,7 @@ class Restbus:
         late = 0.0
         for name in self.PLANT + [self.DRIVER]:
             i = FRAME_ID[name]
-            for start, stop in self.runs[i]:
+            for start, stop, _ in self.runs[i]:
                 lo, hi = max(t0, start), min(t1, stop if stop is not None else t1)
                 if lo >= hi:
                     continue

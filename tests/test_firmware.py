@@ -365,9 +365,10 @@ def test_hev_fil_runs_the_image_in_real_time_and_a_lost_link_leaves_the_plant_in
                           "--log", str(log), "--csv", str(csv)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     # charging, as the image commands it: its ECU_ActuatorCommand frames
-    # (0x200) arrive; then the chip dies
-    end = time.monotonic() + 60
-    while not (log.exists() and log.read_text().count(" 200#") > 300):
+    # (0x200) arrive; then the chip dies, after its status line of the
+    # 1000th step (11 s of commands: the lateness below is that line's)
+    end = time.monotonic() + 90
+    while not (log.exists() and log.read_text().count(" 200#") > 1100):
         assert p.poll() is None, p.communicate()
         assert time.monotonic() < end, "the image never commanded the plant"
         time.sleep(0.05)
@@ -394,7 +395,12 @@ def test_hev_fil_runs_the_image_in_real_time_and_a_lost_link_leaves_the_plant_in
     assert float(last["time_s"]) == 20.0, last["time_s"]
     # the image's own account while it ran: its steps' lateness, none over 10 ms
     status = [s for s in out.splitlines() if re.match(r"image: hev-ecu-firmware: \d+ steps", s)]
+    # (the cold first step apart: under TCG the emulator translates the
+    # step's code as it first runs it, on the wall clock; -icount counts
+    # that step's instructions as any other's)
     assert status and " 0 over 10 ms" in status[-1], status
+    assert int(re.match(r"image: hev-ecu-firmware: (\d+) steps", status[-1]).group(1)) >= 1000, status
+    print(status[-1])
 
 
 def test_the_controllers_tests_pass_on_the_target():

@@ -16,7 +16,8 @@
 //! - no heap; a panic prints its reason over semihosting and exits.
 //!
 //! Every 10 s, and when lines are discarded or the DTC count changes, it
-//! prints a status line over semihosting: steps, lateness, deadline misses,
+//! prints a status line over semihosting: steps, lateness (the cold first
+//! step apart), deadline misses,
 //! SLCAN lines discarded, the stack's high-water mark.
 #![no_std]
 #![no_main]
@@ -124,6 +125,13 @@ fn main() -> ! {
         driver.start_now();
     }
     let (mut steps, mut misses, mut worst_late_us) = (0u32, 0u32, 0u64);
+    // The first step on SysTick is cold: under QEMU's TCG the emulator
+    // translates the code of the step as it first runs it, on the wall
+    // clock (10.9 ms late in a CI run, 266,433 cycles against 22,467 on
+    // average; under -icount that step is 450 cycles against 334:
+    // measured). Its lateness is reported apart; the worst and the count
+    // over 10 ms are the steps' after it.
+    let mut first_late_us = 0u64;
     // core cycles per step with its frames (an instruction count under -icount)
     let (mut step_cycles_max, mut step_cycles_sum) = (0u64, 0u64);
     let (mut reported_discards, mut reported_dtcs) = (0u32, dtcs_kept);
@@ -139,9 +147,13 @@ fn main() -> ! {
                 step_cycles_sum = step_cycles_sum.wrapping_add(dc);
                 steps += 1;
                 let late = BoardClock::real_us().saturating_sub(due);
-                worst_late_us = worst_late_us.max(late);
-                if late > 10_000 {
-                    misses += 1;
+                if steps == 1 {
+                    first_late_us = late;
+                } else {
+                    worst_late_us = worst_late_us.max(late);
+                    if late > 10_000 {
+                        misses += 1;
+                    }
                 }
             }
         } else {
@@ -184,7 +196,8 @@ fn main() -> ! {
             let mut l = Report::new();
             l.s("hev-ecu-firmware: ").n(u64::from(steps)).s(" steps, mode ").s(driver.ecu.mode().name());
             l.s(", ").n(dtcs as u64).s(" DTC(s), lateness max ").n(worst_late_us);
-            l.s(" us, ").n(u64::from(misses)).s(" over 10 ms, ").n(u64::from(driver.ecu.deadline_misses()));
+            l.s(" us, ").n(u64::from(misses)).s(" over 10 ms (the cold first step apart: ").n(first_late_us);
+            l.s(" us), ").n(u64::from(driver.ecu.deadline_misses()));
             l.s(" deadline misses, slcan ").n(u64::from(discarded)).s(" lines discarded, ");
             l.n(u64::from(driver.can().tx_dropped())).s(" frames not sent, stack ").n(stack_used_b() as u64).s(" B");
             l.s(", step cycles mean ").n(step_cycles_sum / u64::from(steps.max(1))).s(" max ").n(step_cycles_max);
