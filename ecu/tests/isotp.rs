@@ -268,3 +268,50 @@ fn st_min_counts_from_when_a_frame_went_on_the_bus() {
     assert_eq!(tx.poll(10_799), None);
     assert_eq!(tx.poll(10_800).map(|f| f[0]), Some(0x23));
 }
+
+#[test]
+fn consecutive_and_flow_control_frames_on_the_functional_id_are_ignored() {
+    // 9.6.2 / 10.3: a multi-frame exchange is physical only: a CF or an FC
+    // that comes on the functional ID is not part of it
+    let mut rx = Tp::new(Config::default());
+    assert_eq!(rx.on_frame(0, &[0x10, 9, 1, 2, 3, 4, 5, 6], false), None);
+    assert!(rx.receiving());
+    assert_eq!(rx.on_frame(1, &[0x21, 7, 8, 9], true), None, "a functional CF completed the message");
+    assert!(rx.receiving());
+    assert_eq!(rx.on_frame(2, &[0x21, 7, 8, 9], false), Some(Indication::Message));
+    assert_eq!(rx.message(), [1, 2, 3, 4, 5, 6, 7, 8, 9]);
+    assert!(!rx.receiving());
+
+    let mut tx = Tp::new(Config::default());
+    tx.send(&[0x5A; 20]).unwrap();
+    assert!(tx.sending());
+    let ff = tx.poll(0).unwrap();
+    assert_eq!(ff[0], 0x10);
+    // a clear-to-send on the functional ID lets no CF go
+    assert_eq!(tx.on_frame(1, &[0x30, 0, 0], true), None);
+    assert!(tx.poll(2).is_none(), "a functional FC released a CF");
+    assert_eq!(tx.on_frame(3, &[0x30, 0, 0], false), None);
+    assert_eq!(tx.poll(4).map(|f| f[0]), Some(0x21));
+}
+
+#[test]
+fn the_send_buffer_is_lent_only_when_idle_and_its_message_must_fit() {
+    // the server builds its response in place: not while one is going out
+    let mut tx = IsoTp::<8, 4100>::new(Config::default());
+    assert!(!tx.sending());
+    tx.send_buffer().unwrap().extend_from_slice(&[0x62; 30]).unwrap();
+    tx.commit_send().unwrap();
+    assert!(tx.sending());
+    assert_eq!(tx.send_buffer().err(), Some(SendError::Busy));
+    assert_eq!(tx.commit_send(), Err(SendError::Busy));
+    tx.cancel_send();
+    // nothing to send
+    tx.send_buffer().unwrap();
+    assert_eq!(tx.commit_send(), Err(SendError::Length));
+    // 9.6.3: FF_DL up to 4095 on classic CAN, not one byte more
+    tx.send_buffer().unwrap().extend_from_slice(&[1; MAX_MESSAGE + 1]).unwrap();
+    assert_eq!(tx.commit_send(), Err(SendError::Length));
+    tx.send_buffer().unwrap().extend_from_slice(&[1; MAX_MESSAGE]).unwrap();
+    assert_eq!(tx.commit_send(), Ok(()));
+    assert!(tx.sending());
+}
