@@ -208,9 +208,13 @@ class Restbus:
         values = tuple(self.values.items()) if values is None else values
         c = self.counters.get(name, 0)
         self.counters[name] = (c + 1) % 15
-        # Encoding with cantools is the costly part of a tick under
-        # emulation: each payload is kept per set of values, so a tick with
-        # nothing changed is look-ups, a table CRC and sends.
+        return self._protected(name, self._payload(name, values), c)
+
+    def _payload(self, name, values):
+        """`name`'s signals from `values` (a snapshot), encoded. Encoding
+        with cantools is the costly part of a tick under emulation: each
+        payload is kept per set of values, so a tick with nothing changed
+        is look-ups, a table CRC and sends."""
         key = (name, values)
         data = self.encoded.get(key)
         if data is None:
@@ -225,7 +229,12 @@ class Restbus:
                 else:
                     sig[s.name] = 0
             data = self.encoded[key] = m.encode(sig, strict=True)
-        data = protect(DATA_ID[name], c, data)
+        return data
+
+    def _protected(self, name, payload, counter):
+        """`payload` as `name`'s frame with `counter` and its CRC (a bad
+        one if `name` is in `corrupt`)."""
+        data = protect(DATA_ID[name], counter, payload)
         if name in self.corrupt:
             data = bytes([data[0] ^ 0x5A]) + data[1:]
         return can.Message(arbitration_id=FRAME_ID[name], is_extended_id=False, data=data)
@@ -323,15 +332,8 @@ class Restbus:
         """`name`'s payload from `values` as 15 frames, one per Profile 11
         counter from `first_counter` on: the sequence a broadcast-manager
         task cycles through, a frame per period."""
-        base = self.frame(name, values)
-        data = bytes(base.data)
-        frames = []
-        for j in range(15):
-            d = protect(DATA_ID[name], (first_counter + j) % 15, data)
-            if name in self.corrupt:
-                d = bytes([d[0] ^ 0x5A]) + d[1:]
-            frames.append(can.Message(arbitration_id=base.arbitration_id, is_extended_id=False, data=d))
-        return frames
+        payload = self._payload(name, values)
+        return [self._protected(name, payload, (first_counter + j) % 15) for j in range(15)]
 
     def _send_kernel(self):
         """Real time on SocketCAN: one broadcast-manager task per cyclic
