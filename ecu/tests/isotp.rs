@@ -315,3 +315,41 @@ fn the_send_buffer_is_lent_only_when_idle_and_its_message_must_fit() {
     assert_eq!(tx.commit_send(), Ok(()));
     assert!(tx.sending());
 }
+
+#[test]
+fn a_first_frame_shorter_than_eight_bytes_leaves_the_reception_alone() {
+    // 9.6.3.2: a first frame is a whole 8-byte frame; a shorter one is
+    // not one, and the reception in progress goes on
+    let mut rx = Tp::new(Config::default());
+    rx.on_frame(0, &[0x10, 9, 1, 2, 3, 4, 5, 6], false);
+    assert_eq!(rx.on_frame(1, &[0x10, 20, 9, 9], false), None);
+    assert!(rx.receiving());
+    assert_eq!(rx.on_frame(2, &[0x21, 7, 8, 9], false), Some(Indication::Message));
+    assert_eq!(rx.message(), [1, 2, 3, 4, 5, 6, 7, 8, 9]);
+}
+
+#[test]
+fn the_senders_blocks_are_the_flow_controls_block_size() {
+    // 9.6.5.3: BS consecutive frames, then the sender waits for the next FC
+    let mut tx = Tp::new(Config::default());
+    tx.send(&[0x11; 40]).unwrap();
+    assert_eq!(tx.poll(0).map(|f| f[0]), Some(0x10));
+    tx.on_frame(1, &[0x30, 2, 0], false);
+    assert_eq!(tx.poll(2).map(|f| f[0]), Some(0x21));
+    assert_eq!(tx.poll(3).map(|f| f[0]), Some(0x22));
+    assert!(tx.poll(4).is_none(), "a third CF went without a flow control");
+    tx.on_frame(5, &[0x30, 2, 0], false);
+    assert_eq!(tx.poll(6).map(|f| f[0]), Some(0x23));
+}
+
+#[test]
+fn n_bs_runs_again_from_a_flow_control_wait() {
+    // 9.6.5.1: FC.WAIT restarts N_Bs from when it came
+    let mut tx = Tp::new(Config::default());
+    tx.send(&[0x22; 20]).unwrap();
+    tx.poll(0);
+    let wait_us = 700_000;
+    assert_eq!(tx.on_frame(wait_us, &[0x31, 0, 0], false), None);
+    assert_eq!(tx.check_timeouts(wait_us + 999_000), None, "N_Bs ran from the first frame");
+    assert_eq!(tx.check_timeouts(wait_us + 1_001_000), Some(Indication::TxFailed(TpError::TimeoutBs)));
+}
