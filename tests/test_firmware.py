@@ -422,6 +422,47 @@ def test_the_controllers_tests_pass_on_the_target():
     assert "target tests: all passed" in r.stdout
 
 
+def _reset_tests(*features):
+    """Builds and runs bin hev-ecu-reset-tests (with `features`): its output
+    and exit status."""
+    target = ROOT / "firmware" / "target" / ("-".join(features) or "default")
+    cmd = ["cargo", "build", "--release", "--bin", "hev-ecu-reset-tests", "--target-dir", str(target)]
+    if features:
+        cmd += ["--features", ",".join(features)]
+    r = subprocess.run(cmd, cwd=ROOT / "firmware", capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    elf = target / "thumbv7em-none-eabihf" / "release" / "hev-ecu-reset-tests"
+    # -icount: each reset lands on the same instruction on every run
+    r = subprocess.run(["qemu-system-arm", "-M", "mps2-an386", "-nographic", "-monitor", "none",
+                        "-icount", "shift=0", "-semihosting-config", "enable=on,target=native",
+                        "-kernel", str(elf)], capture_output=True, text=True, timeout=300)
+    return r.stdout + r.stderr, r.returncode
+
+
+def test_a_thousand_resets_mid_write_never_lose_a_record():
+    """#32: the image's records (Fee: two slots per block) after 1,000 resets
+    (SYSRESETREQ from SysTick at pseudo-random instants) during fault memory
+    writes: every boot reads back the record being written or the one
+    before it. Reproducible (-icount): two runs print the same figures. With
+    one slot per block, written in place, the first reset loses the record."""
+    out, rc = _reset_tests()
+    print(out)
+    assert rc == 0, out
+    m = re.search(r"reset tests: (\d+) resets, (\d+) before a write was acknowledged "
+                  r"\((\d+) read the new record back, (\d+) the previous one\); (\d+) records written whole; none lost",
+                  out)
+    assert m, out
+    resets, mid, new, previous, whole = map(int, m.groups())
+    assert resets >= 1000 and mid == new + previous
+    # the resets landed mid-write, and both outcomes occurred
+    assert mid >= 900 and new > 50 and previous > 500, m.group(0)
+    assert whole > 500, m.group(0)
+    assert _reset_tests()[0] == out, "the same resets on the same instructions"
+    out, rc = _reset_tests("one-slot")
+    print(out)
+    assert rc == 1 and "LOST" in out, out
+
+
 def test_udsoncan_reads_the_images_dtc_back_clears_it_and_it_stays_cleared_after_a_reset(image, restbus):
     """#29's must-show against the firmware image: the plant falls silent,
     then udsoncan (over the userspace can-isotp stack on the image's SLCAN

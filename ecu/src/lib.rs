@@ -28,6 +28,7 @@ mod decision;
 pub mod diag;
 pub mod driver;
 pub mod faults;
+pub mod fee;
 pub mod inputs;
 pub mod isotp;
 pub mod mg_control;

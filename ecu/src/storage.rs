@@ -100,7 +100,7 @@ const TRAILER: usize = 4;
 /// CRC-32/ISO-HDLC (IEEE 802.3, reflected, as zlib), from the `crc` crate;
 /// bitwise (no table), as flash matters more than speed for a record
 /// written on a fault.
-const CRC32: crc::Crc<u32, crc::NoTable> = crc::Crc::<u32, crc::NoTable>::new(&crc::CRC_32_ISO_HDLC);
+pub(crate) const CRC32: crc::Crc<u32, crc::NoTable> = crc::Crc::<u32, crc::NoTable>::new(&crc::CRC_32_ISO_HDLC);
 
 /// CRC-32 (IEEE 802.3, reflected, as zlib) of a record.
 pub fn crc32(data: &[u8]) -> u32 {

@@ -8,9 +8,8 @@ use core::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use cortex_m::peripheral::SYST;
 use cortex_m::peripheral::syst::SystClkSource;
 use hev_ecu::driver::{Clock, systick_clocks};
-use hev_ecu::storage::{
-    Block, CALIBRATION_RECORD_MAX, DIAG_RECORD_MAX, FAULT_MEMORY_RECORD_MAX, RecordError, Storage, StorageError,
-};
+use hev_ecu::fee::{Fee, Medium, slot_len};
+use hev_ecu::storage::Block;
 
 /// The core clock (MPS2: 25 MHz).
 pub const SYSCLK_HZ: u32 = 25_000_000;
@@ -188,111 +187,66 @@ impl Clock for BoardClock {
     }
 }
 
-/// One record's room in the "flash": its length (0: empty) and its bytes,
-/// as many as the block's largest record (`storage::record_max`).
-struct Slot<const N: usize> {
-    len: u32,
-    bytes: [u8; N],
-}
+/// The records' "flash": two slots per block (`hev_ecu::fee`, written
+/// alternately, the newest valid one read back), each as long as the block's
+/// largest record and the Fee trailer (`fee::slot_len`). With the feature
+/// `one-slot`, one slot per block written in place: what the reset test
+/// (bin hev-ecu-reset-tests) shows loses records.
+const SLOTS: usize = if cfg!(feature = "one-slot") { 1 } else { 2 };
 
-impl<const N: usize> Slot<N> {
-    const EMPTY: Self = Slot { len: 0, bytes: [0; N] };
-}
+/// The slots, in RAM the loader does not touch (`.uninit`: not zeroed at
+/// boot, not reloaded on a reset), as a flash sector keeps them. Garbage at
+/// power-up fails the slots' CRC-32, and the ECU starts from its defaults.
+#[unsafe(link_section = ".uninit.hev_nv")]
+static mut NV_CALIBRATION: [[u8; slot_len(Block::Calibration)]; SLOTS] = [[0xFF; slot_len(Block::Calibration)]; SLOTS];
+#[unsafe(link_section = ".uninit.hev_nv")]
+static mut NV_FAULT_MEMORY: [[u8; slot_len(Block::FaultMemory)]; SLOTS] = [[0xFF; slot_len(Block::FaultMemory)]; SLOTS];
+#[unsafe(link_section = ".uninit.hev_nv")]
+static mut NV_DIAGNOSTIC: [[u8; slot_len(Block::Diagnostic)]; SLOTS] = [[0xFF; slot_len(Block::Diagnostic)]; SLOTS];
 
-/// The calibration and fault memory records, in RAM the loader does not
-/// touch (`.uninit`: not zeroed at boot, not reloaded on a reset), as a
-/// flash sector keeps them. Garbage at power-up fails the records' magic
-/// and CRC-32, and the ECU starts from its defaults.
-#[unsafe(link_section = ".uninit.hev_nv")]
-static mut NV_CALIBRATION: Slot<CALIBRATION_RECORD_MAX> = Slot::EMPTY;
-#[unsafe(link_section = ".uninit.hev_nv")]
-static mut NV_FAULT_MEMORY: Slot<FAULT_MEMORY_RECORD_MAX> = Slot::EMPTY;
-#[unsafe(link_section = ".uninit.hev_nv")]
-static mut NV_DIAGNOSTIC: Slot<DIAG_RECORD_MAX> = Slot::EMPTY;
+/// The kept RAM as a Fee medium: one exists ([`nv_storage`] hands it out
+/// once), and its slots are reached only through it, so `&mut self` is the
+/// only way in. No critical section: no interrupt handler touches the
+/// slots, and a reset (or the reset test's SysTick) must be able to land on
+/// any instruction of a write, as a power loss does.
+pub struct NvMedium(());
 
-/// A block's slot: its length and its bytes.
-///
-/// # Safety
-/// No other reference to the slot may be live: the callers hold a critical
-/// section (one core) and keep the references inside it.
-///
-/// The slots are reached through `black_box`: what the "flash" holds was
-/// written before this boot (or by a tool), not by this program, so the
-/// compiler must not take their initialisers for their contents (the
-/// calibration's slot, which the image itself never writes, would fold to
-/// empty).
-unsafe fn slot(block: Block) -> (&'static mut u32, &'static mut [u8]) {
-    // SAFETY: per the contract above.
-    unsafe {
-        match block {
-            Block::Calibration => {
-                let s = &mut *core::hint::black_box(core::ptr::addr_of_mut!(NV_CALIBRATION));
-                (&mut s.len, &mut s.bytes)
-            }
-            Block::FaultMemory => {
-                let s = &mut *core::hint::black_box(core::ptr::addr_of_mut!(NV_FAULT_MEMORY));
-                (&mut s.len, &mut s.bytes)
-            }
-            Block::Diagnostic => {
-                let s = &mut *core::hint::black_box(core::ptr::addr_of_mut!(NV_DIAGNOSTIC));
-                (&mut s.len, &mut s.bytes)
+impl Medium for NvMedium {
+    const SLOTS: usize = SLOTS;
+
+    /// The slot. The slots are reached through `black_box`: what the
+    /// "flash" holds was written before this boot (or by a tool), not by
+    /// this program, so the compiler must not take their initialisers for
+    /// their contents (the calibration's slots, which the image itself
+    /// never writes, would fold to erased).
+    fn with_slot<R>(&mut self, block: Block, slot: usize, f: impl FnOnce(&mut [u8]) -> R) -> R {
+        let mut none = [0u8; 0];
+        // SAFETY: the only NvMedium is borrowed mutably for this call, and
+        // the reference ends with it.
+        let bytes: &mut [u8] = unsafe {
+            match block {
+                Block::Calibration => (*core::hint::black_box(core::ptr::addr_of_mut!(NV_CALIBRATION)))
+                    .get_mut(slot)
+                    .map(|s| s.as_mut_slice()),
+                Block::FaultMemory => (*core::hint::black_box(core::ptr::addr_of_mut!(NV_FAULT_MEMORY)))
+                    .get_mut(slot)
+                    .map(|s| s.as_mut_slice()),
+                Block::Diagnostic => (*core::hint::black_box(core::ptr::addr_of_mut!(NV_DIAGNOSTIC)))
+                    .get_mut(slot)
+                    .map(|s| s.as_mut_slice()),
             }
         }
+        .unwrap_or(&mut none);
+        f(bytes)
     }
 }
 
-/// The records' storage.
-pub struct NvStorage;
+/// The records' storage: Fee over the kept RAM.
+pub type NvStorage = Fee<NvMedium>;
 
-impl Storage for NvStorage {
-    fn read(&mut self, block: Block, buf: &mut [u8]) -> Result<usize, StorageError> {
-        self.read_with(block, |bytes| {
-            let out = buf.get_mut(..bytes.len()).ok_or(StorageError::TooLarge)?;
-            out.copy_from_slice(bytes);
-            Ok(bytes.len())
-        })?
-    }
+static NV_TAKEN: AtomicBool = AtomicBool::new(false);
 
-    /// The slot's bytes themselves, as a memory-mapped flash lends them.
-    fn read_with<R>(&mut self, block: Block, f: impl FnOnce(&[u8]) -> R) -> Result<R, StorageError> {
-        cortex_m::interrupt::free(|_| {
-            // SAFETY: inside a critical section; the references end with it.
-            let (len, bytes) = unsafe { slot(block) };
-            let stored = bytes.get(..*len as usize).filter(|b| !b.is_empty()).ok_or(StorageError::Empty)?;
-            Ok(f(stored))
-        })
-    }
-
-    fn write(&mut self, block: Block, data: &[u8]) -> Result<(), StorageError> {
-        self.write_with(block, |room| {
-            room.get_mut(..data.len()).ok_or(RecordError::Storage(StorageError::TooLarge))?.copy_from_slice(data);
-            Ok(data.len())
-        })
-        .map_err(|e| match e {
-            RecordError::Storage(e) => e,
-            _ => StorageError::Device,
-        })
-    }
-
-    /// Written in place, as a sector is erased and programmed: the slot
-    /// reads as empty until `f` has succeeded. Each slot holds its block's
-    /// largest record (`storage::record_max`, held to postcard's bound by
-    /// the ECU's tests), so a record that encodes always fits.
-    fn write_with(
-        &mut self,
-        block: Block,
-        f: impl FnOnce(&mut [u8]) -> Result<usize, RecordError>,
-    ) -> Result<(), RecordError> {
-        cortex_m::interrupt::free(|_| {
-            // SAFETY: as in `read_with`.
-            let (len, bytes) = unsafe { slot(block) };
-            *len = 0;
-            let n = f(bytes)?;
-            if n > bytes.len() {
-                return Err(RecordError::Storage(StorageError::TooLarge));
-            }
-            *len = n as u32;
-            Ok(())
-        })
-    }
+/// The records, as the image keeps them: the first call only.
+pub fn nv_storage() -> Option<NvStorage> {
+    (!NV_TAKEN.swap(true, Ordering::AcqRel)).then(|| Fee::new(NvMedium(())))
 }

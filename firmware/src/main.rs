@@ -35,7 +35,7 @@ use hev_ecu::driver::EcuDriver;
 use hev_ecu::faults::FaultMemory;
 use hev_ecu::{Calibration, Ecu};
 
-use board::{BoardClock, Led0, NvStorage, Uart0};
+use board::{BoardClock, Led0, Uart0};
 use slcan_can::SlcanCan;
 
 /// The stack is painted with this at boot; the first word not holding it,
@@ -103,7 +103,7 @@ fn main() -> ! {
     // before the driver reads the clock: in lockstep it is simulated time
     let lockstep_boot = board::lockstep_requested();
     board::LOCKSTEP.store(lockstep_boot, Ordering::Release);
-    let mut storage = NvStorage;
+    let Some(mut storage) = board::nv_storage() else { halt("records taken twice") };
     let ecu = Ecu::new(Calibration::default(), FaultMemory::default());
     let mut driver = EcuDriver::new(ecu, SlcanCan::new(Uart0::new()), BoardClock, Led0);
     // the stored records, into the driver's ECU in place (one ECU on the stack)
