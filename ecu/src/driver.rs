@@ -34,13 +34,13 @@ pub trait Clock {
 /// Once the counter has reloaded, a pending wrap counts. The reading is
 /// monotone as long as the exception is not held off for a whole period
 /// (one pending bit cannot count two wraps). It wraps after 2^64 clocks.
-pub const fn systick_clocks(wraps: u32, wrap_pending: bool, current: u32, reload: u32) -> Option<u64> {
+pub const fn systick_clocks(wraps: u64, wrap_pending: bool, current: u32, reload: u32) -> Option<u64> {
     if current == 0 {
         return None;
     }
     let period = reload as u64 + 1;
     let current = if current > reload { reload } else { current };
-    let wraps = wraps as u64 + wrap_pending as u64;
+    let wraps = wraps.wrapping_add(wrap_pending as u64);
     Some(wraps.wrapping_mul(period).wrapping_add((reload - current) as u64))
 }
 
@@ -74,6 +74,9 @@ pub struct EcuDriver<C, K, P> {
     clock: K,
     mil: P,
     start_us: u64,
+    /// The controller's time at the last poll, µs since the start: where
+    /// its `u32` milliseconds are on the 64-bit line.
+    last_uptime_us: u64,
     /// A diagnostic frame the device would not take yet: sent first next time.
     diag_pending: Option<[u8; 8]>,
 }
@@ -87,7 +90,7 @@ where
     /// Wraps a controller.
     pub fn new(ecu: Ecu, can: C, mut clock: K, mil: P) -> Self {
         let start_us = clock.now_us();
-        EcuDriver { ecu, can, clock, mil, start_us, diag_pending: None }
+        EcuDriver { ecu, can, clock, mil, start_us, last_uptime_us: 0, diag_pending: None }
     }
 
     /// Starts the schedule now: the controller's time 0 and its first
@@ -99,18 +102,31 @@ where
         self.start_us = self.clock.now_us();
     }
 
+    /// Sets the controller's time to `uptime_ms` now, as if it had run that
+    /// long: its millisecond clock is a `u32`, which wraps after 49.7 days
+    /// on a bench never switched off, and this is how a test reaches the
+    /// wrap without running 49.7 days (#32).
+    pub fn set_uptime_ms(&mut self, uptime_ms: u64) {
+        self.start_us = self.clock.now_us().wrapping_sub(uptime_ms.wrapping_mul(1000));
+        self.last_uptime_us = uptime_ms.wrapping_mul(1000);
+    }
+
     /// Microseconds since the schedule started: the diagnostics' time.
     fn now_us(&mut self) -> u64 {
         self.clock.now_us().wrapping_sub(self.start_us)
     }
 
-    fn now_ms(&mut self) -> u32 {
-        (self.now_us() / 1000) as u32
-    }
-
-    /// When the next step is due, in the clock's own microseconds.
+    /// When the next step is due, in the clock's own microseconds: the
+    /// controller's deadline (a `u32` of milliseconds, which wraps) placed
+    /// on the 64-bit line beside the last poll's time, so that it does not
+    /// fall 49.7 days into the past when the milliseconds wrap.
     pub fn deadline_us(&self) -> u64 {
-        self.start_us.wrapping_add(self.ecu.poll_at() as u64 * 1000)
+        let last_ms = self.last_uptime_us / 1000;
+        let due_ms = match self.ecu.poll_at() {
+            Some(d) => last_ms.wrapping_add_signed(i64::from(d.wrapping_sub(last_ms as u32) as i32)),
+            None => last_ms,
+        };
+        self.start_us.wrapping_add(due_ms.wrapping_mul(1000))
     }
 
     /// When the loop has something to do next, in the clock's own
@@ -175,8 +191,9 @@ where
             }
             poll.received += 1;
         }
-        let now = self.now_ms();
-        if now.wrapping_sub(self.ecu.poll_at()) as i32 >= 0 {
+        self.last_uptime_us = self.now_us();
+        let now = (self.last_uptime_us / 1000) as u32;
+        if self.ecu.step_due(now) {
             poll = self.run_step(now, poll);
         }
         poll
@@ -335,7 +352,7 @@ mod tests {
     /// gives is the true count (so none goes back), and it gives one in
     /// every clock but the one the counter reads 0.
     fn read_through(reload: u32, delay: u64, clocks: u64) {
-        let (mut current, mut wraps, mut pending_since) = (reload, 0u32, None::<u64>);
+        let (mut current, mut wraps, mut pending_since) = (reload, 0u64, None::<u64>);
         let mut readings = 0u64;
         for t in 0..clocks {
             if let Some(since) = pending_since
@@ -377,7 +394,9 @@ mod tests {
     fn a_counter_out_of_range_reads_as_the_start_of_its_period() {
         assert_eq!(systick_clocks(3, false, u32::MAX, 99), Some(300));
         // the 24-bit counter's largest period, 2^32 wraps into it: no overflow
-        assert_eq!(systick_clocks(u32::MAX, true, 5, 0xFF_FFFF), Some((1u64 << 32) * (1 << 24) + 0xFF_FFFA));
+        assert_eq!(systick_clocks(u32::MAX as u64, true, 5, 0xFF_FFFF), Some((1u64 << 32) * (1 << 24) + 0xFF_FFFA));
+        // a count of milliseconds past 2^32 (49.7 days at 1 kHz) goes on
+        assert_eq!(systick_clocks(1 << 32, false, 24_999, 24_999), Some((1u64 << 32) * 25_000));
         assert_eq!(systick_clocks(7, true, 0, 99), None);
     }
 }

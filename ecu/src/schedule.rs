@@ -38,8 +38,16 @@ impl Ecu {
 
     /// When the next step is due: on an absolute schedule (the first step
     /// plus whole periods), so a late step does not shift the ones after it.
-    pub fn poll_at(&self) -> u32 {
-        self.schedule.next_due_ms.unwrap_or(0)
+    /// None before the first step, which is due at once, whatever the
+    /// clock reads (the start need not be at 0 ms).
+    pub fn poll_at(&self) -> Option<u32> {
+        self.schedule.next_due_ms
+    }
+
+    /// Whether the step is due at `now_ms`: its deadline reached, on the
+    /// clock's circle (the `u32` of milliseconds wraps after 49.7 days).
+    pub fn step_due(&self, now_ms: u32) -> bool {
+        self.poll_at().is_none_or(|d| now_ms.wrapping_sub(d) as i32 >= 0)
     }
 
     /// Runs the control task at `now_ms`; returns the frames to send:

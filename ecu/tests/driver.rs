@@ -129,13 +129,15 @@ fn lamp_is_driven_through_embedded_hal() {
 #[test]
 fn a_late_step_does_not_shift_the_schedule() {
     let mut ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+    assert_eq!(ecu.poll_at(), None);
+    assert!(ecu.step_due(0) && ecu.step_due(u32::MAX / 2 + 7), "the first step is due at once");
     ecu.step(0);
-    assert_eq!(ecu.poll_at(), 10);
+    assert_eq!(ecu.poll_at(), Some(10));
     ecu.step(14); // 4 ms late
-    assert_eq!(ecu.poll_at(), 20, "still on the 10 ms grid");
+    assert_eq!(ecu.poll_at(), Some(20), "still on the 10 ms grid");
     ecu.step(20);
     ecu.step(75); // stalled for five periods
-    assert_eq!(ecu.poll_at(), 85, "no burst of catch-up steps");
+    assert_eq!(ecu.poll_at(), Some(85), "no burst of catch-up steps");
 }
 
 #[test]
@@ -152,4 +154,27 @@ fn receive_overruns_the_device_reports_are_counted_in_the_status_and_reading_goe
     let (_, can, _) = d.into_parts();
     let status = can.tx.iter().find(|f| f.id == Id::Standard(StandardId::new(EcuStatus::ID).unwrap())).unwrap();
     assert_eq!(EcuStatus::from_bytes(&status.data).unwrap().rx_overrun_count(), 3);
+}
+
+#[test]
+fn the_schedule_and_its_deadlines_run_on_across_the_clocks_wrap() {
+    // #32: the controller's milliseconds (u32) wrap after 49.7 days; the
+    // steps stay 10 ms apart across the wrap, and the deadline a host loop
+    // sleeps to (deadline_us, 64 bits) keeps rising instead of falling
+    // 49.7 days back (which would spin the loop flat out for good)
+    let ecu = Ecu::new(Calibration::default(), FaultMemory::default());
+    let time = Rc::new(Cell::new(5_000_000u64));
+    let mut d = EcuDriver::new(ecu, FakeCan::default(), FakeClock(time.clone()), RecordingPin::default());
+    d.set_uptime_ms((1 << 32) - 45);
+    let (mut stepped_at, mut deadlines) = (Vec::new(), Vec::new());
+    while time.get() < 5_000_000 + 100_000 {
+        if d.poll().stepped {
+            stepped_at.push(time.get());
+            deadlines.push(d.deadline_us());
+        }
+        time.set(time.get() + 1000);
+    }
+    assert_eq!(stepped_at.len(), 10, "{stepped_at:?}");
+    assert!(stepped_at.windows(2).all(|w| w[1] - w[0] == 10_000), "{stepped_at:?}");
+    assert!(deadlines.iter().zip(&stepped_at).all(|(d, s)| *d == s + 10_000), "{deadlines:?} {stepped_at:?}");
 }

@@ -111,8 +111,12 @@ impl embedded_hal::digital::OutputPin for Led0 {
     }
 }
 
-/// Milliseconds since boot, counted by the SysTick exception.
+/// Milliseconds since boot, counted by the SysTick exception: the low word
+/// (it wraps after 49.7 days) ...
 static MS: AtomicU32 = AtomicU32::new(0);
+/// ... and the high word, counted when the low one wraps (no 64-bit
+/// atomics on the Cortex-M4), so that the clock never goes back (#32).
+static MS_HIGH: AtomicU32 = AtomicU32::new(0);
 /// In lockstep the ECU runs on the simulation's clock, not its own.
 pub static LOCKSTEP: AtomicBool = AtomicBool::new(false);
 /// Lockstep: the simulated time, µs (32 bits: 71 min of simulated time).
@@ -146,7 +150,21 @@ pub fn start_systick(mut syst: SYST) {
 
 /// Called by the SysTick exception.
 pub fn tick_1ms() {
-    MS.fetch_add(1, Ordering::Relaxed);
+    if MS.fetch_add(1, Ordering::AcqRel) == u32::MAX {
+        MS_HIGH.fetch_add(1, Ordering::AcqRel);
+    }
+}
+
+/// Milliseconds since boot, 64 bits: both words read again if the
+/// exception came between them.
+fn ms_since_boot() -> u64 {
+    loop {
+        let high = MS_HIGH.load(Ordering::Acquire);
+        let low = MS.load(Ordering::Acquire);
+        if MS_HIGH.load(Ordering::Acquire) == high {
+            return (u64::from(high) << 32) | u64::from(low);
+        }
+    }
 }
 
 /// The ECU's clock: SysTick's milliseconds and the counter within the
@@ -155,18 +173,18 @@ pub struct BoardClock;
 
 impl BoardClock {
     /// Core clock cycles since boot: SysTick's milliseconds and its count
-    /// within the current one (25 MHz; wraps after some 49 days), read
+    /// within the current one (25 MHz; 64 bits of milliseconds: it does not wrap), read
     /// again if a SysTick came between the two or the counter read 0 (see
     /// `hev_ecu::driver::systick_clocks`: a pending wrap then cannot be
     /// placed). Under QEMU's `-icount shift=0` a cycle is 40 instructions,
     /// which makes this an instruction counter.
     pub fn cycles() -> u64 {
         loop {
-            let ms = MS.load(Ordering::Acquire);
+            let ms = ms_since_boot();
             let pending_before = cortex_m::peripheral::SCB::is_pendst_pending();
             let cvr = SYST::get_current();
             let pending_after = cortex_m::peripheral::SCB::is_pendst_pending();
-            if MS.load(Ordering::Acquire) == ms
+            if ms_since_boot() == ms
                 && pending_before == pending_after
                 && let Some(cycles) = systick_clocks(ms, pending_after, cvr, SYSCLK_HZ / 1000 - 1)
             {
