@@ -26,19 +26,26 @@ def test_bad_usage_and_bad_input_exit_2_failures_exit_1(hev, tmp_path):
 def test_audit_passes_the_papers_vehicle_and_fails_a_broken_one(hev):
     ok = subprocess.run([hev, "audit"], capture_output=True, text=True)
     assert ok.returncode == 0, ok.stdout + ok.stderr
-    assert ok.stdout.count("PASS") == 9 and "FAIL" not in ok.stdout, ok.stdout
+    assert ok.stdout.count("PASS") == 17 and "FAIL" not in ok.stdout, ok.stdout
     # a 300 %-efficient converter: the power-train balance fails, exit 1
     bad = subprocess.run([hev, "audit", "--vehicle", str(ROOT / "plant/vehicles/broken/tr3.toml")],
                          capture_output=True, text=True)
     assert bad.returncode == 1, bad.stdout + bad.stderr
     failed = [line for line in bad.stdout.splitlines() if line.endswith("FAIL")]
-    assert failed and all(line.startswith("power-train balance") for line in failed), bad.stdout
+    assert any(line.startswith("power-train balance") for line in failed), bad.stdout
+    assert all(line.startswith(("power-train balance", "torque converter")) for line in failed), bad.stdout
     assert "checks failed" in bad.stderr
     # the converter with the wrong overrun sign fails the engine-braking balance
     bad = subprocess.run([hev, "audit", "--vehicle", str(ROOT / "plant/vehicles/broken/overrun-sign.toml")],
                          capture_output=True, text=True)
     assert bad.returncode == 1 and any("engine braking" in line and line.endswith("FAIL")
                                        for line in bad.stdout.splitlines()), bad.stdout
+    # #32: a converter that makes energy only near coupling: the sum of the
+    # losses hides it, the converter's own balance does not
+    bad = subprocess.run([hev, "audit", "--vehicle", str(ROOT / "plant/vehicles/broken/tr-near-coupling.toml")],
+                         capture_output=True, text=True)
+    failed = [line for line in bad.stdout.splitlines() if line.endswith("FAIL")]
+    assert bad.returncode == 1 and len(failed) == 1 and failed[0].startswith("torque converter"), bad.stdout
 
 
 def test_cargo_install_puts_a_working_hev_on_a_path(tmp_path):

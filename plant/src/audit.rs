@@ -119,6 +119,163 @@ pub fn powertrain_balance(p: &VehicleParams, samples: &[Sample], grade_pct: f64)
     }
 }
 
+/// One dissipative element's balance at a logged sample: the power it
+/// takes from the parts it acts on (its applied torques or forces, logged
+/// signed, times the logged speeds: −Σ T·ω), which must be a loss, and the
+/// power through it (Σ |T·ω|), the scale of its tolerance.
+struct Element {
+    name: &'static str,
+    /// (loss, throughput) at a sample, W.
+    power_w: fn(&VehicleParams, &Sample) -> (f64, f64),
+}
+
+const W: f64 = RAD_S_PER_RPM;
+
+/// The elements the per-element audit balances, each on its own.
+const ELEMENTS: [Element; 8] = [
+    Element {
+        name: "torque converter: pump power in - turbine power out >= 0 at every sample",
+        power_w: |_, x| {
+            let (pe, tc) = (x.elements.converter_pump_torque_nm, x.elements.converter_turbine_torque_nm);
+            let (we, wc) = (x.engine_speed_rpm * W, x.carrier_speed_rpm * W);
+            (-(pe * we + tc * wc), (pe * we).abs() + (tc * wc).abs())
+        },
+    },
+    Element {
+        name: "lock-up clutch: torque x slip (engine - turbine) >= 0 at every sample",
+        power_w: |_, x| {
+            let t = x.elements.lockup_torque_nm;
+            let (we, wc) = (x.engine_speed_rpm * W, x.carrier_speed_rpm * W);
+            (-t * (we - wc), t.abs() * (we.abs() + wc.abs()))
+        },
+    },
+    Element {
+        name: "sun band: -torque x sun speed >= 0 at every sample",
+        power_w: |_, x| {
+            let p = x.sun_band_torque_nm * x.sun_speed_rpm * W;
+            (-p, p.abs())
+        },
+    },
+    Element {
+        name: "ring band: -torque x ring speed >= 0 at every sample",
+        power_w: |_, x| {
+            let p = x.ring_band_torque_nm * x.ring_speed_rpm * W;
+            (-p, p.abs())
+        },
+    },
+    Element {
+        name: "service brakes: -torque x wheel speed >= 0 at every sample",
+        power_w: |_, x| {
+            let r = x.elements.rear_brake_torque_nm * x.rear_wheel_speed_rpm * W;
+            let f = x.elements.front_brake_torque_nm * x.front_wheel_speed_rpm * W;
+            (-(r + f), r.abs() + f.abs())
+        },
+    },
+    Element {
+        name: "tyres: force x slip speed (r.w - V) >= 0 at every sample",
+        power_w: |p, x| {
+            let (r, v) = (p.wheel.dynamic_radius_m, x.vehicle_speed_kph / 3.6);
+            let slip = |f: f64, rpm: f64| f * (r * rpm * W - v);
+            let (a, b) = (
+                slip(x.elements.rear_tyre_force_n, x.rear_wheel_speed_rpm),
+                slip(x.elements.front_tyre_force_n, x.front_wheel_speed_rpm),
+            );
+            let through = |f: f64, rpm: f64| f.abs() * (r * (rpm * W).abs() + v.abs());
+            (
+                a + b,
+                through(x.elements.rear_tyre_force_n, x.rear_wheel_speed_rpm)
+                    + through(x.elements.front_tyre_force_n, x.front_wheel_speed_rpm),
+            )
+        },
+    },
+    Element {
+        name: "MG armature and bridge: battery terminal power - shaft power >= 0 at every sample",
+        power_w: |_, x| {
+            let (e, m) = (x.battery_voltage_v * x.battery_current_a, x.mg_torque_nm * x.mg_speed_rpm * W);
+            (e - m, e.abs() + m.abs())
+        },
+    },
+    Element {
+        name: "battery series resistance: (open-circuit - terminal voltage) x current >= 0 at every sample",
+        power_w: |p, x| {
+            let b = &p.battery;
+            // eq. (2), written out here
+            let q = 1.0 - (x.soc_pct / 100.0).clamp(0.0, 1.0);
+            let ocv = b.nominal_voltage_v * (1.0 - b.alpha * q / (1.0 - b.beta * q));
+            ((ocv - x.battery_voltage_v) * x.battery_current_a, (ocv * x.battery_current_a).abs())
+        },
+    },
+];
+
+/// Relative tolerance of the per-element balances: of the power through
+/// the element at that sample.
+const ELEMENT_TOLERANCE: f64 = 1e-3;
+/// Their absolute floor, W: a band or clutch held still creeps at a
+/// fraction of a rad/s, where torque x speed is a few watts either way.
+const ELEMENT_FLOOR_W: f64 = 1.0;
+
+/// Each element's energy lost over `samples` (the trapezoid rule over their
+/// times; runs joined end to end count each joint as one sample), J: what
+/// shows its balance is not vacuous (an element that never acts passes any
+/// balance).
+pub fn element_losses_j(p: &VehicleParams, samples: &[Sample]) -> Vec<(&'static str, f64)> {
+    ELEMENTS
+        .iter()
+        .map(|e| {
+            let lost = samples
+                .windows(2)
+                .filter(|w| w[1].time_s > w[0].time_s)
+                .map(|w| 0.5 * ((e.power_w)(p, &w[0]).0 + (e.power_w)(p, &w[1]).0) * (w[1].time_s - w[0].time_s))
+                .sum();
+            (e.name, lost)
+        })
+        .collect()
+}
+
+/// The samples of the runs [`all`] balances the elements over.
+pub fn element_runs(p: &VehicleParams) -> Result<Vec<Sample>, StepError> {
+    let mut samples = Vec::new();
+    for (_, act) in paper_settings(p) {
+        samples.extend(run_open_loop(p, &act, &Environment::default(), 40.0, 0.01)?.samples);
+    }
+    samples.extend(engine_braking(p)?);
+    samples.extend(service_braking(p)?);
+    samples.extend(band_engagements(p)?);
+    Ok(samples)
+}
+
+/// Every dissipative element's own balance over `samples`: at each one its
+/// loss (its applied torques or forces, logged, times the logged speeds)
+/// must not be negative beyond [`ELEMENT_TOLERANCE`] of the power through it
+/// and [`ELEMENT_FLOOR_W`]. Unlike the power-train balance, which sums all
+/// the losses, an element that makes energy over part of its range cannot
+/// hide behind the others' losses. Reported: the worst sample's loss over
+/// its tolerance (below -1 fails). The battery's holds by construction of
+/// its logged terminal voltage (open-circuit less R.I, R validated
+/// positive): it guards that signal's sign, not the physics.
+pub fn element_balances(p: &VehicleParams, samples: &[Sample]) -> Vec<Audit> {
+    ELEMENTS
+        .iter()
+        .map(|e| {
+            let worst = samples
+                .iter()
+                .map(|x| {
+                    let (loss, through) = (e.power_w)(p, x);
+                    loss / (ELEMENT_TOLERANCE * through + ELEMENT_FLOOR_W)
+                })
+                .fold(f64::INFINITY, f64::min);
+            Audit {
+                name: e.name,
+                expected: 0.0,
+                simulated: worst,
+                tolerance: 1.0,
+                reason: "loss over (0.1 % of the power through the element + 1 W): the applied torques and the speeds of one sample",
+                pass: worst >= -1.0,
+            }
+        })
+        .collect()
+}
+
 /// The car's settled top speed in ICE only at `throttle_pct` against the
 /// closed-form road-load balance at the logged shaft torque:
 /// T_shaft·i_fd/r = road load + wheel bearings + m_eff·a (what is left of the
@@ -245,6 +402,42 @@ pub fn step_halving(p: &VehicleParams) -> Result<Audit, StepError> {
 /// the engine through the converter in overrun (turbine faster than pump).
 /// Sampled every 10 ms.
 pub fn engine_braking(p: &VehicleParams) -> Result<Vec<Sample>, StepError> {
+    let act = Actuators { sun_band_force_n: p.sun_band.max_force_n, ..Actuators::SAFE };
+    from_90_kph(p, &act, 20.0, |_| {})
+}
+
+/// As [`engine_braking`], with the service brakes at 40 % of the pedal for
+/// 8 s: down to a stop, held there.
+pub fn service_braking(p: &VehicleParams) -> Result<Vec<Sample>, StepError> {
+    let act = Actuators { sun_band_force_n: p.sun_band.max_force_n, brake_pedal_pct: 40.0, ..Actuators::SAFE };
+    from_90_kph(p, &act, 8.0, |_| {})
+}
+
+/// The bands engaged while they slip, as a mode change engages them: the
+/// sun band from 90 km/h with the engine and carrier at 1.5 times the ring's
+/// speed (the sun spinning), released at the start; then the ring band
+/// applied at a third of its force from 90 km/h (it brakes the car).
+pub fn band_engagements(p: &VehicleParams) -> Result<Vec<Sample>, StepError> {
+    use crate::model::{CARRIER, ENGINE};
+    let sun = Actuators { sun_band_force_n: p.sun_band.max_force_n, ..Actuators::SAFE };
+    let mut out = from_90_kph(p, &sun, 3.0, |st| {
+        st.v[CARRIER] *= 1.5;
+        st.v[ENGINE] = st.v[CARRIER];
+        st.sun_band_force_n = 0.0;
+    })?;
+    let ring = Actuators { ring_band_force_n: p.ring_band.max_force_n / 3.0, ..Actuators::SAFE };
+    out.extend(from_90_kph(p, &ring, 3.0, |st| st.sun_band_force_n = 0.0)?);
+    Ok(out)
+}
+
+/// `act` for `duration_s` from 90 km/h in ICE only (the state as `edit`
+/// leaves it), sampled every 10 ms.
+fn from_90_kph(
+    p: &VehicleParams,
+    act: &Actuators,
+    duration_s: f64,
+    edit: impl FnOnce(&mut crate::model::State),
+) -> Result<Vec<Sample>, StepError> {
     use crate::model::{BODY, CARRIER, ENGINE, FRONT, REAR, RING};
     let mut plant = crate::Plant::new(p.clone());
     let v = 25.0;
@@ -259,13 +452,13 @@ pub fn engine_braking(p: &VehicleParams) -> Result<Vec<Sample>, StepError> {
     st.v[CARRIER] = ring * xi / (1.0 + xi);
     st.v[ENGINE] = st.v[CARRIER];
     st.sun_band_force_n = p.sun_band.max_force_n;
+    edit(&mut st);
     plant.set_state(st)?;
-    let act = Actuators { sun_band_force_n: p.sun_band.max_force_n, ..Actuators::SAFE };
     let env = Environment::default();
     let every = ((0.01 / p.solver.step_s).round() as usize).max(1);
     let mut out = vec![plant.sample()];
-    for i in 1..=((20.0 / p.solver.step_s).round() as usize) {
-        plant.advance(&act, &env)?;
+    for i in 1..=((duration_s / p.solver.step_s).round() as usize) {
+        plant.advance(act, &env)?;
         if i % every == 0 {
             out.push(plant.sample());
         }
@@ -274,11 +467,39 @@ pub fn engine_braking(p: &VehicleParams) -> Result<Vec<Sample>, StepError> {
 }
 
 /// Every check on a vehicle: the balance over the paper's three settings
-/// (engine drive, recharge, synergy as open-loop actuators), the closed
+/// (engine drive, recharge, synergy as open-loop actuators) and engine
+/// braking; each dissipative element's own balance over those runs, a stop
+/// on the service brakes and the bands engaged while slipping; the closed
 /// forms, step halving.
 pub fn all(p: &VehicleParams) -> Result<Vec<Audit>, StepError> {
     let env = Environment::default();
-    let runs = [
+    let mut out = Vec::new();
+    for (name, act) in paper_settings(p) {
+        let r = run_open_loop(p, &act, &env, 40.0, 0.01)?;
+        let mut a = powertrain_balance(p, &r.samples, 0.0);
+        a.name = match name {
+            "engine drive" => "power-train balance, engine drive: internal losses >= 0",
+            "recharge" => "power-train balance, recharge: internal losses >= 0",
+            _ => "power-train balance, synergy: internal losses >= 0",
+        };
+        out.push(a);
+    }
+    let mut a = powertrain_balance(p, &engine_braking(p)?, 0.0);
+    a.name = "power-train balance, engine braking (converter in overrun): internal losses >= 0";
+    out.push(a);
+    out.extend(element_balances(p, &element_runs(p)?));
+    out.push(top_speed(p, 30.0)?);
+    out.push(converter_stall_speed(p)?);
+    out.push(mg_no_load(p)?);
+    out.push(coast_down(p)?);
+    out.push(step_halving(p)?);
+    Ok(out)
+}
+
+/// The paper's three settings as open-loop actuators: engine drive,
+/// recharge, synergy.
+fn paper_settings(p: &VehicleParams) -> [(&'static str, Actuators); 3] {
+    [
         ("engine drive", ice_only(p, 30.0)),
         (
             "recharge",
@@ -295,25 +516,5 @@ pub fn all(p: &VehicleParams) -> Result<Vec<Audit>, StepError> {
             "synergy",
             Actuators { throttle_pct: 30.0, mg_switch: MgSwitch::Reverse, mg_current_cmd_a: -150.0, ..Actuators::SAFE },
         ),
-    ];
-    let mut out = Vec::new();
-    for (name, act) in runs {
-        let r = run_open_loop(p, &act, &env, 40.0, 0.01)?;
-        let mut a = powertrain_balance(p, &r.samples, 0.0);
-        a.name = match name {
-            "engine drive" => "power-train balance, engine drive: internal losses >= 0",
-            "recharge" => "power-train balance, recharge: internal losses >= 0",
-            _ => "power-train balance, synergy: internal losses >= 0",
-        };
-        out.push(a);
-    }
-    let mut a = powertrain_balance(p, &engine_braking(p)?, 0.0);
-    a.name = "power-train balance, engine braking (converter in overrun): internal losses >= 0";
-    out.push(a);
-    out.push(top_speed(p, 30.0)?);
-    out.push(converter_stall_speed(p)?);
-    out.push(mg_no_load(p)?);
-    out.push(coast_down(p)?);
-    out.push(step_halving(p)?);
-    Ok(out)
+    ]
 }

@@ -13,11 +13,12 @@ fn load(name: &str) -> VehicleParams {
 #[test]
 fn every_check_passes_on_the_papers_vehicle() {
     let checks = audit::all(&VehicleParams::paper()).unwrap();
-    assert_eq!(checks.len(), 9);
+    assert_eq!(checks.len(), 17);
     for c in &checks {
         println!("{c}");
-        assert!(c.pass, "{c:?}");
     }
+    let failed: Vec<_> = checks.iter().filter(|c| !c.pass).collect();
+    assert!(failed.is_empty(), "{failed:?}");
 }
 
 /// The names of the checks a vehicle file fails.
@@ -27,15 +28,51 @@ fn failed(file: &str) -> Vec<&'static str> {
 }
 
 #[test]
-fn a_300_percent_efficient_converter_fails_the_balance() {
+fn a_300_percent_efficient_converter_fails_the_balance_and_its_own() {
     let f = failed("broken/tr3.toml");
-    assert!(!f.is_empty() && f.iter().all(|n| n.starts_with("power-train balance")), "{f:?}");
+    assert!(f.iter().any(|n| n.starts_with("power-train balance")), "{f:?}");
+    assert!(f.iter().all(|n| n.starts_with("power-train balance") || n.starts_with("torque converter")), "{f:?}");
+    assert!(f.iter().any(|n| n.starts_with("torque converter")), "{f:?}");
 }
 
 #[test]
 fn a_converter_with_the_wrong_overrun_sign_fails() {
     let f = failed("broken/overrun-sign.toml");
     assert!(f.iter().any(|n| n.contains("engine braking")), "{f:?}");
+    assert!(f.iter().any(|n| n.starts_with("torque converter")), "{f:?}");
+}
+
+#[test]
+fn a_converter_that_makes_energy_near_coupling_fails_its_own_balance_only() {
+    // #32: TR x SR up to 1.13 from SR 0.9 to 0.98. The power-train balance
+    // sums every loss, and the others hide this gain: it passes. The
+    // converter's own balance at each sample does not.
+    let f = failed("broken/tr-near-coupling.toml");
+    assert_eq!(f, ["torque converter: pump power in - turbine power out >= 0 at every sample"]);
+}
+
+#[test]
+fn every_dissipative_element_is_balanced_on_its_own() {
+    let checks = audit::all(&VehicleParams::paper()).unwrap();
+    let names: Vec<_> = checks.iter().filter(|c| c.name.ends_with("at every sample")).map(|c| c.name).collect();
+    for element in [
+        "torque converter",
+        "lock-up clutch",
+        "sun band",
+        "ring band",
+        "service brakes",
+        "tyres",
+        "MG armature",
+        "battery series resistance",
+    ] {
+        assert_eq!(names.iter().filter(|n| n.starts_with(element)).count(), 1, "{element}: {names:?}");
+    }
+    // each acts in the runs it is balanced over: its balance is not vacuous
+    let p = VehicleParams::paper();
+    for (name, lost_j) in audit::element_losses_j(&p, &audit::element_runs(&p).unwrap()) {
+        println!("{name}: {lost_j:.1} J lost");
+        assert!(lost_j > 100.0, "{name}: {lost_j} J");
+    }
 }
 
 #[test]
@@ -67,6 +104,10 @@ fn the_broken_vehicles_differ_from_the_papers_only_where_they_say() {
     tr3.name = paper.name.clone();
     tr3.torque_converter.torque_ratio = paper.torque_converter.torque_ratio.clone();
     assert_eq!(tr3, paper);
+    let mut near = load("broken/tr-near-coupling.toml");
+    near.name = paper.name.clone();
+    near.torque_converter.torque_ratio = paper.torque_converter.torque_ratio.clone();
+    assert_eq!(near, paper);
     let mut sign = load("broken/overrun-sign.toml");
     sign.name = paper.name.clone();
     sign.torque_converter.capacity_nm_s2_per_rad2 = paper.torque_converter.capacity_nm_s2_per_rad2.clone();

@@ -25,13 +25,19 @@ impl ConverterTerm {
         }
     }
 
-    /// The energy the converter turned into heat over the step.
-    pub fn loss_j(&self, dv: &Vec6, vm: &Vec6, dt_s: f64) -> f64 {
+    /// The torques applied over the step (at the solved Δv): on the engine
+    /// and on the carrier.
+    pub fn applied(&self, dv: &Vec6) -> [f64; 2] {
         let j = &self.jac;
-        let applied = [
+        [
             self.f0[0] + j[0][0] * dv[ENGINE] + j[0][1] * dv[CARRIER],
             self.f0[1] + j[1][0] * dv[ENGINE] + j[1][1] * dv[CARRIER],
-        ];
+        ]
+    }
+
+    /// The energy the converter turned into heat over the step.
+    pub fn loss_j(&self, dv: &Vec6, vm: &Vec6, dt_s: f64) -> f64 {
+        let applied = self.applied(dv);
         -(applied[0] * vm[ENGINE] + applied[1] * vm[CARRIER]) * dt_s
     }
 }

@@ -65,7 +65,7 @@ mod tyres;
 
 pub use inputs::{Actuators, Environment, MgSwitch, StepError};
 pub use mg::DriveLimits;
-pub use state::{EnergyAccounts, Outputs, Sample, State};
+pub use state::{ElementForces, EnergyAccounts, Outputs, Sample, State};
 
 use crate::params::VehicleParams;
 use crate::table::{Hint, Memo};
@@ -533,6 +533,19 @@ impl Plant {
             battery_charge_limit_a: t.mg.charge_limit_a,
             drive_limits: t.mg.limits,
             service_brake_torque_nm: t.brakes.rear.applied(dv).abs() + t.brakes.front.applied(dv).abs(),
+            elements: {
+                let [pump, turbine] = t.converter.applied(dv);
+                let [rear_tyre, front_tyre] = t.tyres.applied(dv);
+                state::ElementForces {
+                    converter_pump_torque_nm: pump,
+                    converter_turbine_torque_nm: turbine,
+                    lockup_torque_nm: t.friction.lockup.applied(dv),
+                    rear_brake_torque_nm: t.brakes.rear.applied(dv),
+                    front_brake_torque_nm: t.brakes.front.applied(dv),
+                    rear_tyre_force_n: rear_tyre,
+                    front_tyre_force_n: front_tyre,
+                }
+            },
             sun_band_torque_nm: t.friction.sun_band.applied(dv),
             ring_band_torque_nm: t.friction.ring_band.applied(dv),
             slip_rear: t.tyres.slip_rear,
@@ -589,6 +602,7 @@ impl Plant {
             battery_charge_limit_a: o.battery_charge_limit_a,
             mg_drive_limited: o.drive_limits.limited(),
             service_brake_torque_nm: o.service_brake_torque_nm,
+            elements: o.elements,
         }
     }
 

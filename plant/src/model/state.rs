@@ -149,6 +149,34 @@ pub struct Outputs {
     pub drive_limits: super::mg::DriveLimits,
     /// Friction torque of the service brakes at the wheels (positive).
     pub service_brake_torque_nm: f64,
+    /// Each dissipative element's applied torque or force at the solved Δv,
+    /// signed, on the part it acts on: what `hev_plant::audit`'s per-element
+    /// balances multiply by the logged speeds. See [`ElementForces`].
+    pub elements: ElementForces,
+}
+
+/// The applied torques and forces of the dissipative elements (at the
+/// solved Δv), signed as they act: on the engine for the converter's pump
+/// and the lock-up clutch (whose reaction is on the turbine, the carrier),
+/// on the carrier for the converter's turbine, on the wheels for the
+/// service brakes, on the body for the tyres.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ElementForces {
+    /// The converter's torque on the engine (negative while it loads it).
+    pub converter_pump_torque_nm: f64,
+    /// The converter's torque on the carrier.
+    pub converter_turbine_torque_nm: f64,
+    /// The lock-up clutch's torque on the engine; minus it on the carrier.
+    pub lockup_torque_nm: f64,
+    /// The rear service brakes' torque on their wheels.
+    pub rear_brake_torque_nm: f64,
+    /// The front service brakes' torque on their wheels.
+    pub front_brake_torque_nm: f64,
+    /// The rear tyres' longitudinal force on the body (minus it times the
+    /// radius on the wheels).
+    pub rear_tyre_force_n: f64,
+    /// The front tyres' force on the body.
+    pub front_tyre_force_n: f64,
 }
 
 /// A snapshot for logging: speeds in rpm and km/h, as the DBC carries them.
@@ -185,4 +213,6 @@ pub struct Sample {
     /// The drive gave less than commanded (current, battery or speed limit).
     pub mg_drive_limited: bool,
     pub service_brake_torque_nm: f64,
+    /// The dissipative elements' applied torques and forces (not in the CSV).
+    pub elements: ElementForces,
 }

@@ -34,6 +34,11 @@ impl TyreTerms {
         }
     }
 
+    /// The rear and front forces on the body over the step (at the solved Δv).
+    pub fn applied(&self, dv: &Vec6) -> [f64; 2] {
+        self.forces.map(|(wi, f, dfw, dfv)| f + dfw * dv[wi] + dfv * dv[BODY])
+    }
+
     /// Books the energy lost to slip over the step, axle by axle.
     pub fn book_slip(&self, slip_loss_j: &mut f64, dv: &Vec6, vm: &Vec6, dt_s: f64) {
         for &(wi, f, dfw, dfv) in &self.forces {
