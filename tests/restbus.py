@@ -23,6 +23,7 @@ Two timings:
   `wait_for`'s timeouts are then simulated seconds. Paced to at most real
   time, so that a test's polling keeps up."""
 import bisect
+import collections
 import os
 import pathlib
 import queue
@@ -35,6 +36,11 @@ import can
 import cantools
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+
+# What the restbus keeps of its history (the frames received, its ticks,
+# lockstep's answer times), s: bounded, so that a soak of an hour holds its
+# memory (#32); every test looks back less than this.
+HISTORY_S = 120
 
 DB = cantools.database.load_file(str(pathlib.Path(__file__).resolve().parent.parent / "dbc" / "hev.dbc"), strict=True)
 
@@ -170,7 +176,7 @@ class Restbus:
         self.plant_on = True
         self.diag_rx = queue.Queue()  # the ECU's diagnostic frames, for diag_stack
         self._last_plant_tx = 0.0  # time.time() just after the last plant frame went out (thread)
-        self.tick_tx = []  # time.time() as each tick's frames had gone out (thread)
+        self.tick_tx = collections.deque(maxlen=100 * HISTORY_S)  # time.time() as each tick's frames had gone out (thread)
         # kernel-timed: when each frame's task ran (time.time(): started;
         # just before and just after it was stopped, or None), and when the
         # plant's tasks were all stopped
@@ -181,14 +187,17 @@ class Restbus:
         self.acked = -1  # lockstep: the last tick the ECU answered
         self.unanswered = 0  # lockstep: ticks whose ECU_SyncAck never came
         self.tolerate_unanswered = False  # set by a test that takes the ECU off the bus
-        self.ack_us = []  # lockstep: PLANT_Sync to ECU_SyncAck, us, per answered tick
+        self.ack_us = collections.deque(maxlen=100 * HISTORY_S)  # lockstep: PLANT_Sync to ECU_SyncAck, us, per answered tick
         self.sync_counter = 0
         self.ack_seen = threading.Condition()
         self.driver_on = True
         self.corrupt = set()  # message names sent with a bad CRC
         self.counters = {}
         self.encoded = {}
-        self.rx = []  # (the kernel's receive stamp, time.time()'s epoch; name; Decoded)
+        # (the kernel's receive stamp, time.time()'s epoch; name; Decoded): the
+        # last HISTORY_S of them (the ECU sends some 600 a second)
+        self.rx = collections.deque(maxlen=1000 * HISTORY_S)
+        self.rx_count = 0  # frames received, all told
         self.lock = threading.Lock()
         # One writer at a time: on a serial link (the firmware's SLCAN) a
         # line written by a test between the pieces of a frame's partial
@@ -302,7 +311,8 @@ class Restbus:
             self.send(self.frame(n, values))
             if n in self.PLANT:
                 self._last_plant_tx = time.time()
-        self.tick_tx.append(time.time())
+        with self.lock:  # a deque: not iterated while it is appended to
+            self.tick_tx.append(time.time())
 
     def _send_lockstep(self):
         t0 = time.monotonic()
@@ -317,7 +327,8 @@ class Restbus:
                 answered = self.ack_seen.wait_for(lambda: self.acked >= k or self.stop.is_set(),
                                                   timeout=self.ACK_TIMEOUT_S)
             if answered and self.acked >= k:
-                self.ack_us.append(int(1e6 * (time.monotonic() - t_sync)))
+                with self.lock:
+                    self.ack_us.append(int(1e6 * (time.monotonic() - t_sync)))
             elif not self.stop.is_set():
                 self.unanswered += 1
             self.ticks_done = k
@@ -464,6 +475,7 @@ class Restbus:
                 continue
             with self.lock:
                 self.rx.append((msg.timestamp, m.name, Decoded(m, bytes(msg.data))))
+                self.rx_count += 1
 
     def last(self, name="ECU_ActuatorCommand"):
         with self.lock:
@@ -494,7 +506,8 @@ class Restbus:
 
     def ack_stats(self):
         """Lockstep: PLANT_Sync to ECU_SyncAck, us (p50, p99, max)."""
-        a = sorted(self.ack_us)
+        with self.lock:
+            a = sorted(self.ack_us)
         if not a:
             return "no tick answered"
         return f"PLANT_Sync to ECU_SyncAck p50 {a[len(a) // 2]} us, p99 {a[len(a) * 99 // 100]} us, max {a[-1]} us"

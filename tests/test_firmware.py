@@ -178,7 +178,9 @@ def test_the_image_runs_table_1_on_the_bus(restbus):
     r.values.update(BatterySoc=65.0, VehicleSpeed=80.0)
     d = r.wait_for(lambda d: mode(d) == "SYNERGY" and d["SunBandForceCmd"] == 0, timeout=1.0)
     assert str(d["MgSwitchCmd"]) == "REVERSE"
-    for _, n, x in r.rx:
+    with r.lock:
+        frames = list(r.rx)
+    for _, n, x in frames:
         if n == "ECU_ActuatorCommand":
             assert not (x["SunBandForceCmd"] > 64 and x["RingBandForceCmd"] > 64), x
 
@@ -194,8 +196,8 @@ def test_garbage_and_truncated_lines_are_discarded_and_counted(image, restbus):
     image.wait_line(r"slcan 4 lines discarded")
     # the link and the ECU go on: still charging, the next frames accepted
     r.wait_for(lambda d: mode(d) == "CHARGING", timeout=0.1)
-    n = len(r.rx)
-    r.wait_for(lambda d: len(r.rx) > n + 20, timeout=0.5)
+    n = r.rx_count
+    r.wait_for(lambda d: r.rx_count > n + 20, timeout=0.5)
     print("\n".join(image.lines))  # the status lines: lateness, stack high-water mark
 
 
@@ -303,8 +305,8 @@ def test_a_reset_of_the_chip_keeps_its_fault_memory_and_it_rejoins_the_bus(image
     # ones stay, the mode comes back.
     r.tolerate_unanswered = True
     r.write_raw(b"O\r")
-    n = len(r.rx)
-    r.wait_for(lambda d: len(r.rx) > n and mode(d) == "CHARGING", timeout=1.0)
+    n = r.rx_count
+    r.wait_for(lambda d: r.rx_count > n and mode(d) == "CHARGING", timeout=1.0)
     r.wait_for(lambda s: s["DtcCount"] >= dtcs, name="ECU_Status", timeout=0.5)
     # the RAM budget (ci/size: 16 KiB with the stack, since #29), over what this test made the
     # image do: boot on stored records, DTCs set and stored, a reset. A
