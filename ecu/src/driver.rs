@@ -57,6 +57,17 @@ pub struct Poll {
     pub send_failed: u32,
     /// Diagnostic frames sent (off the step: ISO-TP at its own pace).
     pub diag_sent: u32,
+    /// Frames not handed to the bus because the controller is bus-off.
+    pub bus_off_dropped: u32,
+}
+
+/// A CAN device that knows its controller's fault confinement state
+/// (SocketCAN from its error frames, an adapter from its status flags, the
+/// simulated bus from its error counters). A board with one calls
+/// [`EcuDriver::sync_controller_state`] each pass of its loop.
+pub trait CanController {
+    /// The controller's state now.
+    fn controller_state(&mut self) -> crate::ControllerState;
 }
 
 /// Errors the loop reports (it never stops the controller).
@@ -202,6 +213,9 @@ where
     /// Sends the diagnostic frames due now (a whole block at STmin 0).
     pub fn send_diag(&mut self, poll: &mut Poll) {
         let Some(id) = StandardId::new(diag::RESPONSE_ID) else { return };
+        if !self.ecu.may_transmit() {
+            return;
+        }
         for _ in 0..64 {
             let data = match self.diag_pending.take() {
                 Some(d) => d,
@@ -275,6 +289,12 @@ where
         let elapsed = self.clock.now_us().wrapping_sub(t0);
         self.ecu.report_step_time(now_ms, elapsed.min(u32::MAX as u64) as u32);
         poll.stepped = true;
+        if !self.ecu.may_transmit() {
+            // bus-off: the controller takes no part in the bus
+            poll.bus_off_dropped += out.len() as u32;
+            let _ = if self.ecu.mil_on() { self.mil.set_high() } else { self.mil.set_low() };
+            return poll;
+        }
         for m in &out {
             let Some(frame) = hev_protocol::to_frame::<C::Frame>(m) else {
                 poll.send_failed += 1;
@@ -307,6 +327,21 @@ where
             wrote += 1;
         }
         Ok(wrote)
+    }
+}
+
+impl<C, K, P> EcuDriver<C, K, P>
+where
+    C: Can + CanController,
+    K: Clock,
+    P: OutputPin,
+{
+    /// Reads the controller's state from the device and reports it to the
+    /// controller ([`Ecu::set_controller_state`]).
+    pub fn sync_controller_state(&mut self) {
+        let state = self.can.controller_state();
+        let now_ms = (self.now_us() / 1000) as u32;
+        self.ecu.set_controller_state(state, now_ms);
     }
 }
 

@@ -48,6 +48,8 @@ pub enum Dtc {
     MgDriveLimit,
     /// MG above its over-speed limit: Synergy left, throttle cut.
     MgOverspeed,
+    /// The CAN controller went bus-off: nothing sent until it recovered.
+    CanBusOff,
 }
 
 /// What the controller saw when a DTC was first set.

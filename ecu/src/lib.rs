@@ -23,6 +23,7 @@
 #![deny(clippy::unwrap_used, clippy::expect_used, clippy::panic, clippy::indexing_slicing, clippy::unreachable)]
 
 mod actuation;
+pub mod bus_state;
 pub mod calibration;
 mod decision;
 pub mod diag;
@@ -47,6 +48,7 @@ use serde::{Deserialize, Serialize};
 
 use actuation::Latches;
 pub(crate) use actuation::clamp_f32;
+pub use bus_state::ControllerState;
 pub use calibration::{Calibration, EcmsParams, Strategy};
 use decision::Decision;
 use faults::FaultMemory;
@@ -202,6 +204,10 @@ pub struct Ecu {
     schedule: Schedule,
     tx: Senders,
     diag: diag::Diag,
+    /// The CAN controller's state, as the board last reported it.
+    controller: bus_state::ControllerState,
+    /// Times it went bus-off.
+    bus_off_count: u32,
 }
 
 impl Ecu {
@@ -224,6 +230,8 @@ impl Ecu {
             schedule: Schedule::new(),
             tx: Senders::new(),
             diag: diag::Diag::new(),
+            controller: bus_state::ControllerState::ErrorActive,
+            bus_off_count: 0,
         }
     }
 

@@ -92,6 +92,17 @@ struct Counts {
 }
 
 /// Stores the records that changed; returns how many went to the storage.
+/// Reports the controller's state (from the socket's error frames) to the
+/// ECU, and says so on stderr when it changes.
+fn sync_controller(driver: &mut EcuDriver<SocketBus, impl Clock, LoggedLamp>) {
+    let was = driver.ecu.controller_state();
+    driver.sync_controller_state();
+    let now = driver.ecu.controller_state();
+    if now != was {
+        eprintln!("hev ecu: CAN controller {was:?} -> {now:?}");
+    }
+}
+
 fn store(driver: &mut EcuDriver<SocketBus, impl Clock, LoggedLamp>, storage: &mut QueuedStorage) -> u64 {
     match driver.persist(storage) {
         Ok(n) => n as u64,
@@ -170,6 +181,7 @@ pub fn run(
             if driver.receive_one() {
                 c.received += 1;
             }
+            sync_controller(&mut driver);
             if let Some(tick) = driver.ecu.sync_pending() {
                 let now_ms = tick.wrapping_mul(10);
                 sim.set_us(now_ms as u64 * 1000);
@@ -206,6 +218,8 @@ pub fn run(
         while !over(start) {
             let due = start + Duration::from_micros(driver.deadline_us());
             let now = Instant::now();
+            // the controller's state as the error frames read so far tell it
+            sync_controller(&mut driver);
             driver.can().cork();
             let mut p = driver.poll_step();
             let f = driver.can().uncork();

@@ -91,6 +91,42 @@ pub struct SocketBus {
     outbox: Option<Vec<CanFrame>>,
     /// System calls on the socket: reads and sends.
     calls: u64,
+    /// The controller's state as its error frames tell it.
+    controller: hev_ecu::ControllerState,
+    /// Error frames read.
+    error_frames: u64,
+}
+
+// linux/can/error.h: the classes in an error frame's ID ...
+const CAN_ERR_CRTL: u32 = 0x0000_0004;
+const CAN_ERR_BUSOFF: u32 = 0x0000_0040;
+const CAN_ERR_RESTARTED: u32 = 0x0000_0100;
+// ... and CAN_ERR_CRTL's details in data[1]
+const CAN_ERR_CRTL_RX_PASSIVE: u8 = 0x10;
+const CAN_ERR_CRTL_TX_PASSIVE: u8 = 0x20;
+const CAN_ERR_CRTL_ACTIVE: u8 = 0x40;
+
+/// The error classes the socket asks the kernel for (CAN_RAW_ERR_FILTER):
+/// the controller's state changes, bus-off and its restart.
+pub const ERROR_MASK: u32 = CAN_ERR_CRTL | CAN_ERR_BUSOFF | CAN_ERR_RESTARTED;
+
+/// The controller's state after an error frame of `class` (its ID's error
+/// bits) and `data` (linux/can/error.h): bus-off (CAN_ERR_BUSOFF), back to
+/// error-active on a restart (CAN_ERR_RESTARTED: `ip link set ... restart`
+/// or `restart-ms`) or CAN_ERR_CRTL_ACTIVE, error-passive on
+/// CAN_ERR_CRTL_{RX,TX}_PASSIVE; anything else leaves it as it was.
+pub fn controller_state_after(state: hev_ecu::ControllerState, class: u32, data: &[u8]) -> hev_ecu::ControllerState {
+    use hev_ecu::ControllerState::*;
+    let crtl = if class & CAN_ERR_CRTL != 0 { data.get(1).copied().unwrap_or(0) } else { 0 };
+    if class & CAN_ERR_BUSOFF != 0 {
+        BusOff
+    } else if class & CAN_ERR_RESTARTED != 0 || crtl & CAN_ERR_CRTL_ACTIVE != 0 {
+        ErrorActive
+    } else if crtl & (CAN_ERR_CRTL_RX_PASSIVE | CAN_ERR_CRTL_TX_PASSIVE) != 0 && state != BusOff {
+        ErrorPassive
+    } else {
+        state
+    }
 }
 
 /// What [`SocketBus::uncork`] sent.
@@ -160,6 +196,9 @@ impl SocketBus {
             .set_socket_option_int(libc::SOL_SOCKET, libc::SO_RCVBUF, RECEIVE_BUFFER_BYTES)
             .map_err(opt("SO_RCVBUF"))?;
         socket.set_socket_option_int(libc::SOL_SOCKET, libc::SO_RXQ_OVFL, 1).map_err(opt("SO_RXQ_OVFL"))?;
+        // the controller's state changes as error frames (the filters pass
+        // error frames by their mask, not by ID)
+        socket.set_error_filter(ERROR_MASK).map_err(opt("CAN_RAW_ERR_FILTER"))?;
         match wait {
             Wait::NonBlocking => socket.set_nonblocking(true).map_err(opt("O_NONBLOCK"))?,
             Wait::Timeout(d) => socket.set_read_timeout(d).map_err(opt("SO_RCVTIMEO"))?,
@@ -174,7 +213,14 @@ impl SocketBus {
             inbox: std::collections::VecDeque::with_capacity(BATCH),
             outbox: None,
             calls: 0,
+            controller: hev_ecu::ControllerState::ErrorActive,
+            error_frames: 0,
         })
+    }
+
+    /// Error frames read so far.
+    pub fn error_frames(&self) -> u64 {
+        self.error_frames
     }
 
     /// The interface's name (for traces: `canplayer` needs no mapping).
@@ -308,6 +354,14 @@ impl SocketBus {
     }
 }
 
+impl hev_ecu::driver::CanController for SocketBus {
+    /// As the error frames read so far tell it (a controller starts
+    /// error-active).
+    fn controller_state(&mut self) -> hev_ecu::ControllerState {
+        self.controller
+    }
+}
+
 impl Can for SocketBus {
     type Frame = CanFrame;
     type Error = BusError;
@@ -329,24 +383,33 @@ impl Can for SocketBus {
         if let Some(f) = self.held.take() {
             return Ok(f);
         }
-        if self.inbox.is_empty() {
-            match self.read_batch() {
-                Ok(()) => {}
-                Err(e) if e.should_retry() => return Err(nb::Error::WouldBlock),
-                Err(e) => return Err(nb::Error::Other(BusError::Socket(e.into()))),
+        // error frames taken in this call: bounded, so that a flood of them
+        // cannot hold the caller (it asks again on its next pass)
+        for _ in 0..4 * BATCH {
+            if self.inbox.is_empty() {
+                match self.read_batch() {
+                    Ok(()) => {}
+                    Err(e) if e.should_retry() => return Err(nb::Error::WouldBlock),
+                    Err(e) => return Err(nb::Error::Other(BusError::Socket(e.into()))),
+                }
             }
+            let Some((f, drops)) = self.inbox.pop_front() else { return Err(nb::Error::WouldBlock) };
+            if let CanFrame::Error(e) = f {
+                // the controller's state: taken, and the next frame read
+                self.error_frames += 1;
+                let data = embedded_can::Frame::data(&e);
+                self.controller = controller_state_after(self.controller, e.error_bits(), data);
+                continue;
+            }
+            if drops != self.reported_drops {
+                let lost = drops.wrapping_sub(self.reported_drops);
+                self.reported_drops = drops;
+                self.held = Some(f);
+                return Err(nb::Error::Other(BusError::Overrun { lost }));
+            }
+            return Ok(f);
         }
-        let Some((f, drops)) = self.inbox.pop_front() else { return Err(nb::Error::WouldBlock) };
-        if let CanFrame::Error(f) = f {
-            return Err(nb::Error::Other(BusError::Socket(socketcan::Error::from(f.into_error()))));
-        }
-        if drops != self.reported_drops {
-            let lost = drops.wrapping_sub(self.reported_drops);
-            self.reported_drops = drops;
-            self.held = Some(f);
-            return Err(nb::Error::Other(BusError::Overrun { lost }));
-        }
-        Ok(f)
+        Err(nb::Error::WouldBlock)
     }
 }
 
@@ -364,6 +427,31 @@ pub fn wakeups() -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn error_frames_move_the_controller_state_as_linux_can_error_h_says() {
+        use hev_ecu::ControllerState::*;
+        let z = [0u8; 8];
+        let crtl = |b: u8| [0, b, 0, 0, 0, 0, 0, 0];
+        // CAN_ERR_BUSOFF; CAN_ERR_RESTARTED
+        assert_eq!(controller_state_after(ErrorActive, 0x040, &z), BusOff);
+        assert_eq!(controller_state_after(BusOff, 0x100, &z), ErrorActive);
+        // CAN_ERR_CRTL with CAN_ERR_CRTL_TX_PASSIVE, _RX_PASSIVE, _ACTIVE
+        assert_eq!(controller_state_after(ErrorActive, 0x004, &crtl(0x20)), ErrorPassive);
+        assert_eq!(controller_state_after(ErrorActive, 0x004, &crtl(0x10)), ErrorPassive);
+        assert_eq!(controller_state_after(ErrorPassive, 0x004, &crtl(0x40)), ErrorActive);
+        // a warning (CAN_ERR_CRTL_TX_WARNING 0x08) or a bus error
+        // (CAN_ERR_BUSERROR 0x080) leaves it; a passive report cannot end
+        // a bus-off; data[1] is read only with CAN_ERR_CRTL
+        assert_eq!(controller_state_after(ErrorActive, 0x004, &crtl(0x08)), ErrorActive);
+        assert_eq!(controller_state_after(ErrorPassive, 0x080, &z), ErrorPassive);
+        assert_eq!(controller_state_after(BusOff, 0x004, &crtl(0x20)), BusOff);
+        assert_eq!(controller_state_after(ErrorActive, 0x080, &crtl(0x20)), ErrorActive);
+        // a cut-short error frame
+        assert_eq!(controller_state_after(ErrorActive, 0x004, &[]), ErrorActive);
+        // bus-off wins over a restart in the same frame
+        assert_eq!(controller_state_after(ErrorActive, 0x140, &z), BusOff);
+    }
 
     #[test]
     fn the_ecu_and_the_plant_filter_for_what_the_dbc_says_they_read() {

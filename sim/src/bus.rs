@@ -191,6 +191,10 @@ pub struct FaultConfig {
     pub burst_ppm: u32,
     /// Frames a burst loses.
     pub burst_len: u32,
+    /// Each transmission attempt of this node fails (a bit or
+    /// acknowledgement error: a shorted or unterminated bus, a wrong bit
+    /// rate), and its controller retransmits it (ISO 11898-1:2015, 10.11).
+    pub tx_error_ppm: u32,
 }
 
 /// What a [`FaultInjector`] did.
@@ -208,7 +212,37 @@ pub struct FaultStats {
     pub reordered: u64,
     /// A bit flipped.
     pub bit_flipped: u64,
+    /// Transmission attempts that failed.
+    pub tx_errors: u64,
+    /// Times the controller went bus-off.
+    pub bus_offs: u64,
+    /// Frames handed to it to send while the controller was bus-off
+    /// (dropped: a driver that asks the state first offers none).
+    pub tx_while_bus_off: u64,
+    /// Frames that went by on the bus while the controller was bus-off.
+    pub rx_while_bus_off: u64,
 }
+
+/// Fault confinement (ISO 11898-1:2015, 12.1.4): the transmit error counter
+/// goes up 8 with each failed transmission and down 1 with each one that
+/// succeeds; at 128 the node is error-passive, above 255 bus-off. A bus-off
+/// node recovers after 128 occurrences of 11 consecutive recessive bits:
+/// each frame on the bus ends with 11 (ACK delimiter, end of frame,
+/// intermission), so after 128 frames have gone by, as a controller with
+/// automatic recovery does (Linux: `restart-ms`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+struct Confinement {
+    tec: u16,
+    bus_off: bool,
+    recessive_runs: u32,
+}
+
+/// Transmit error count at which a node is error-passive.
+pub const ERROR_PASSIVE_TEC: u16 = 128;
+/// Transmit error count above which a node is bus-off.
+pub const BUS_OFF_TEC: u16 = 255;
+/// Occurrences of 11 recessive bits a bus-off node waits for.
+pub const RECOVERY_RUNS: u32 = 128;
 
 /// splitmix64: small, seeded, and the same on every machine.
 #[derive(Clone, Debug)]
@@ -240,6 +274,7 @@ pub struct FaultInjector<C: Can> {
     held: VecDeque<(u32, C::Frame)>,
     burst_left: u32,
     stats: FaultStats,
+    confinement: Confinement,
 }
 
 impl<C: Can> FaultInjector<C>
@@ -256,7 +291,13 @@ where
             held: VecDeque::new(),
             burst_left: 0,
             stats: FaultStats::default(),
+            confinement: Confinement::default(),
         }
+    }
+
+    /// The transmit error counter.
+    pub fn transmit_error_count(&self) -> u16 {
+        self.confinement.tec
     }
 
     /// What it did so far.
@@ -324,6 +365,26 @@ where
     }
 }
 
+impl<C: Can> hev_ecu::driver::CanController for FaultInjector<C> {
+    fn controller_state(&mut self) -> hev_ecu::ControllerState {
+        let c = &self.confinement;
+        if c.bus_off {
+            hev_ecu::ControllerState::BusOff
+        } else if c.tec >= ERROR_PASSIVE_TEC {
+            hev_ecu::ControllerState::ErrorPassive
+        } else {
+            hev_ecu::ControllerState::ErrorActive
+        }
+    }
+}
+
+/// The loopback's node has no errors of its own: always error-active.
+impl hev_ecu::driver::CanController for Port {
+    fn controller_state(&mut self) -> hev_ecu::ControllerState {
+        hev_ecu::ControllerState::ErrorActive
+    }
+}
+
 impl<C: Can> Can for FaultInjector<C>
 where
     C::Frame: Clone,
@@ -331,11 +392,49 @@ where
     type Frame = C::Frame;
     type Error = C::Error;
 
+    /// Through the fault confinement: attempts that fail count up the
+    /// error counter and are retried, as a controller retransmits; bus-off
+    /// ends the retries and drops the frame (a driver asks the state first
+    /// and does not send then).
     fn transmit(&mut self, frame: &Self::Frame) -> nb::Result<Option<Self::Frame>, Self::Error> {
+        let c = &mut self.confinement;
+        loop {
+            if c.bus_off {
+                self.stats.tx_while_bus_off += 1;
+                return Ok(None);
+            }
+            if !self.rng.chance(self.cfg.tx_error_ppm) {
+                break;
+            }
+            self.stats.tx_errors += 1;
+            c.tec = c.tec.saturating_add(8);
+            if c.tec > BUS_OFF_TEC {
+                c.bus_off = true;
+                c.recessive_runs = 0;
+                self.stats.bus_offs += 1;
+            }
+        }
+        c.tec = c.tec.saturating_sub(1);
         self.inner.transmit(frame)
     }
 
     fn receive(&mut self) -> nb::Result<Self::Frame, Self::Error> {
+        if self.confinement.bus_off {
+            // off the bus: it hears nothing, and counts the frames going by
+            // towards its recovery
+            while self.inner.receive().is_ok() {
+                self.stats.rx_while_bus_off += 1;
+                let c = &mut self.confinement;
+                c.recessive_runs += 1;
+                if c.recessive_runs >= RECOVERY_RUNS {
+                    *c = Confinement::default();
+                    break;
+                }
+            }
+            if self.confinement.bus_off {
+                return Err(nb::Error::WouldBlock);
+            }
+        }
         loop {
             if let Some(f) = self.ready.pop_front() {
                 return Ok(f);

@@ -8,7 +8,7 @@ use std::io::Write;
 use std::rc::Rc;
 
 use embedded_can::nb::Can;
-use hev_ecu::driver::{Clock, EcuDriver};
+use hev_ecu::driver::{CanController, Clock, EcuDriver};
 use hev_ecu::storage::{self, Block, RamStorage};
 use hev_ecu::{CALIBRATION_VERSION, Calibration, Ecu, Mode, faults::FaultMemory};
 use hev_plant::runs::RunResult;
@@ -87,7 +87,7 @@ const PORT_QUEUE: usize = 1024;
 ///
 /// The ECU's end of the bus is `E`: a plain [`Port`], or one wrapped (e.g.
 /// in a [`crate::bus::FaultInjector`]) by [`Rig::with_ecu_bus`].
-pub struct Rig<E: Can<Frame = BusFrame> = Port> {
+pub struct Rig<E: Can<Frame = BusFrame> + CanController = Port> {
     bus: Loopback,
     clock: SimClock,
     /// The controller on its driver.
@@ -117,7 +117,7 @@ impl Rig {
     }
 }
 
-impl<E: Can<Frame = BusFrame>> Rig<E> {
+impl<E: Can<Frame = BusFrame> + CanController> Rig<E> {
     /// A rig whose ECU sees the bus through `wrap` (a fault injector, a
     /// recorder); everything else as [`Rig::new`].
     pub fn with_ecu_bus(
@@ -205,6 +205,8 @@ impl<E: Can<Frame = BusFrame>> Rig<E> {
             let sync = self.plant.node.sync_message((t / 10) as u32);
             self.plant.transmit(&sync);
         }
+        // the controller's state from the bus's error counters, then its poll
+        self.ecu.sync_controller_state();
         self.ecu.poll();
         // the records as the firmware stores them, and a tester's reset:
         // the ECU made again from them, as at power-up

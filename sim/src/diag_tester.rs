@@ -52,7 +52,7 @@ impl DiagTester {
     /// come, at most `timeout_ms` of simulated time; `driver`: the DRIVER
     /// node's inputs meanwhile (None: another node drives). A request with
     /// no response (the positive response suppressed) times out.
-    pub fn request<E: Can<Frame = BusFrame>>(
+    pub fn request<E: Can<Frame = BusFrame> + hev_ecu::driver::CanController>(
         &mut self,
         rig: &mut Rig<E>,
         request: &[u8],

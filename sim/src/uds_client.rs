@@ -98,7 +98,7 @@ pub trait Transport {
 
 /// The in-process rig with a tester on one of its ports; the DRIVER node
 /// holds `driver` while requests run (None: the rig's inputs as they are).
-pub struct InProcess<'a, E: Can<Frame = crate::bus::BusFrame>> {
+pub struct InProcess<'a, E: Can<Frame = crate::bus::BusFrame> + hev_ecu::driver::CanController> {
     /// The rig.
     pub rig: &'a mut Rig<E>,
     /// The tester on it.
@@ -107,7 +107,7 @@ pub struct InProcess<'a, E: Can<Frame = crate::bus::BusFrame>> {
     pub driver: Option<DriverInputs>,
 }
 
-impl<E: Can<Frame = crate::bus::BusFrame>> Transport for InProcess<'_, E> {
+impl<E: Can<Frame = crate::bus::BusFrame> + hev_ecu::driver::CanController> Transport for InProcess<'_, E> {
     fn exchange(&mut self, request: &[u8], timeout_ms: u64) -> Result<Vec<u8>, ClientError> {
         Ok(self.tester.request(self.rig, request, self.driver.as_ref(), timeout_ms)?)
     }
