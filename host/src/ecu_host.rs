@@ -145,12 +145,18 @@ fn reset_if_asked(
 /// Runs the ECU on a SocketCAN interface for `duration` of wall time
 /// (forever if None). Real time: the 10 ms task on absolute deadlines.
 /// Lockstep: one step per PLANT_Sync, at the tick's simulated time.
+///
+/// `clock_start_ms` is the controller's clock at its start: its `u32`
+/// milliseconds wrap after 49.7 days, and a start near 2^32 puts the wrap
+/// into a run (a reset by a tester starts the clock at 0 again, as a
+/// chip's does).
 pub fn run(
     iface: &str,
     storage_dir: &Path,
     duration: Option<Duration>,
     lockstep: bool,
     identity: Identity,
+    clock_start_ms: u64,
 ) -> Result<EcuRunReport, HostError> {
     // Lockstep blocks up to 1 ms for a frame: no busy loop, and the sync
     // frame is answered as soon as it arrives.
@@ -176,15 +182,21 @@ pub fn run(
     let (mut diag_requests, mut resets) = (0u32, 0u32);
     let (ecu, bus) = if lockstep {
         let sim = SimClock::default();
+        // frames before the first tick are stamped at the clock's start
+        sim.set_us(clock_start_ms * 1000);
         let mut driver = EcuDriver::new(ecu, socket, sim.clone(), LoggedLamp::default());
+        driver.set_uptime_ms(clock_start_ms);
         while !over(start) {
             if driver.receive_one() {
                 c.received += 1;
             }
             sync_controller(&mut driver);
             if let Some(tick) = driver.ecu.sync_pending() {
-                let now_ms = tick.wrapping_mul(10);
-                sim.set_us(now_ms as u64 * 1000);
+                // the tick's time on the controller's clock, 64 bits here
+                // (the driver's), 32 in the controller
+                let now = clock_start_ms + u64::from(tick) * 10;
+                let now_ms = now as u32;
+                sim.set_us(now * 1000);
                 // the step's frames and the answer in one batch
                 driver.can().cork();
                 let p = driver.step_now(now_ms);
@@ -197,7 +209,7 @@ pub fn run(
                 // tick: they are received at its time, as on the
                 // in-process bus (where the clock is set before the tick's
                 // frames), so that lockstep and in-process runs are the same.
-                sim.set_us((now_ms as u64 + 10) * 1000);
+                sim.set_us((now + 10) * 1000);
             }
             // diagnostics on the simulated clock (STmin and the ISO-TP
             // timeouts count in ticks)
@@ -213,6 +225,7 @@ pub fn run(
         (ecu, bus)
     } else {
         let mut driver = EcuDriver::new(ecu, socket, WallClock(start), LoggedLamp::default());
+        driver.set_uptime_ms(clock_start_ms);
         // The core keeps an absolute schedule (poll_at): a late wake-up
         // delays one step, never the ones after it.
         while !over(start) {

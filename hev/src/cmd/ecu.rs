@@ -27,6 +27,11 @@ pub struct Args {
     /// Run under SCHED_FIFO at this priority (1-99), ahead of ordinary processes.
     #[arg(long, value_parser = rt_priority)]
     rt_priority: Option<i32>,
+    /// The controller's clock at the start, ms (default 0). Its u32 of
+    /// milliseconds wraps after 49.7 days; 4294367296 puts the wrap 10
+    /// minutes into the run (ci/soak checks that nothing happens there).
+    #[arg(long, default_value_t = 0)]
+    clock_start_ms: u64,
 }
 
 /// Runs it.
@@ -36,12 +41,18 @@ pub fn exec(a: Args) -> Result<(), CliError> {
     let storage = a.storage.or_else(hev_host::storage::default_dir).ok_or_else(|| {
         CliError::Usage("no --storage DIR, and neither XDG_STATE_HOME nor HOME to keep the records in".into())
     })?;
-    ecu(&a.can, a.duration_s, &storage, a.lockstep)
+    ecu(&a.can, a.duration_s, &storage, a.lockstep, a.clock_start_ms)
 }
 
-fn ecu(can: &str, duration: Option<Duration>, storage: &Path, lockstep: bool) -> Result<(), CliError> {
+fn ecu(
+    can: &str,
+    duration: Option<Duration>,
+    storage: &Path,
+    lockstep: bool,
+    clock_start_ms: u64,
+) -> Result<(), CliError> {
     let identity = hev_ecu::diag::Identity { software_version: crate::SOFTWARE_VERSION, ..Default::default() };
-    let r = hev_host::ecu_host::run(can, storage, duration, lockstep, identity)?;
+    let r = hev_host::ecu_host::run(can, storage, duration, lockstep, identity, clock_start_ms)?;
     println!(
         "hev ecu on {can}: {} steps, {} frames in, {} out ({} refused), {} dropped by the kernel, mode {:?}, {} DTCs, {} diagnostic requests, {} resets, {} records written, step lateness p50 {} us p99 {} us max {} us, per step {:.1} socket calls and {:.1} wake-ups",
         r.steps,
