@@ -41,6 +41,7 @@ pub mod table1;
 #[cfg(any(test, feature = "testbench"))]
 pub mod testbench;
 pub mod uds;
+pub mod xcp;
 
 use hev_protocol::messages::{EcuActuatorCommandCmdActiveMode, EcuActuatorCommandMgSwitchCmd, EcuStatusActiveMode};
 use postcard::experimental::max_size::MaxSize;
