@@ -611,3 +611,67 @@ impl Plant {
         self.d.xi
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The derived quantities against closed forms written here: the mass
+    /// matrix is the kinetic energy's (eq. 7 eliminates the sun, ω_s =
+    /// (1 + ξ) ω_c − ξ ω_r, so its inertia and the MG's appear in the
+    /// carrier and ring rows), the axle loads, the clutch's gain, the
+    /// friction sharpness and the SOC per coulomb (#32: cargo-mutants found
+    /// these untested by the crate's own tests).
+    #[test]
+    fn the_derived_quantities_are_their_closed_forms() {
+        let p = VehicleParams::paper();
+        let plant = Plant::new(p.clone());
+        let d = &plant.d;
+        let xi = p.psd.ring_to_sun_ratio;
+        let j_sun = p.psd.sun_inertia_kg_m2 + p.motor_generator.inertia_kg_m2;
+        for v in
+            [[100.0, 80.0, 50.0, 30.0, 12.0, 31.0], [-20.0, 5.0, -60.0, 7.0, 3.0, 6.5], [0.0, 0.0, 1.0, 0.0, 0.0, 0.0]]
+        {
+            let (we, wc, wr, wrear, vb, wf) = (v[ENGINE], v[CARRIER], v[RING], v[REAR], v[BODY], v[FRONT]);
+            let w_sun = (1.0 + xi) * wc - xi * wr;
+            let kinetic = 0.5 * p.engine.inertia_kg_m2 * we * we
+                + 0.5 * p.psd.carrier_inertia_kg_m2 * wc * wc
+                + 0.5 * p.psd.ring_inertia_kg_m2 * wr * wr
+                + 0.5 * j_sun * w_sun * w_sun
+                + 0.5 * (2.0 * p.wheel.inertia_kg_m2 + p.driveline.final_drive_inertia_kg_m2) * wrear * wrear
+                + 0.5 * 2.0 * p.wheel.inertia_kg_m2 * wf * wf
+                + 0.5 * p.vehicle.mass_kg * vb * vb;
+            let x = Vec6::from_row_slice(&v);
+            let quadratic = 0.5 * (x.transpose() * d.mass * x)[(0, 0)];
+            assert!((quadratic - kinetic).abs() <= 1e-9 * kinetic.max(1.0), "{v:?}: {quadratic} vs {kinetic}");
+        }
+        assert!((d.sun_a - (1.0 + xi)).abs() < 1e-15 && (d.sun_b + xi).abs() < 1e-15);
+        let weight = p.vehicle.mass_kg * p.vehicle.gravity_m_s2;
+        assert!((d.fz_rear_n + d.fz_front_n - weight).abs() < 1e-9);
+        assert!((d.fz_rear_n - weight * p.vehicle.rear_axle_load_share).abs() < 1e-9);
+        let l = &p.lockup_clutch;
+        assert_eq!(d.lockup_gain_m, l.friction_coefficient * l.mean_radius_m * f64::from(l.friction_surfaces));
+        assert_eq!(d.friction_sharpness_s_per_rad[1], p.solver.friction_sharpness / p.sun_band.threshold_speed_rad_s);
+        assert_eq!(
+            d.friction_sharpness_s_per_rad[3],
+            p.solver.friction_sharpness / p.service_brakes.threshold_speed_rad_s
+        );
+        assert_eq!(d.rolling_sharpness * p.solver.rolling_ramp_rad_s, 1.0);
+        // a 1 A·h battery loses 1 % of its charge in 36 s at 1 A
+        assert!((d.soc_per_coulomb * 3600.0 * p.battery.capacity_ah - 1.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_accessors_report_the_run() {
+        let p = VehicleParams::paper();
+        let mut plant = Plant::new(p.clone());
+        let act = Actuators { sun_band_force_n: p.sun_band.max_force_n, throttle_pct: 30.0, ..Actuators::SAFE };
+        for _ in 0..2000 {
+            plant.advance(&act, &Environment::default()).unwrap();
+        }
+        // the engine has done work, and the car moves as its state says
+        assert!(plant.energy().engine_j > 1000.0, "{:?}", plant.energy());
+        assert!(plant.vehicle_speed_mps() > 1.0);
+        assert_eq!(plant.vehicle_speed_mps(), plant.state().v[BODY]);
+    }
+}
