@@ -673,5 +673,58 @@ mod tests {
         assert!(plant.energy().engine_j > 1000.0, "{:?}", plant.energy());
         assert!(plant.vehicle_speed_mps() > 1.0);
         assert_eq!(plant.vehicle_speed_mps(), plant.state().v[BODY]);
+        // the stored energies are their closed forms at the state reached
+        let (st, xi) = (*plant.state(), p.psd.ring_to_sun_ratio);
+        let v = st.v;
+        let w_sun = (1.0 + xi) * v[CARRIER] - xi * v[RING];
+        let j_sun = p.psd.sun_inertia_kg_m2 + p.motor_generator.inertia_kg_m2;
+        let kinetic = 0.5
+            * (p.engine.inertia_kg_m2 * v[ENGINE] * v[ENGINE]
+                + p.psd.carrier_inertia_kg_m2 * v[CARRIER] * v[CARRIER]
+                + p.psd.ring_inertia_kg_m2 * v[RING] * v[RING]
+                + j_sun * w_sun * w_sun
+                + (2.0 * p.wheel.inertia_kg_m2 + p.driveline.final_drive_inertia_kg_m2) * v[REAR] * v[REAR]
+                + 2.0 * p.wheel.inertia_kg_m2 * v[FRONT] * v[FRONT]
+                + p.vehicle.mass_kg * v[BODY] * v[BODY]);
+        assert!(
+            (plant.kinetic_energy_j() - kinetic).abs() <= 1e-9 * kinetic,
+            "{} vs {kinetic}",
+            plant.kinetic_energy_j()
+        );
+        assert!(st.shaft_twist_rad.abs() > 1e-6, "the shaft is twisted under drive");
+        let k = p.driveline.propeller_shaft_stiffness_nm_per_rad;
+        let spring = k * st.shaft_twist_rad.powi(2) / 2.0;
+        assert!(
+            (plant.spring_energy_j() - spring).abs() <= 1e-12 * spring.max(1e-9),
+            "{} vs {spring}",
+            plant.spring_energy_j()
+        );
+        // the books balance: sources less what is stored and lost (by
+        // construction: it sums the solve's own forces) ...
+        let scale = plant.energy().engine_j;
+        assert!(plant.energy_residual_j().abs() < 1e-9 * scale, "{}", plant.energy_residual_j());
+        // ... also from a state with energy stored at the start
+        let mut coasting = Plant::new(p.clone());
+        coasting.set_state(st).unwrap();
+        for _ in 0..500 {
+            coasting.advance(&Actuators::SAFE, &Environment::default()).unwrap();
+        }
+        let lost = coasting.energy().losses_j();
+        assert!(lost > 1000.0, "{lost}");
+        assert!(coasting.energy_residual_j().abs() < 1e-9 * kinetic, "{}", coasting.energy_residual_j());
+        // ... and with the battery a source (Synergy: the MG drives the sun)
+        let mut synergy = Plant::new(p.clone());
+        let act = Actuators {
+            throttle_pct: 30.0,
+            mg_switch: crate::MgSwitch::Reverse,
+            mg_current_cmd_a: -150.0,
+            ..Actuators::SAFE
+        };
+        for _ in 0..2000 {
+            synergy.advance(&act, &Environment::default()).unwrap();
+        }
+        let e = synergy.energy();
+        assert!(e.battery_chemical_j.abs() > 10.0, "{e:?}");
+        assert!(synergy.energy_residual_j().abs() < 1e-9 * e.engine_j, "{}", synergy.energy_residual_j());
     }
 }
