@@ -727,4 +727,66 @@ mod tests {
         assert!(e.battery_chemical_j.abs() > 10.0, "{e:?}");
         assert!(synergy.energy_residual_j().abs() < 1e-9 * e.engine_j, "{}", synergy.energy_residual_j());
     }
+
+    #[test]
+    fn fuel_distance_and_charge_integrate_the_steps_rates() {
+        // fuel is the sum of each step's rate times dt, distance of its
+        // speed, and the SOC falls by the charge the battery gave (#32: the
+        // crate's tests did not look, cargo-mutants found)
+        let p = VehicleParams::paper();
+        let mut plant = Plant::new(p.clone());
+        let act = Actuators {
+            throttle_pct: 30.0,
+            mg_switch: crate::MgSwitch::Reverse,
+            mg_current_cmd_a: -150.0,
+            ..Actuators::SAFE
+        };
+        let dt = p.solver.step_s;
+        let (mut fuel_g, mut distance_m, mut charge_c) = (0.0, 0.0, 0.0);
+        let soc0 = plant.state().soc;
+        for _ in 0..3000 {
+            let v0 = plant.state().v[BODY];
+            plant.advance(&act, &Environment::default()).unwrap();
+            fuel_g += plant.outputs().fuel_rate_g_per_s * dt;
+            distance_m += 0.5 * (v0 + plant.state().v[BODY]) * dt;
+            charge_c += plant.outputs().battery_current_a * dt;
+        }
+        let st = plant.state();
+        assert!(fuel_g > 0.1 && (st.fuel_used_g - fuel_g).abs() < 1e-9 * fuel_g, "{} vs {fuel_g}", st.fuel_used_g);
+        assert!(
+            distance_m > 1.0 && (st.distance_m - distance_m).abs() < 1e-9 * distance_m,
+            "{} vs {distance_m}",
+            st.distance_m
+        );
+        assert!(charge_c.abs() > 1.0, "{charge_c}");
+        let soc_drop = charge_c / (3600.0 * p.battery.capacity_ah);
+        assert!(((soc0 - st.soc) - soc_drop).abs() < 1e-12, "{} vs {soc_drop}", soc0 - st.soc);
+        assert!((st.time_s - 3000.0 * dt).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_change_of_grade_reaches_the_step() {
+        // the grade force is cached by the grade's bits: a new grade must
+        // reach it, as a plant made on that grade has it
+        let p = VehicleParams::paper();
+        let act = Actuators { sun_band_force_n: p.sun_band.max_force_n, throttle_pct: 30.0, ..Actuators::SAFE };
+        let (flat, hill) = (Environment::default(), Environment { grade_pct: 10.0, ..Environment::default() });
+        let mut a = Plant::new(p.clone());
+        for _ in 0..500 {
+            a.advance(&act, &flat).unwrap();
+        }
+        let mut b = Plant::new(p.clone());
+        b.set_state(*a.state()).unwrap();
+        let mut c = Plant::new(p.clone());
+        c.set_state(*a.state()).unwrap();
+        for _ in 0..500 {
+            a.advance(&act, &hill).unwrap();
+            b.advance(&act, &hill).unwrap();
+            c.advance(&act, &flat).unwrap();
+        }
+        assert_eq!(a.state().v, b.state().v);
+        // 10 % for 0.5 s: m g sin(atan 0.1) / m = 0.976 m/s^2 of it, some 0.49 m/s
+        let lost = c.state().v[BODY] - a.state().v[BODY];
+        assert!((0.3..0.6).contains(&lost), "{lost} m/s");
+    }
 }
