@@ -165,11 +165,12 @@ fn restarted_calibration<M: Medium>(fee: &mut Fee<M>) -> Option<Calibration> {
     (!lost).then(|| *ecu.calibration())
 }
 
-#[test]
-fn a_fault_memory_write_torn_at_any_byte_leaves_the_new_record_or_the_previous() {
+/// The fault memories of [`fault_memories`] written, torn and restarted on
+/// a medium of `S` slots per block.
+fn tear_fault_memories<const S: usize>() -> Tally {
     let records = fault_memories();
     let t = tear(
-        Fee::new(RamMedium::<2>::ERASED),
+        Fee::new(RamMedium::<S>::ERASED),
         Block::FaultMemory,
         FaultMemory::default(),
         &records,
@@ -177,7 +178,14 @@ fn a_fault_memory_write_torn_at_any_byte_leaves_the_new_record_or_the_previous()
         write_faults,
         restarted_faults,
     );
-    eprintln!("fault memory, two slots: {t:?}");
+    eprintln!("fault memory, {S} slot(s): {t:?}");
+    t
+}
+
+#[test]
+fn a_fault_memory_write_torn_at_any_byte_leaves_the_new_record_or_the_previous() {
+    let records = fault_memories();
+    let t = tear_fault_memories::<2>();
     assert_eq!(t.lost, 0, "{t:?}");
     // both outcomes happen: the tears are not all before or all after
     assert!(t.new > 0 && t.previous > 0, "{t:?}");
@@ -205,16 +213,6 @@ fn a_calibration_write_torn_at_any_byte_leaves_the_new_calibration_or_the_previo
 #[test]
 fn one_slot_loses_records() {
     // the check above, on a medium written in place: it must be able to fail
-    let records = fault_memories();
-    let t = tear(
-        Fee::new(RamMedium::<1>::ERASED),
-        Block::FaultMemory,
-        FaultMemory::default(),
-        &records,
-        300,
-        write_faults,
-        restarted_faults,
-    );
-    eprintln!("fault memory, one slot: {t:?}");
+    let t = tear_fault_memories::<1>();
     assert!(t.lost > t.restarts / 2, "{t:?}");
 }
