@@ -289,21 +289,20 @@ where
         let elapsed = self.clock.now_us().wrapping_sub(t0);
         self.ecu.report_step_time(now_ms, elapsed.min(u32::MAX as u64) as u32);
         poll.stepped = true;
-        if !self.ecu.may_transmit() {
+        if self.ecu.may_transmit() {
+            for m in &out {
+                let Some(frame) = hev_protocol::to_frame::<C::Frame>(m) else {
+                    poll.send_failed += 1;
+                    continue;
+                };
+                match self.can.transmit(&frame) {
+                    Ok(_) => poll.sent += 1,
+                    Err(_) => poll.send_failed += 1,
+                }
+            }
+        } else {
             // bus-off: the controller takes no part in the bus
             poll.bus_off_dropped += out.len() as u32;
-            let _ = if self.ecu.mil_on() { self.mil.set_high() } else { self.mil.set_low() };
-            return poll;
-        }
-        for m in &out {
-            let Some(frame) = hev_protocol::to_frame::<C::Frame>(m) else {
-                poll.send_failed += 1;
-                continue;
-            };
-            match self.can.transmit(&frame) {
-                Ok(_) => poll.sent += 1,
-                Err(_) => poll.send_failed += 1,
-            }
         }
         let _ = if self.ecu.mil_on() { self.mil.set_high() } else { self.mil.set_low() };
         poll

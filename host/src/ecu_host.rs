@@ -91,7 +91,6 @@ struct Counts {
     records: u64,
 }
 
-/// Stores the records that changed; returns how many went to the storage.
 /// Reports the controller's state (from the socket's error frames) to the
 /// ECU, and says so on stderr when it changes.
 fn sync_controller(driver: &mut EcuDriver<SocketBus, impl Clock, LoggedLamp>) {
@@ -103,6 +102,7 @@ fn sync_controller(driver: &mut EcuDriver<SocketBus, impl Clock, LoggedLamp>) {
     }
 }
 
+/// Stores the records that changed; returns how many went to the storage.
 fn store(driver: &mut EcuDriver<SocketBus, impl Clock, LoggedLamp>, storage: &mut QueuedStorage) -> u64 {
     match driver.persist(storage) {
         Ok(n) => n as u64,
