@@ -165,7 +165,7 @@ impl<M: Medium> Storage for Fee<M> {
 #[derive(Clone, Debug)]
 pub struct RamMedium<const S: usize> {
     /// The slots, block by block ([`Block::index`]), each [`RECORD_SLOT`] long.
-    pub slots: [[[u8; RECORD_SLOT]; S]; 3],
+    pub slots: [[[u8; RECORD_SLOT]; S]; Block::ALL.len()],
 }
 
 /// The room of a [`RamMedium`]'s slots: the largest block's.
@@ -179,7 +179,7 @@ const fn max_slot() -> usize {
 
 impl<const S: usize> RamMedium<S> {
     /// Every slot as an erased flash leaves it (0xFF).
-    pub const ERASED: Self = RamMedium { slots: [[[0xFF; RECORD_SLOT]; S]; 3] };
+    pub const ERASED: Self = RamMedium { slots: [[[0xFF; RECORD_SLOT]; S]; Block::ALL.len()] };
 }
 
 impl<const S: usize> Default for RamMedium<S> {
