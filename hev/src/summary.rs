@@ -1,6 +1,6 @@
 //! The summary of a run that `hev run`, `hev plant` and `hev fil` print:
 //! settled values, Table 2's figures raw and corrected for the battery.
-use hev_plant::runs::summarise;
+use hev_plant::runs::{Summary, summarise};
 use hev_sim::results::FuelBasis;
 
 /// The summary's header line.
@@ -14,14 +14,19 @@ pub const SUMMARY_FOOTER: &str = "  * fuel corrected for the battery's net energ
 /// One line of the summary: settled values, Table 2's figures raw and
 /// corrected for the charge balance, the mode sequence.
 pub fn summary_line(name: &str, r: &hev_plant::runs::RunResult, modes: &[&str], basis: &FuelBasis) -> String {
-    let s = summarise(r);
-    let c = basis.correct(&s);
     let mut seq: Vec<&str> = Vec::new();
     for m in modes {
         if seq.last() != Some(m) {
             seq.push(m);
         }
     }
+    summary_line_of(name, &summarise(r), &seq.join(" > "), basis)
+}
+
+/// [`summary_line`] from a summary taken as the run went and its mode
+/// sequence already joined (a plant process keeps no time series).
+pub fn summary_line_of(name: &str, s: &Summary, mode_sequence: &str, basis: &FuelBasis) -> String {
+    let c = basis.correct(s);
     let opt = |v: Option<f64>, p: usize| v.map(|x| format!("{x:.p$}")).unwrap_or_else(|| "-".into());
     let km_per_l = if s.rolled_back { "rolled back".to_string() } else { opt(s.mileage_km_per_l, 2) };
     format!(
@@ -38,6 +43,6 @@ pub fn summary_line(name: &str, r: &hev_plant::runs::RunResult, modes: &[&str], 
         opt(c.fuel_consumption_g_per_kwh, 1),
         opt(c.mileage_km_per_l, 2),
         s.battery_net_kwh * 3600.0,
-        seq.join(" > ")
+        mode_sequence
     )
 }

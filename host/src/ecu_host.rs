@@ -178,7 +178,7 @@ pub fn run(
     let wakeups_at_start = crate::socket::wakeups();
     let over = |start: Instant| crate::stop_requested() || duration.is_some_and(|d| start.elapsed() >= d);
     let mut c = Counts { steps: 0, received: 0, sent: 0, send_failed: 0, records: 0 };
-    let mut lateness = Vec::new();
+    let mut lateness = hev_sim::histogram::MicrosHistogram::default();
     let (mut diag_requests, mut resets) = (0u32, 0u32);
     let (ecu, bus) = if lockstep {
         let sim = SimClock::default();
@@ -243,7 +243,7 @@ pub fn run(
                 c.steps += 1;
                 c.sent += f.sent as u64;
                 c.send_failed += (p.send_failed as usize + f.failed) as u64;
-                lateness.push(now.saturating_duration_since(due).as_micros() as u64);
+                lateness.record(now.saturating_duration_since(due).as_micros() as u64);
                 c.records += store(&mut driver, &mut storage);
             } else if p.received > 0 {
                 // a tester's write (0x2E) is stored off the step too
@@ -269,7 +269,7 @@ pub fn run(
         sent: c.sent,
         send_failed: c.send_failed,
         kernel_drops: bus.kernel_drops(),
-        lateness_us: hev_sim::percentiles(lateness),
+        lateness_us: lateness.percentiles(),
         mode: ecu.mode(),
         dtcs: ecu.faults().records.len(),
         socket_calls: bus.socket_calls(),

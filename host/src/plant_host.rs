@@ -4,17 +4,18 @@ use std::io::Write;
 use std::time::{Duration, Instant};
 
 use embedded_can::Frame;
-use hev_plant::VehicleParams;
-use hev_plant::runs::RunResult;
+use hev_plant::runs::{CSV_HEADER, Summariser, Summary, write_csv_row};
+use hev_plant::{Plant, VehicleParams};
 use hev_protocol::Message;
 use hev_protocol::e2e::E2eReceiver;
 use hev_protocol::messages::*;
+use hev_sim::SimError;
 use hev_sim::candump;
 use hev_sim::driver_model::ScenarioDriver;
 use hev_sim::driver_node::DriverNode;
+use hev_sim::histogram::MicrosHistogram;
 use hev_sim::plant_node::{PlantDriver, PlantNode};
 use hev_sim::scenario::Scenario;
-use hev_sim::{SimError, percentiles};
 
 use crate::HostError;
 use crate::pacing::Pacer;
@@ -103,6 +104,9 @@ pub struct PlantHostOptions<'a> {
     pub params: &'a VehicleParams,
     /// Where every frame sent and received goes, in candump format.
     pub log: Option<&'a mut dyn Write>,
+    /// Where the samples go as CSV, a line every 10 ms as each is taken
+    /// (the process keeps no time series: its memory stays flat for hours).
+    pub csv: Option<&'a mut dyn Write>,
     /// Lockstep: the trace's time of simulated 0, µs since the epoch (real
     /// time stamps with the wall clock).
     pub t0_us: u64,
@@ -112,10 +116,14 @@ pub struct PlantHostOptions<'a> {
 
 /// What a plant run did.
 pub struct PlantRun {
-    /// Samples every 10 ms and the plant at the end.
-    pub result: RunResult,
-    /// The mode the ECU's commands carried at each sample.
-    pub modes: Vec<String>,
+    /// The run's figures, taken sample by sample (every 10 ms).
+    pub summary: Summary,
+    /// Simulated time reached (a run stopped by a signal ends early), s.
+    pub simulated_s: f64,
+    /// The modes the ECU's commands carried, each change once, in order.
+    pub modes: ModeSequence,
+    /// The CSV could not be written (the run went on without it).
+    pub csv_error: Option<std::io::Error>,
     /// Frames sent.
     pub frames_sent: u64,
     /// Frames received.
@@ -158,6 +166,40 @@ pub struct LinkLoss {
     /// The first solver step with the safe defaults in force after the
     /// loss, ms (None: not by the end of the run).
     pub safe_defaults_ms: Option<u64>,
+}
+
+/// The modes of a run in the order they came, each change once: at most
+/// [`ModeSequence::MAX_CHANGES`] of them kept, the rest counted.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ModeSequence {
+    /// The modes, the first at t = 0 (`-` before the ECU's first command).
+    pub names: Vec<String>,
+    /// Changes after the last one kept.
+    pub more: u64,
+}
+
+impl ModeSequence {
+    /// Changes kept (a day of UDDS changes mode about 40,000 times).
+    pub const MAX_CHANGES: usize = 1_000;
+
+    /// Notes the mode of the next sample.
+    pub fn note(&mut self, mode: &str) {
+        if self.names.last().is_some_and(|m| m == mode) {
+            return;
+        }
+        if self.names.len() < Self::MAX_CHANGES {
+            self.names.push(mode.to_string());
+        } else {
+            self.more += 1;
+        }
+    }
+
+    /// The sequence as the summary prints it: `a > b > c`, and how many
+    /// more changes came after the last one kept.
+    pub fn joined(&self) -> String {
+        let s = self.names.join(" > ");
+        if self.more == 0 { s } else { format!("{s} > ... ({} more changes)", self.more) }
+    }
 }
 
 /// The plant's state between frames: what it saw of the ECU.
@@ -312,10 +354,23 @@ pub fn run_on<B: PlantBus>(mut o: PlantHostOptions<'_>, bus: B) -> Result<PlantR
     };
     let total_ms = (h.o.scenario.duration_s * 1000.0).round() as u64;
     let wakeups_at_start = crate::socket::wakeups();
-    let mut samples = vec![h.plant.node.plant.sample()];
-    let mut modes = vec![String::from("-")];
+    let mut csv = h.o.csv.take().map(|w| SampleCsv { w, error: None });
+    if let Some(c) = csv.as_mut() {
+        c.header();
+    }
+    let mut summary = Summariser::new((total_ms / 10) as usize + 1);
+    let mut modes = ModeSequence::default();
+    let mut take_sample = |plant: &Plant, mode: &str| {
+        let s = plant.sample();
+        summary.push(&s);
+        modes.note(mode);
+        if let Some(c) = csv.as_mut() {
+            c.row(&s);
+        }
+    };
+    take_sample(&h.plant.node.plant, "-");
     let mut ack_timeouts = 0u64;
-    let mut rtt = Vec::new();
+    let mut rtt = MicrosHistogram::default();
     let mut pacer = Pacer::starting_at(h.start, Duration::from_millis(10));
     let mut t = 0u64;
     let mut tick: u32 = 0;
@@ -339,7 +394,7 @@ pub fn run_on<B: PlantBus>(mut o: PlantHostOptions<'_>, bus: B) -> Result<PlantR
         match h.o.timing {
             Timing::Lockstep => {
                 match lockstep_wait(&mut h, t, tick) {
-                    Some(us) => rtt.push(us),
+                    Some(us) => rtt.record(us),
                     None => ack_timeouts += 1,
                 }
                 if let Some(why) = h.plant.can().lost() {
@@ -360,22 +415,24 @@ pub fn run_on<B: PlantBus>(mut o: PlantHostOptions<'_>, bus: B) -> Result<PlantR
             }
         }
         tick = tick.wrapping_add(1);
-        samples.push(h.plant.node.plant.sample());
-        modes.push(h.seen.last_mode.clone());
+        take_sample(&h.plant.node.plant, &h.seen.last_mode);
     }
+    let csv_error = csv.and_then(SampleCsv::finish);
     let kernel_drops = h.plant.can().drops();
     let socket_calls = h.plant.can().calls();
     let link_errors = h.plant.can().link_errors();
     Ok(PlantRun {
-        result: RunResult { samples, plant: h.plant.node.plant },
+        simulated_s: summary.last().map_or(0.0, |s| s.time_s),
+        summary: summary.finish(&h.plant.node.plant),
         modes,
+        csv_error,
         frames_sent: h.sent,
         frames_received: h.received,
         kernel_drops,
         lateness_us: pacer.lateness_us(),
         deadline_misses: pacer.misses,
         ack_timeouts,
-        round_trip_us: percentiles(rtt),
+        round_trip_us: rtt.percentiles(),
         wall_s: h.start.elapsed().as_secs_f64(),
         socket_calls,
         wakeups: crate::socket::wakeups() - wakeups_at_start,
@@ -383,6 +440,41 @@ pub fn run_on<B: PlantBus>(mut o: PlantHostOptions<'_>, bus: B) -> Result<PlantR
         link_errors,
         link_lost: lost,
     })
+}
+
+/// The CSV as it is written, and its first error (after which no more is
+/// written: the run goes on, and the caller reports it).
+struct SampleCsv<'a> {
+    w: &'a mut dyn Write,
+    error: Option<std::io::Error>,
+}
+
+impl SampleCsv<'_> {
+    fn header(&mut self) {
+        if self.error.is_none()
+            && let Err(e) = writeln!(self.w, "{CSV_HEADER}")
+        {
+            self.error = Some(e);
+        }
+    }
+
+    fn row(&mut self, s: &hev_plant::Sample) {
+        if self.error.is_none()
+            && let Err(e) = write_csv_row(self.w, s)
+        {
+            self.error = Some(e);
+        }
+    }
+
+    /// Flushes what is buffered; the first error, if any.
+    fn finish(mut self) -> Option<std::io::Error> {
+        if self.error.is_none()
+            && let Err(e) = self.w.flush()
+        {
+            self.error = Some(e);
+        }
+        self.error
+    }
 }
 
 impl LinkLoss {

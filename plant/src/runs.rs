@@ -185,14 +185,20 @@ pub fn read_csv<R: io::BufRead>(r: R) -> Result<Vec<Sample>, CsvError> {
 pub fn write_csv<W: Write>(mut w: W, samples: &[Sample]) -> io::Result<()> {
     writeln!(w, "{CSV_HEADER}")?;
     for s in samples {
-        let v = csv_values(s);
-        write!(w, "{}", exact_time(s.time_s))?;
-        for x in &v[1..] {
-            write!(w, ",{x}")?;
-        }
-        writeln!(w)?;
+        write_csv_row(&mut w, s)?;
     }
     Ok(())
+}
+
+/// One sample's CSV line (after a [`CSV_HEADER`] line): what a process
+/// that streams its samples writes as it takes each.
+pub fn write_csv_row<W: Write + ?Sized>(w: &mut W, s: &Sample) -> io::Result<()> {
+    let v = csv_values(s);
+    write!(w, "{}", exact_time(s.time_s))?;
+    for x in &v[1..] {
+        write!(w, ",{x}")?;
+    }
+    writeln!(w)
 }
 
 #[cfg(test)]
@@ -242,6 +248,66 @@ mod tests {
             t += 0.001;
         }
         assert_eq!(exact_time(t), "1369");
+    }
+
+    /// Samples whose settling speeds differ at every index.
+    fn ramp(n: usize) -> Vec<crate::model::Sample> {
+        (0..n)
+            .map(|i| crate::model::Sample {
+                time_s: i as f64 * 0.01,
+                engine_speed_rpm: 1000.0 + (i as f64).sqrt(),
+                mg_speed_rpm: -(i as f64) * 0.3,
+                carrier_speed_rpm: (i % 7) as f64 / 3.0,
+                soc_pct: 60.0 - i as f64 * 1e-4,
+                ..Default::default()
+            })
+            .collect()
+    }
+
+    /// The means over the last tenth (at least one), as a sum over a slice.
+    fn tail_means(v: &[crate::model::Sample]) -> [f64; 3] {
+        let tail = &v[v.len() - (v.len() / 10).max(1)..];
+        let mean = |f: fn(&crate::model::Sample) -> f64| tail.iter().map(f).sum::<f64>() / tail.len() as f64;
+        [mean(|s| s.engine_speed_rpm), mean(|s| s.mg_speed_rpm), mean(|s| s.carrier_speed_rpm)]
+    }
+
+    #[test]
+    fn a_summary_taken_sample_by_sample_settles_over_the_last_tenth() {
+        let plant = crate::Plant::new(crate::VehicleParams::paper());
+        for n in [1usize, 2, 9, 10, 11, 19, 20, 1_369, 136_901] {
+            let v = ramp(n);
+            let mut s = super::Summariser::new(n);
+            for x in &v {
+                s.push(x);
+            }
+            let got = s.finish(&plant);
+            let want = tail_means(&v);
+            // the same bits as the sum over the slice
+            assert_eq!(
+                [got.settled_engine_speed_rpm, got.settled_mg_speed_rpm, got.settled_carrier_speed_rpm],
+                want,
+                "{n}"
+            );
+            assert_eq!((got.soc_start_pct, got.soc_end_pct), (v[0].soc_pct, v[n - 1].soc_pct), "{n}");
+        }
+    }
+
+    #[test]
+    fn a_run_that_ends_early_settles_over_its_own_last_tenth_at_most_a_minute() {
+        let plant = crate::Plant::new(crate::VehicleParams::paper());
+        let planned = 360_001;
+        for reached in [500usize, 60_000, 200_000] {
+            let v = ramp(reached);
+            let mut s = super::Summariser::new(planned);
+            for x in &v {
+                s.push(x);
+            }
+            let got = s.finish(&plant);
+            let len = (reached / 10).min(super::EARLY_END_TAIL_SAMPLES);
+            let want = tail_means(&v[reached - len * 10..]);
+            assert!((got.settled_mg_speed_rpm - want[1]).abs() < 1e-6 * want[1].abs(), "{reached}: {got:?}");
+            assert_eq!(s.samples(), reached);
+        }
     }
 }
 
@@ -375,31 +441,139 @@ impl Summary {
 
 /// Summarises a run.
 pub fn summarise(r: &RunResult) -> Summary {
-    let n = r.samples.len();
-    let tail = &r.samples[n - (n / 10).max(1)..];
-    let mean = |f: fn(&Sample) -> f64| tail.iter().map(f).sum::<f64>() / tail.len() as f64;
-    let last = r.samples[n - 1];
-    let e = r.plant.energy();
-    let wheel_kwh = e.wheel_drive_j / 3.6e6;
-    let fuel = last.fuel_used_g;
-    let density = r.plant.params().engine.fuel_density_g_per_l;
-    let sources = e.engine_j.abs() + e.battery_chemical_j.abs();
-    Summary {
-        settled_engine_speed_rpm: mean(|s| s.engine_speed_rpm),
-        settled_mg_speed_rpm: mean(|s| s.mg_speed_rpm),
-        settled_carrier_speed_rpm: mean(|s| s.carrier_speed_rpm),
-        final_vehicle_speed_kph: last.vehicle_speed_kph,
-        soc_start_pct: r.samples[0].soc_pct,
-        soc_end_pct: last.soc_pct,
-        fuel_used_g: fuel,
-        distance_m: last.distance_m,
-        wheel_energy_kwh: wheel_kwh,
-        fuel_consumption_g_per_kwh: g_per_kwh(fuel, wheel_kwh),
-        mileage_km_per_l: km_per_l(last.distance_m, fuel, density),
-        rolled_back: last.distance_m < -MIN_DISTANCE_M,
-        energy_residual_rel: if sources > 0.0 { r.plant.energy_residual_j() / sources } else { 0.0 },
-        battery_net_kwh: e.battery_chemical_j / 3.6e6,
-        fuel_energy_kwh: fuel / 1000.0 * r.plant.params().engine.fuel_lower_heating_value_mj_per_kg / 3.6,
-        engine_work_kwh: e.engine_j / 3.6e6,
+    let mut s = Summariser::new(r.samples.len());
+    for x in &r.samples {
+        s.push(x);
+    }
+    s.finish(&r.plant)
+}
+
+/// The longest tail a run that ended before its planned length settles
+/// over: its last 60 s at 10 ms.
+pub const EARLY_END_TAIL_SAMPLES: usize = 6_000;
+
+/// A [`Summary`] taken sample by sample, in memory that does not grow with
+/// the run (a process that runs for hours keeps no time series): the
+/// settled speeds are the means over the last tenth of the samples.
+///
+/// The tail's start comes from the planned count. A run that ends before
+/// it (stopped by a signal) settles over the last tenth of what it
+/// reached, at most [`EARLY_END_TAIL_SAMPLES`], kept in a ring.
+pub struct Summariser {
+    planned: usize,
+    seen: usize,
+    first: Option<Sample>,
+    last: Option<Sample>,
+    /// Engine, MG and carrier speed summed over the planned tail, rpm.
+    tail_sum_rpm: [f64; 3],
+    /// The same speeds of the last samples, for an early end.
+    ring: std::collections::VecDeque<[f64; 3]>,
+}
+
+/// The speeds a run settles to: engine, MG, carrier, rpm.
+fn settling(s: &Sample) -> [f64; 3] {
+    [s.engine_speed_rpm, s.mg_speed_rpm, s.carrier_speed_rpm]
+}
+
+impl Summariser {
+    /// A summary of a run that will give `planned_samples` samples.
+    pub fn new(planned_samples: usize) -> Self {
+        Summariser {
+            planned: planned_samples,
+            seen: 0,
+            first: None,
+            last: None,
+            // -0.0: the start of f64's `Sum`, so that the means are the bits
+            // a sum over the tail gives
+            tail_sum_rpm: [-0.0; 3],
+            ring: std::collections::VecDeque::with_capacity(EARLY_END_TAIL_SAMPLES.min(planned_samples)),
+        }
+    }
+
+    /// The planned tail's first index: the last tenth, at least one sample.
+    fn tail_start(n: usize) -> usize {
+        n - (n / 10).max(1).min(n)
+    }
+
+    /// Takes the next sample.
+    pub fn push(&mut self, s: &Sample) {
+        let v = settling(s);
+        if self.seen >= Self::tail_start(self.planned) {
+            for (sum, x) in self.tail_sum_rpm.iter_mut().zip(v) {
+                *sum += x;
+            }
+        }
+        if self.ring.len() == EARLY_END_TAIL_SAMPLES {
+            self.ring.pop_front();
+        }
+        self.ring.push_back(v);
+        self.first.get_or_insert(*s);
+        self.last = Some(*s);
+        self.seen += 1;
+    }
+
+    /// Samples taken.
+    pub fn samples(&self) -> usize {
+        self.seen
+    }
+
+    /// The last sample taken.
+    pub fn last(&self) -> Option<&Sample> {
+        self.last.as_ref()
+    }
+
+    /// The settled speeds: over the planned tail, or for a run that ended
+    /// early over the last tenth of its samples (at most the ring).
+    fn settled_rpm(&self) -> [f64; 3] {
+        let n = self.seen;
+        if n == self.planned {
+            let len = (n - Self::tail_start(n)) as f64;
+            return self.tail_sum_rpm.map(|sum| sum / len);
+        }
+        let len = (n / 10).max(1).min(self.ring.len());
+        let mut sum = [-0.0f64; 3];
+        for v in self.ring.iter().skip(self.ring.len() - len) {
+            for (s, x) in sum.iter_mut().zip(v) {
+                *s += x;
+            }
+        }
+        sum.map(|s| s / len as f64)
+    }
+
+    /// The summary, with the energies of `plant` at the run's end (with no
+    /// sample taken, the plant's own stands for the first and last).
+    pub fn finish(&self, plant: &Plant) -> Summary {
+        let (first, last) = match (self.first, self.last) {
+            (Some(f), Some(l)) => (f, l),
+            // a run always has its t = 0 sample; without one, the plant's own
+            _ => {
+                let z = plant.sample();
+                (z, z)
+            }
+        };
+        let [engine_rpm, mg_rpm, carrier_rpm] = self.settled_rpm();
+        let e = plant.energy();
+        let wheel_kwh = e.wheel_drive_j / 3.6e6;
+        let fuel = last.fuel_used_g;
+        let density = plant.params().engine.fuel_density_g_per_l;
+        let sources = e.engine_j.abs() + e.battery_chemical_j.abs();
+        Summary {
+            settled_engine_speed_rpm: engine_rpm,
+            settled_mg_speed_rpm: mg_rpm,
+            settled_carrier_speed_rpm: carrier_rpm,
+            final_vehicle_speed_kph: last.vehicle_speed_kph,
+            soc_start_pct: first.soc_pct,
+            soc_end_pct: last.soc_pct,
+            fuel_used_g: fuel,
+            distance_m: last.distance_m,
+            wheel_energy_kwh: wheel_kwh,
+            fuel_consumption_g_per_kwh: g_per_kwh(fuel, wheel_kwh),
+            mileage_km_per_l: km_per_l(last.distance_m, fuel, density),
+            rolled_back: last.distance_m < -MIN_DISTANCE_M,
+            energy_residual_rel: if sources > 0.0 { plant.energy_residual_j() / sources } else { 0.0 },
+            battery_net_kwh: e.battery_chemical_j / 3.6e6,
+            fuel_energy_kwh: fuel / 1000.0 * plant.params().engine.fuel_lower_heating_value_mj_per_kg / 3.6,
+            engine_work_kwh: e.engine_j / 3.6e6,
+        }
     }
 }

@@ -18,6 +18,7 @@ pub mod diag_tester;
 pub mod drivability;
 pub mod driver_model;
 pub mod driver_node;
+pub mod histogram;
 pub mod live;
 pub mod open_loop;
 pub mod pacing;

@@ -2,10 +2,12 @@
 //! period, so a late wake-up delays one tick, never the ones after it.
 use std::time::{Duration, Instant};
 
+use crate::histogram::MicrosHistogram;
+
 /// A wall-clock schedule and the lateness it saw.
 pub struct Pacer {
     start: Instant,
-    lateness_us: Vec<u64>,
+    lateness_us: MicrosHistogram,
     /// Ticks that began more than a period late.
     pub misses: u64,
     period: Duration,
@@ -19,7 +21,7 @@ impl Pacer {
 
     /// A schedule from `start` (shared with other clocks of the process).
     pub fn starting_at(start: Instant, period: Duration) -> Self {
-        Pacer { start, lateness_us: Vec::new(), misses: 0, period }
+        Pacer { start, lateness_us: MicrosHistogram::default(), misses: 0, period }
     }
 
     /// When the schedule started.
@@ -36,15 +38,16 @@ impl Pacer {
             std::thread::sleep(wait);
         }
         let late = Instant::now().saturating_duration_since(deadline);
-        self.lateness_us.push(late.as_micros() as u64);
+        self.lateness_us.record(late.as_micros() as u64);
         if late > self.period {
             self.misses += 1;
         }
         late
     }
 
-    /// Lateness p50, p99 and max, µs.
+    /// Lateness p50, p99 and max, µs (exact below 2 ms, within 1/64 above:
+    /// [`MicrosHistogram`]).
     pub fn lateness_us(&self) -> (u64, u64, u64) {
-        crate::percentiles(self.lateness_us.clone())
+        self.lateness_us.percentiles()
     }
 }

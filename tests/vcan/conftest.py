@@ -109,3 +109,44 @@ def lockstep_restbus(bus, tmp_path):
     assert r.error is None, r.error
     assert r.unanswered == 0, r.account()
     print(r.account(), r.ack_stats())
+
+
+def rss_kib(pid):
+    """A process's resident memory, KiB (None once it is gone)."""
+    try:
+        for line in open(f"/proc/{pid}/status"):
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except (FileNotFoundError, ProcessLookupError):
+        return None
+    return None
+
+
+class RssSampler:
+    """Samples processes' resident memory every 0.2 s while a run goes on:
+    `growth_kib(name)` is how much it grew after the first quarter of the
+    run (what a process that keeps each tick's data gains; start-up and the
+    first frames' buffers are left out)."""
+
+    def __init__(self, **pids):
+        self.pids, self.samples = pids, {name: [] for name in pids}
+        self.stop = threading.Event()
+        self.t = threading.Thread(target=self._run, daemon=True)
+        self.t.start()
+
+    def _run(self):
+        while not self.stop.wait(0.2):
+            for name, pid in self.pids.items():
+                kib = rss_kib(pid)
+                if kib is not None:
+                    self.samples[name].append(kib)
+
+    def close(self):
+        self.stop.set()
+        self.t.join()
+
+    def growth_kib(self, name):
+        s = self.samples[name]
+        assert len(s) >= 8, f"{name}: {len(s)} memory samples"
+        return max(s[len(s) // 4:]) - s[len(s) // 4]
+

@@ -37,20 +37,11 @@ sys.path.insert(0, str(HERE))
 import isotp  # noqa: E402
 
 from hevrig import uds  # noqa: E402
+from conftest import rss_kib  # noqa: E402
 from pins import T0, UDDS  # noqa: E402
 
 HEV = ROOT / "target" / "release" / "hev"
 CHANNEL = "vcan0"
-
-
-def rss_kib(pid):
-    try:
-        for line in open(f"/proc/{pid}/status"):
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1])
-    except FileNotFoundError:
-        return None
-    return None
 
 
 class Periods:

@@ -7,7 +7,7 @@ in-process bus to, and so is its CSV."""
 import hashlib
 import subprocess
 
-from conftest import CHANNEL, HEV
+from conftest import CHANNEL, HEV, RssSampler
 from pins import T0, UDDS
 from test_rig import ecu_proc, stop
 
@@ -15,11 +15,20 @@ from test_rig import ecu_proc, stop
 def test_the_whole_udds_in_lockstep_on_vcan0_is_the_in_process_run_byte_for_byte(tmp_path):
     ecu = ecu_proc(tmp_path, "--lockstep")
     bus_log, bus_csv = tmp_path / "bus.log", tmp_path / "bus.csv"
-    r = subprocess.run([str(HEV), "plant", "udds", "--can", CHANNEL, "--lockstep", "--t0", str(T0),
-                        "--log", str(bus_log), "--csv", str(bus_csv)], capture_output=True, text=True, timeout=1500)
+    plant = subprocess.Popen([str(HEV), "plant", "udds", "--can", CHANNEL, "--lockstep", "--t0", str(T0),
+                              "--log", str(bus_log), "--csv", str(bus_csv)], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+    rss = RssSampler(plant=plant.pid, ecu=ecu.pid)
+    stdout, stderr = plant.communicate(timeout=1500)
+    rss.close()
     stop(ecu)
-    assert r.returncode == 0, r.stderr
-    assert " 0 ticks unanswered" in r.stdout, r.stdout
+    assert plant.returncode == 0, stderr
+    assert " 0 ticks unanswered" in stdout, stdout
+    # Neither process keeps the run: its memory is flat after the first
+    # quarter. (The plant kept every tick's sample and mode until #32: it
+    # grew by about 40 MiB over the cycle.)
+    for name in ("plant", "ecu"):
+        assert rss.growth_kib(name) < 2048, f"hev {name} grew by {rss.growth_kib(name)} KiB: {rss.samples[name]}"
     digest = lambda p: hashlib.sha256(p.read_bytes()).hexdigest()  # noqa: E731
     assert digest(bus_csv) == UDDS["csv"], "the run's CSV differs from the in-process one"
     if digest(bus_log) != UDDS["lockstep_log"]:
@@ -32,4 +41,4 @@ def test_the_whole_udds_in_lockstep_on_vcan0_is_the_in_process_run_byte_for_byte
         raise AssertionError(f"the bus trace is not the pinned one; first difference from the in-process trace: {first}")
     # what the cycle must have shown (the summary's mode sequence, from the
     # ECU's commands): the engine stopped at stops, launches in ICE only
-    assert "ENGINE_STOP > ICE_ONLY" in r.stdout, r.stdout
+    assert "ENGINE_STOP > ICE_ONLY" in stdout, stdout

@@ -72,6 +72,7 @@ fn fil(
 ) -> Result<(), CliError> {
     let sc = Scenario::load(scenario)?;
     let mut trace = files.open_trace()?;
+    let mut csv = files.open_csv()?;
     let plant = PlantHostOptions {
         iface: "the firmware image",
         channel,
@@ -80,6 +81,7 @@ fn fil(
         timing,
         params,
         log: trace.as_mut().map(|w| w as &mut dyn Write),
+        csv: csv.as_mut().map(|w| w as &mut dyn Write),
         t0_us: files.t0_us,
         // the emulated chip answers more slowly than a process
         ack_timeout: std::time::Duration::from_millis(1000),

@@ -9,8 +9,8 @@ use hev_plant::VehicleParams;
 use hev_sim::scenario::Scenario;
 
 use crate::args::{ClockArgs, VehicleArgs, rt_priority, set_rt_priority};
-use crate::error::{CliError, create, write_samples};
-use crate::summary::{SUMMARY_HEADER, summary_line};
+use crate::error::{CliError, create};
+use crate::summary::{SUMMARY_HEADER, summary_line_of};
 
 /// Runs the plant on a SocketCAN interface (e.g. vcan0) for a scenario.
 ///
@@ -65,6 +65,7 @@ fn plant(
 ) -> Result<(), CliError> {
     let sc = Scenario::load(scenario)?;
     let mut trace = files.open_trace()?;
+    let mut csv = files.open_csv()?;
     let r = hev_host::plant_host::run(PlantHostOptions {
         iface: can,
         channel: can,
@@ -73,6 +74,7 @@ fn plant(
         timing: if lockstep { Timing::Lockstep } else { Timing::RealTime },
         params,
         log: trace.as_mut().map(|w| w as &mut dyn Write),
+        csv: csv.as_mut().map(|w| w as &mut dyn Write),
         t0_us: files.t0_us,
         ack_timeout: std::time::Duration::from_millis(200),
     })?;
@@ -96,6 +98,12 @@ impl PlantFiles {
         self.log.as_deref().map(create).transpose()
     }
 
+    /// The CSV, if `--csv` asked for one: the plant writes its rows as it
+    /// takes each sample.
+    pub fn open_csv(&self) -> Result<Option<BufWriter<File>>, CliError> {
+        self.csv.as_deref().map(create).transpose()
+    }
+
     /// Writes out what the trace holds.
     pub fn flush_trace(&self, trace: Option<BufWriter<File>>) -> Result<(), CliError> {
         if let (Some(mut w), Some(path)) = (trace, self.log.as_ref()) {
@@ -114,16 +122,15 @@ pub fn print_plant_run(
     lockstep: bool,
     params: &VehicleParams,
 ) -> Result<(), CliError> {
-    if let Some(path) = csv {
-        write_samples(path, &r.result.samples)?;
+    if let (Some(path), Some(e)) = (csv, r.csv_error.as_ref()) {
+        let source = std::io::Error::new(e.kind(), e.to_string());
+        return Err(CliError::Output { path: path.to_path_buf(), source });
     }
-    let modes: Vec<&str> = r.modes.iter().map(String::as_str).collect();
     let basis = hev_sim::results::FuelBasis::of(params)?;
     println!("{SUMMARY_HEADER}");
-    println!("{}", summary_line(&sc.name, &r.result, &modes, &basis));
+    println!("{}", summary_line_of(&sc.name, &r.summary, &r.modes.joined(), &basis));
     // simulated time reached (a run stopped by a signal ends early) over wall time
-    let simulated_s = r.result.samples.last().map_or(0.0, |x| x.time_s);
-    let speed = simulated_s / r.wall_s;
+    let speed = r.simulated_s / r.wall_s;
     if lockstep {
         println!(
             "lockstep on {can}: {speed:.1}x real time, {} frames out, {} in, {} dropped by the kernel, {} ticks unanswered, sync round trip p50 {} us p99 {} us max {} us, per tick {:.1} socket calls and {:.1} wake-ups",
