@@ -102,6 +102,8 @@ pub struct Console<B: Can> {
     /// The bus monitor frozen: the rows when `p` was pressed.
     pub(crate) paused: Option<Vec<MonitorRow>>,
     node_filter: usize,
+    /// Watches only: sends no DRIVER frames (another node drives).
+    listen_only: bool,
 }
 
 impl<B: Can> Console<B>
@@ -129,6 +131,7 @@ where
             monitor: false,
             paused: None,
             node_filter: 0,
+            listen_only: false,
         }
     }
 
@@ -139,7 +142,18 @@ where
         self
     }
 
+    /// Watches the bus without driving, as a CAN tool's listen-only mode:
+    /// no DRIVER frames go out, so the console can sit beside a plant that
+    /// plays its scenario's driver (the soak's bus monitor).
+    pub fn listen_only(mut self) -> Self {
+        self.listen_only = true;
+        self
+    }
+
     fn send_due(&mut self) -> Result<(), ConsoleError> {
+        if self.listen_only {
+            return Ok(());
+        }
         let now_ms = self.start.elapsed().as_millis() as u64;
         for m in self.driver.frames_due(now_ms, &self.inputs) {
             if let Some(f) = hev_protocol::to_frame::<B::Frame>(&m) {
@@ -287,5 +301,27 @@ mod tests {
         c.key(KeyCode::Char('n'));
         assert_eq!(c.node_filter(), "DRIVER");
         assert!(!c.key(KeyCode::Esc), "Esc quits");
+    }
+
+    #[test]
+    fn a_listen_only_console_sends_nothing_and_still_sees_the_bus() {
+        use embedded_can::StandardId;
+        let bus = hev_sim::bus::Loopback::new(64);
+        let (mut plant, mut watcher) = (bus.port(), bus.port());
+        let mut listening = Console::new(bus.port(), "test", None).listen_only();
+        let mut driving = Console::new(bus.port(), "test", None);
+        let id = |raw| StandardId::new(raw).map(embedded_can::Id::Standard).unwrap();
+        plant.transmit(&Frame::new(id(PlantVehicle::ID), &[0; 8]).unwrap()).unwrap();
+        listening.pump().unwrap();
+        driving.pump().unwrap();
+        assert_eq!(listening.monitor_rows().len(), 1, "it saw the plant's frame");
+        // the driving console's DRIVER_Command reached the bus, the listening one's never did
+        let mut ids = Vec::new();
+        while let Ok(f) = watcher.receive() {
+            ids.push(f.id());
+        }
+        // (DRIVER_Command and DRIVER_Environment, once each: one console's)
+        let driver = [hev_protocol::messages::DriverCommand::ID, hev_protocol::messages::DriverEnvironment::ID];
+        assert_eq!(ids, [id(PlantVehicle::ID), id(driver[0]), id(driver[1])]);
     }
 }

@@ -59,6 +59,8 @@ pub struct Poll {
     pub diag_sent: u32,
     /// Frames not handed to the bus because the controller is bus-off.
     pub bus_off_dropped: u32,
+    /// How long the step took on the driver's clock, µs (0 if none ran).
+    pub step_us: u32,
 }
 
 /// A CAN device that knows its controller's fault confinement state
@@ -286,9 +288,10 @@ where
     fn run_step(&mut self, now_ms: u32, mut poll: Poll) -> Poll {
         let t0 = self.clock.now_us();
         let out = self.ecu.step(now_ms);
-        let elapsed = self.clock.now_us().wrapping_sub(t0);
-        self.ecu.report_step_time(now_ms, elapsed.min(u32::MAX as u64) as u32);
+        let elapsed = self.clock.now_us().wrapping_sub(t0).min(u32::MAX as u64) as u32;
+        self.ecu.report_step_time(now_ms, elapsed);
         poll.stepped = true;
+        poll.step_us = elapsed;
         if self.ecu.may_transmit() {
             for m in &out {
                 let Some(frame) = hev_protocol::to_frame::<C::Frame>(m) else {

@@ -101,11 +101,16 @@ pub fn rt_priority(s: &str) -> Result<i32, String> {
 
 /// Runs this process under SCHED_FIFO at the priority, if one was given.
 pub fn set_rt_priority(priority: Option<i32>) -> Result<(), CliError> {
-    priority
-        .map(hev_host::pacing::set_realtime_priority)
-        .transpose()
-        .map(|_| ())
-        .map_err(|e| CliError::Usage(e.to_string()))
+    let Some(priority) = priority else { return Ok(()) };
+    hev_host::pacing::set_realtime_priority(priority).map_err(|e| CliError::Usage(e.to_string()))?;
+    // A real-time process with its pages locked in; without the right to
+    // lock them (CAP_SYS_NICE alone) it runs on, and says what it lacks.
+    if let Err(e) = hev_host::pacing::lock_memory() {
+        eprintln!(
+            "warning: --rt-priority: cannot lock the process in memory ({e}): a page fault can still delay a step"
+        );
+    }
+    Ok(())
 }
 
 #[cfg(test)]

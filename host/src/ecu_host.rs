@@ -67,6 +67,11 @@ pub struct EcuRunReport {
     pub kernel_drops: u32,
     /// Lateness of each step behind its deadline, microseconds: p50, p99, max.
     pub lateness_us: (u64, u64, u64),
+    /// Steps that took longer than the calibration's budget (each sets the
+    /// DeadlineMiss DTC; the first few are named on stderr as they happen).
+    pub deadline_misses: u32,
+    /// The longest step, µs.
+    pub longest_step_us: u32,
     /// Final mode.
     pub mode: Mode,
     /// DTCs stored.
@@ -179,6 +184,8 @@ pub fn run(
     let over = |start: Instant| crate::stop_requested() || duration.is_some_and(|d| start.elapsed() >= d);
     let mut c = Counts { steps: 0, received: 0, sent: 0, send_failed: 0, records: 0 };
     let mut lateness = hev_sim::histogram::MicrosHistogram::default();
+    let mut longest_step_us = 0u32;
+    let mut dtc_log = DtcLog::default();
     let (mut diag_requests, mut resets) = (0u32, 0u32);
     let (ecu, bus) = if lockstep {
         let sim = SimClock::default();
@@ -244,6 +251,8 @@ pub fn run(
                 c.sent += f.sent as u64;
                 c.send_failed += (p.send_failed as usize + f.failed) as u64;
                 lateness.record(now.saturating_duration_since(due).as_micros() as u64);
+                note_step_time(&driver.ecu, &p, c.steps, &mut longest_step_us);
+                dtc_log.note(&driver.ecu);
                 c.records += store(&mut driver, &mut storage);
             } else if p.received > 0 {
                 // a tester's write (0x2E) is stored off the step too
@@ -270,6 +279,8 @@ pub fn run(
         send_failed: c.send_failed,
         kernel_drops: bus.kernel_drops(),
         lateness_us: lateness.percentiles(),
+        deadline_misses: ecu.deadline_misses(),
+        longest_step_us,
         mode: ecu.mode(),
         dtcs: ecu.faults().records.len(),
         socket_calls: bus.socket_calls(),
@@ -278,4 +289,54 @@ pub fn run(
         resets,
         records_written: c.records,
     })
+}
+
+/// Steps over budget named on stderr, at most.
+const STEP_OVERRUNS_NAMED: u32 = 10;
+
+/// Keeps the longest step, and names one over its budget on stderr (the
+/// first [`STEP_OVERRUNS_NAMED`]): where a DeadlineMiss DTC came from.
+fn note_step_time(ecu: &Ecu, p: &Poll, step: u64, longest_us: &mut u32) {
+    *longest_us = (*longest_us).max(p.step_us);
+    let budget = ecu.calibration().step_budget_us;
+    let misses = ecu.deadline_misses();
+    if p.step_us > budget && misses <= STEP_OVERRUNS_NAMED {
+        eprintln!(
+            "hev ecu: step {step} took {} us, over its {budget} us budget (DeadlineMiss){}",
+            p.step_us,
+            if misses == STEP_OVERRUNS_NAMED { "; further ones are only counted" } else { "" }
+        );
+    }
+}
+
+/// Names each DTC occurrence on stderr as the step that set it ends, with
+/// the wall clock (`at <epoch s>`, the time base of the kernel's frame
+/// stamps): so that a long run's DTCs can be laid beside what the bus did
+/// then (ci/soak does).
+#[derive(Default)]
+struct DtcLog {
+    /// The occurrence counts last seen, per DTC (at most the fault
+    /// memory's capacity: what is not in the memory is dropped).
+    seen: Vec<(hev_ecu::faults::Dtc, u16)>,
+}
+
+impl DtcLog {
+    fn note(&mut self, ecu: &Ecu) {
+        for r in &ecu.faults().records {
+            let known = self.seen.iter_mut().find(|(d, _)| *d == r.dtc);
+            if known.as_ref().is_some_and(|(_, n)| *n == r.occurrences) {
+                continue;
+            }
+            let at_s = hev_sim::closed_loop::epoch_now_us() as f64 / 1e6;
+            let spec = hev_ecu::diag::DTCS.iter().find(|d| d.dtc == r.dtc);
+            let (code, ftb) = spec.map_or(("?", 0), |d| (d.code, d.number & 0xFF));
+            eprintln!("hev ecu: DTC {code}-{ftb:02X} {:?} set (occurrence {}) at {at_s:.3}", r.dtc, r.occurrences);
+            match known {
+                Some(k) => k.1 = r.occurrences,
+                None => self.seen.push((r.dtc, r.occurrences)),
+            }
+        }
+        // a cleared memory starts the counts again
+        self.seen.retain(|(d, _)| ecu.faults().records.iter().any(|r| r.dtc == *d));
+    }
 }

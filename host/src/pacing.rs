@@ -55,6 +55,21 @@ pub fn set_realtime_priority(priority: i32) -> Result<(), RealtimeError> {
     Ok(())
 }
 
+/// Locks every page the process has and will have into memory
+/// (`mlockall(MCL_CURRENT | MCL_FUTURE)`), as a real-time node on a bench
+/// does: a step then never waits for a page to be read in (the first steps
+/// of a binary on a network or 9p file system waited over 1 ms for their
+/// code, and set the DeadlineMiss DTC). Needs root, CAP_IPC_LOCK or a large
+/// enough RLIMIT_MEMLOCK; the error is the kernel's.
+#[allow(unsafe_code)]
+pub fn lock_memory() -> std::io::Result<()> {
+    // SAFETY: a plain system call on this process with valid flags.
+    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(())
+}
+
 /// Puts the calling thread back under the ordinary scheduler
 /// (`SCHED_OTHER`), whatever the process was given: for the work beside a
 /// real-time loop that must not take its CPU (a thread inherits its

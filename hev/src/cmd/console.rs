@@ -15,6 +15,9 @@ pub struct Args {
     /// The interface; without it the console starts the ECU and plant in process.
     #[arg(long)]
     can: Option<String>,
+    /// Watches only: sends no DRIVER frames, so it can sit beside a plant that drives (`hev plant` without --no-driver).
+    #[arg(long, requires = "can")]
+    listen_only: bool,
     /// Writes the driver frames it sends (candump format), for replay.
     #[arg(long)]
     record_inputs: Option<PathBuf>,
@@ -39,7 +42,8 @@ pub fn exec(a: Args) -> Result<(), CliError> {
         Some(iface) => {
             use hev_host::socket::{Accept, SocketBus, Wait};
             let bus = SocketBus::open(&iface, Accept::All, Wait::NonBlocking).map_err(hev_host::HostError::from)?;
-            hev_console::run(Console::new(bus, &iface, rec))?;
+            let console = Console::new(bus, &iface, rec);
+            hev_console::run(if a.listen_only { console.listen_only() } else { console })?;
         }
         None => {
             let bus = InProcessBus::new(&a.vehicle.load()?, a.initial_soc_pct)?;

@@ -54,7 +54,7 @@ fn ecu(
     let identity = hev_ecu::diag::Identity { software_version: crate::SOFTWARE_VERSION, ..Default::default() };
     let r = hev_host::ecu_host::run(can, storage, duration, lockstep, identity, clock_start_ms)?;
     println!(
-        "hev ecu on {can}: {} steps, {} frames in, {} out ({} refused), {} dropped by the kernel, mode {:?}, {} DTCs, {} diagnostic requests, {} resets, {} records written, step lateness p50 {} us p99 {} us max {} us, per step {:.1} socket calls and {:.1} wake-ups",
+        "hev ecu on {can}: {} steps, {} frames in, {} out ({} refused), {} dropped by the kernel, mode {:?}, {} DTCs, {} diagnostic requests, {} resets, {} records written, {} steps over budget (longest {} us), step lateness p50 {} us p99 {} us max {} us, per step {:.1} socket calls and {:.1} wake-ups",
         r.steps,
         r.received,
         r.sent,
@@ -65,6 +65,8 @@ fn ecu(
         r.diag_requests,
         r.resets,
         r.records_written,
+        r.deadline_misses,
+        r.longest_step_us,
         r.lateness_us.0,
         r.lateness_us.1,
         r.lateness_us.2,
