@@ -258,6 +258,24 @@ fn main() {
     }
     writeln!(o, "        _ => return None,\n    }})\n}}\n").unwrap();
 
+    // the same values of the number DIDs, into 4 bytes on the stack (XCP's
+    // reads, which must not take a response buffer's kilobyte)
+    writeln!(
+        o,
+        "/// The value of a number DID (u8, u16, u32, f32), big-endian, and its\n/// length (`None`: not a number DID of the file's).\npub fn read_number(did: u16, src: &impl DidSource) -> Option<([u8; 4], usize)> {{\n    let cal = src.calibration();\n    Some(match did {{"
+    )
+    .unwrap();
+    for d in all.iter().filter(|d| !d.server && matches!(d.ty, "u8" | "u16" | "u32" | "f32")) {
+        let value = if d.group == "Calibration" {
+            let f = format!("cal.{}", d.field);
+            if d.ty == "u8" && !d.values.is_empty() { format!("[{f} as u8]") } else { format!("{f}.to_be_bytes()") }
+        } else {
+            format!("src.{}().to_be_bytes()", d.field)
+        };
+        writeln!(o, "        {:#06x} => number({value}),", d.id).unwrap();
+    }
+    writeln!(o, "        _ => return None,\n    }})\n}}\n").unwrap();
+
     // write dispatch
     writeln!(
         o,

@@ -27,8 +27,17 @@ def test_cantools_parses_the_dbc_without_warnings(caplog):
         with caplog.at_level(logging.WARNING):
             db = cantools.database.load_file(str(DBC), strict=True)
     assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
-    assert len(db.messages) == 20
+    assert len(db.messages) == 22
     diag = [m for m in db.messages if m.name.startswith("DIAG_")]
+    # XCP on CAN (ASAM MCD-1 XCP, Part 3): one ID each way, event frames
+    # without E2E (the packets are XCP's), named in the A2L's XCP_ON_CAN
+    xcp = [m for m in db.messages if m.name.startswith("XCP_")]
+    assert [(m.frame_id, m.senders) for m in xcp] == [(0x7F0, ["CALTOOL"]), (0x7F1, ["ECU"])]
+    for m in xcp:
+        assert "E2EDataId" not in m.dbc.attributes, m.name
+        assert m.dbc.attributes["GenMsgSendType"].value == 1, m.name
+        assert "ASAM MCD-1 XCP" in m.comment or "XCP on CAN" in m.comment, m.name
+        assert [s.name.split("_")[1] for s in m.signals] == ["Pid"] + [f"Byte{k}" for k in range(1, 8)]
     # ISO-TP's normal addressing, the OBD IDs (ISO 15765-4): physical
     # 0x7E0/0x7E8, functional 0x7DF; event frames without E2E (an ISO-TP
     # frame's bytes are the transport's)
@@ -40,7 +49,7 @@ def test_cantools_parses_the_dbc_without_warnings(caplog):
         assert [s.name.split("_")[1] for s in m.signals] == ["PciLow", "FrameType"] + [f"Byte{k}" for k in range(1, 8)]
     assert {r for m in diag for s in m.signals for r in s.receivers} == {"ECU", "TESTER"}
     for m in db.messages:
-        if m in diag:
+        if m in diag or m in xcp:
             continue
         assert m.cycle_time is not None and m.cycle_time > 0, m.name
         assert m.dbc.attributes["E2EDataId"].value > 0, m.name

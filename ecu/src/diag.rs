@@ -23,12 +23,44 @@ use crate::{Calibration, Ecu, Mode};
 
 #[allow(clippy::unreadable_literal, clippy::if_same_then_else)]
 mod tables {
-    use super::{Calibration, DidGroup, DidSpec, DidType, Dtc, DtcSpec, Nrc, Response, be, calibrated, fixed, put};
+    use super::{
+        Calibration, DidGroup, DidSpec, DidType, Dtc, DtcSpec, Nrc, Response, be, calibrated, fixed, number, put,
+    };
     /// Pads an ascii value.
     const PAD_ASCII: u8 = b' ';
     include!(concat!(env!("OUT_DIR"), "/diag_tables.rs"));
 }
 pub use tables::{DIDS, DTCS, DidSource, did, dtc_number};
+
+/// The server's [`View`] of an ECU (`$ecu`, a `&mut Ecu`) at `$now_ms`,
+/// borrowing its fields one by one: the transport, the UDS server and the
+/// XCP slave, which it leaves out, can be borrowed beside it.
+macro_rules! view {
+    ($ecu:expr, $now_ms:expr) => {
+        $crate::diag::View {
+            standstill_kph: $ecu.cal.standstill_speed_kph,
+            cal: &mut $ecu.cal,
+            cal_dirty: &mut $ecu.cal_dirty,
+            record: &mut $ecu.diag.record,
+            record_dirty: &mut $ecu.diag.record_dirty,
+            identity: &$ecu.diag.identity,
+            history: &$ecu.diag.history,
+            mode: $ecu.decision.mode,
+            values: &$ecu.inputs.values,
+            counters: &$ecu.inputs.counters,
+            cmd: &$ecu.cmd,
+            deadline_misses: $ecu.schedule.deadline_misses,
+            faults: &mut $ecu.faults,
+            faults_dirty: &mut $ecu.faults_dirty,
+            now_ms: $now_ms,
+            actuator_test: &mut $ecu.diag.actuator_test,
+            decision: &$ecu.decision,
+            latches: &$ecu.latches,
+            mg_current_trim_a: $ecu.mg_reg.trim_a(),
+        }
+    };
+}
+pub(crate) use view;
 
 /// Physical requests, tester to ECU (DIAG_PhysicalRequest).
 pub const REQUEST_ID: u16 = DiagPhysicalRequest::ID;
@@ -293,7 +325,7 @@ pub(crate) struct Diag {
     reset_due: Option<Reset>,
     pub(crate) record: DiagRecord,
     pub(crate) record_dirty: bool,
-    identity: Identity,
+    pub(crate) identity: Identity,
     counters: DiagCounters,
     pub(crate) history: ModeHistory,
     pub(crate) actuator_test: ActuatorTest,
@@ -376,52 +408,22 @@ impl Ecu {
     }
 
     fn serve(&mut self, now_us: u64, functional: bool) {
-        let Ecu { diag, cal, cal_dirty, inputs, decision, cmd, schedule, faults, faults_dirty, .. } = self;
-        let cal_standstill = cal.standstill_speed_kph;
-        let Diag {
-            tp,
-            server,
-            record,
-            record_dirty,
-            identity,
-            counters,
-            history,
-            reset_after_response,
-            actuator_test,
-            ..
-        } = diag;
-        let Ok((request, out)) = tp.request_and_send_buffer() else {
-            counters.busy = counters.busy.saturating_add(1);
+        let Ok((request, out)) = self.diag.tp.request_and_send_buffer() else {
+            self.diag.counters.busy = self.diag.counters.busy.saturating_add(1);
             return;
         };
-        counters.requests = counters.requests.saturating_add(1);
-        let mut view = View {
-            cal,
-            cal_dirty,
-            record,
-            record_dirty,
-            identity,
-            history,
-            mode: decision.mode,
-            values: &inputs.values,
-            counters: &inputs.counters,
-            cmd,
-            deadline_misses: schedule.deadline_misses,
-            faults,
-            faults_dirty,
-            now_ms: ms(now_us),
-            actuator_test,
-            standstill_kph: cal_standstill,
-        };
-        let outcome = server.handle(ms(now_us), request, functional, &mut view, out);
+        self.diag.counters.requests = self.diag.counters.requests.saturating_add(1);
+        let mut view = view!(self, ms(now_us));
+        let outcome = self.diag.server.handle(ms(now_us), request, functional, &mut view, out);
         let respond = !out.is_empty();
         if let Outcome::RespondThenReset(r) = outcome {
-            *reset_after_response = Some(r);
+            self.diag.reset_after_response = Some(r);
         }
         if respond && outcome != Outcome::Silent {
-            match tp.commit_send() {
-                Ok(()) => counters.responses = counters.responses.saturating_add(1),
-                Err(_) => counters.tx_failed = counters.tx_failed.saturating_add(1),
+            let c = &mut self.diag.counters;
+            match self.diag.tp.commit_send() {
+                Ok(()) => c.responses = c.responses.saturating_add(1),
+                Err(_) => c.tx_failed = c.tx_failed.saturating_add(1),
             }
         }
     }
@@ -514,30 +516,59 @@ impl Ecu {
         core::mem::replace(&mut self.diag.record_dirty, false)
     }
 
-    /// Whether the calibration changed (a 0x2E) since the last call.
+    /// Whether the calibration changed (a 0x2E, XCP's SET_REQUEST) since
+    /// the last call: the caller stores the working page now, and it
+    /// becomes XCP's reference page.
     pub fn take_calibration_dirty(&mut self) -> bool {
-        core::mem::replace(&mut self.cal_dirty, false)
+        let dirty = core::mem::replace(&mut self.cal_dirty, false);
+        if dirty {
+            self.cal_reference = self.cal;
+        }
+        dirty
     }
 }
 
+/// The value of a DID, as 0x22 reads it (big-endian).
+pub(crate) fn read_did_value(did: u16, view: &View<'_>, out: &mut Response) -> Result<(), Nrc> {
+    tables::read(did, view, out).unwrap_or(Err(Nrc::RequestOutOfRange))
+}
+
+/// The value of a number DID as 0x22 reads it (big-endian) and its length,
+/// without a response buffer.
+pub(crate) fn read_number(did: u16, view: &View<'_>) -> Option<([u8; 4], usize)> {
+    tables::read_number(did, view)
+}
+
+/// A calibration DID written as 0x2E writes it (the file's bounds, then
+/// the record's plausibility; refused, the old value kept), without
+/// marking the calibration to be stored: XCP's download into the working
+/// page.
+pub(crate) fn write_calibration(did: u16, data: &[u8], view: &mut View<'_>) -> Result<(), Nrc> {
+    DidSpec::by_id(did).filter(|d| d.group == DidGroup::Calibration).ok_or(Nrc::RequestOutOfRange)?;
+    tables::write(did, data, view).unwrap_or(Err(Nrc::RequestOutOfRange))
+}
+
 /// What the server sees of the ECU while it serves one request.
-struct View<'a> {
-    cal: &'a mut Calibration,
-    cal_dirty: &'a mut bool,
-    record: &'a mut DiagRecord,
-    record_dirty: &'a mut bool,
-    identity: &'a Identity,
-    history: &'a ModeHistory,
-    mode: Mode,
-    values: &'a crate::inputs::Values,
-    counters: &'a crate::inputs::RxCounters,
-    cmd: &'a crate::Command,
-    deadline_misses: u32,
-    faults: &'a mut FaultMemory,
-    faults_dirty: &'a mut bool,
-    now_ms: u32,
-    actuator_test: &'a mut ActuatorTest,
-    standstill_kph: f32,
+pub(crate) struct View<'a> {
+    pub(crate) cal: &'a mut Calibration,
+    pub(crate) cal_dirty: &'a mut bool,
+    pub(crate) record: &'a mut DiagRecord,
+    pub(crate) record_dirty: &'a mut bool,
+    pub(crate) identity: &'a Identity,
+    pub(crate) history: &'a ModeHistory,
+    pub(crate) mode: Mode,
+    pub(crate) values: &'a crate::inputs::Values,
+    pub(crate) counters: &'a crate::inputs::RxCounters,
+    pub(crate) cmd: &'a crate::Command,
+    pub(crate) deadline_misses: u32,
+    pub(crate) faults: &'a mut FaultMemory,
+    pub(crate) faults_dirty: &'a mut bool,
+    pub(crate) now_ms: u32,
+    pub(crate) actuator_test: &'a mut ActuatorTest,
+    pub(crate) standstill_kph: f32,
+    pub(crate) decision: &'a crate::decision::Decision,
+    pub(crate) latches: &'a crate::actuation::Latches,
+    pub(crate) mg_current_trim_a: f32,
 }
 
 impl View<'_> {
@@ -563,7 +594,7 @@ impl View<'_> {
 
 impl Application for View<'_> {
     fn read_did(&mut self, did: u16, _session: Session, out: &mut Response) -> Result<(), Nrc> {
-        tables::read(did, self, out).unwrap_or(Err(Nrc::RequestOutOfRange))
+        read_did_value(did, self, out)
     }
 
     fn write_did(&mut self, did: u16, data: &[u8], _session: Session, unlocked: bool) -> Result<(), Nrc> {
@@ -765,9 +796,50 @@ impl DidSource for View<'_> {
     fn ecu_time_ms(&self) -> u32 {
         self.now_ms
     }
+    fn mode_time_ms(&self) -> u32 {
+        self.now_ms.wrapping_sub(self.decision.mode_since_ms)
+    }
+    fn mg_current_trim_a(&self) -> f32 {
+        self.mg_current_trim_a
+    }
+    fn latches(&self) -> u8 {
+        let (l, d) = (self.latches, self.decision);
+        [
+            l.overspeed,
+            l.mg_overspeed,
+            l.mg_drove_sun,
+            l.sun_sync_since_ms.is_some(),
+            l.drive_limited_since_ms.is_some(),
+            d.request_rejected,
+            d.braked_at_stop,
+        ]
+        .iter()
+        .enumerate()
+        .fold(0u8, |bits, (k, on)| bits | (u8::from(*on) << k))
+    }
+    fn standstill_ms(&self) -> u32 {
+        match self.decision.standing {
+            crate::decision::Standing::Since(t) => self.now_ms.wrapping_sub(t),
+            // since the start: as long as the ECU has run
+            crate::decision::Standing::SinceStart => self.now_ms,
+            crate::decision::Standing::Moving => 0,
+        }
+    }
+    fn brake_pedal_pct(&self) -> f32 {
+        self.values.brake_pedal_pct
+    }
     fn mode_history(&self, out: &mut Response) -> Result<(), Nrc> {
         self.history.write(out)
     }
+}
+
+/// A number's big-endian bytes in four, and how many they are.
+fn number<const N: usize>(b: [u8; N]) -> ([u8; 4], usize) {
+    let mut out = [0u8; 4];
+    for (o, x) in out.iter_mut().zip(b) {
+        *o = x;
+    }
+    (out, N.min(4))
 }
 
 /// Appends bytes; 0x14 if the response would not fit.

@@ -61,6 +61,8 @@ pub struct Poll {
     pub bus_off_dropped: u32,
     /// How long the step took on the driver's clock, µs (0 if none ran).
     pub step_us: u32,
+    /// XCP packets sent (off the step: responses and events).
+    pub xcp_sent: u32,
 }
 
 /// A CAN device that knows its controller's fault confinement state
@@ -212,12 +214,38 @@ where
         poll
     }
 
-    /// Sends the diagnostic frames due now (a whole block at STmin 0).
+    /// Sends the diagnostic frames due now (a whole block at STmin 0), then
+    /// the XCP packets waiting.
     pub fn send_diag(&mut self, poll: &mut Poll) {
         let Some(id) = StandardId::new(diag::RESPONSE_ID) else { return };
         if !self.ecu.may_transmit() {
             return;
         }
+        self.send_iso_tp(id, poll);
+        self.send_xcp(poll);
+    }
+
+    /// The XCP packets waiting, one frame each; one the device will not take
+    /// goes first next time.
+    fn send_xcp(&mut self, poll: &mut Poll) {
+        let Some(id) = StandardId::new(crate::xcp::RESPONSE_ID) else { return };
+        for _ in 0..crate::calmeas::XCP_QUEUE {
+            let Some(data) = self.ecu.xcp_poll() else { return };
+            let Some(frame) = C::Frame::new(id, &data) else { return };
+            match self.can.transmit(&frame) {
+                Ok(_) => poll.xcp_sent += 1,
+                Err(e) => {
+                    if matches!(e, nb::Error::Other(_)) {
+                        poll.send_failed += 1;
+                    }
+                    self.ecu.xcp_unpoll(data);
+                    return;
+                }
+            }
+        }
+    }
+
+    fn send_iso_tp(&mut self, id: StandardId, poll: &mut Poll) {
         for _ in 0..64 {
             let data = match self.diag_pending.take() {
                 Some(d) => d,
@@ -267,6 +295,8 @@ where
                 }
                 if !ext && (id == diag::REQUEST_ID || id == diag::FUNCTIONAL_ID) {
                     self.ecu.diag_receive(now_us, id, f.data());
+                } else if !ext && id == crate::xcp::COMMAND_ID {
+                    self.ecu.xcp_receive(now_us, f.data());
                 } else {
                     self.ecu.receive((now_us / 1000) as u32, id, ext, f.data());
                 }

@@ -25,6 +25,7 @@
 mod actuation;
 pub mod bus_state;
 pub mod calibration;
+pub mod calmeas;
 mod decision;
 pub mod diag;
 pub mod driver;
@@ -209,6 +210,10 @@ pub struct Ecu {
     controller: bus_state::ControllerState,
     /// Times it went bus-off.
     bus_off_count: u32,
+    /// The calibration as last stored (XCP's reference page).
+    cal_reference: Calibration,
+    /// XCP: the slave and its packets to send.
+    xcp: calmeas::XcpLink,
 }
 
 impl Ecu {
@@ -233,6 +238,8 @@ impl Ecu {
             diag: diag::Diag::new(),
             controller: bus_state::ControllerState::ErrorActive,
             bus_off_count: 0,
+            cal_reference: cal,
+            xcp: calmeas::XcpLink::default(),
         }
     }
 

@@ -53,6 +53,13 @@ pub struct MgRegulator {
     trim_a: f32,
 }
 
+impl MgRegulator {
+    /// The integrator: the trim on the feed-forward current, A.
+    pub fn trim_a(&self) -> f32 {
+        self.trim_a
+    }
+}
+
 const RPM_TO_RAD_S: f32 = core::f32::consts::PI / 30.0;
 
 /// Back-EMF below which Charging does not generate (about 950 rpm at the

@@ -33,6 +33,7 @@ impl Ecu {
         if !cal_ok {
             self.cal = Calibration::default();
         }
+        self.cal_reference = self.cal;
         // what `new` derives from the calibration
         self.inputs.sup = supervisors(&self.cal);
         // decoded into the ECU's own fault memory, record by record: no

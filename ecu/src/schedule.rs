@@ -89,6 +89,9 @@ impl Ecu {
         let in_mode = test.is_none();
         let target = test.unwrap_or_else(|| self.target(mode));
         self.apply(target, in_mode, dt_ms as f32 / 1000.0, now_ms);
-        self.outbox()
+        let out = self.outbox();
+        // the step's values as it leaves them: XCP's 10 ms event
+        self.xcp_sample(now_ms);
+        out
     }
 }

@@ -55,6 +55,7 @@ enum Cmd {
     Cycles(cmd::cycles::Args),
     Sweep(cmd::sweep::Args),
     Diag(cmd::diag::Args),
+    A2l(cmd::a2l::Args),
 }
 
 impl Cmd {
@@ -74,6 +75,7 @@ impl Cmd {
             Cmd::Cycles(a) => ("cycles", cmd::cycles::exec(a)),
             Cmd::Sweep(a) => ("sweep", cmd::sweep::exec(a)),
             Cmd::Diag(a) => ("diag", cmd::diag::exec(a)),
+            Cmd::A2l(a) => ("a2l", cmd::a2l::exec(a)),
         }
     }
 }

@@ -6,10 +6,12 @@
 //! - [`plant_host`]: `hev plant`, the plant (and the scenario's DRIVER) in
 //!   real time or in lockstep with the ECU;
 //! - [`storage`]: the ECU's records in files;
+//! - [`a2l`]: the ECU's A2L for XCP (`hev a2l`);
 //! - [`slcan_bus`]: an SLCAN stream (an emulated chip's UART) as a bus, and
 //!   [`fil`]: `hev fil`, the firmware image on QEMU in lockstep with the plant.
 #![deny(unsafe_code)]
 
+pub mod a2l;
 pub mod ecu_host;
 pub mod fil;
 pub mod pacing;

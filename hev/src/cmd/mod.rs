@@ -1,4 +1,5 @@
 //! One module per subcommand: its clap `Args` (with its help) and `exec`.
+pub mod a2l;
 pub mod audit;
 pub mod busload;
 pub mod console;
