@@ -64,11 +64,14 @@ DEFAULT_NEEDS = (STALL_IDS, 0.030)
 class Periods:
     """Each ID's frame period on the bus (kernel stamps), as a histogram of
     0.1 ms bins: bounded however long it runs. The gaps of the 10 ms frames
-    of STALL_IDS over STALL_GAP_S are kept (the last 10,000), to lay the
+    of STALL_IDS over STALL_GAP_S are kept (the last 500,000), to lay the
     DTCs beside."""
 
     def __init__(self):
-        self.gaps = collections.deque(maxlen=10_000)
+        # an hour under TCG had over 10,000 gaps of 15 ms, which a deque
+        # of 10,000 lost before the DTCs were laid beside them: 500,000
+        # (24 MB at most) holds a day's
+        self.gaps = collections.deque(maxlen=500_000)
         self.last, self.count = {}, collections.Counter()
         self.hist = collections.defaultdict(collections.Counter)
         self.stop = threading.Event()
