@@ -11,7 +11,7 @@
 //! entries for all lists together, in fixed arrays. One event channel: the
 //! 10 ms control task, sampled at the end of its step (every value of a
 //! list from the same step: EVENT consistency).
-use super::{Packet, XcpError, XcpMemory};
+use super::{Packet, XcpError, XcpMemory, u16_at, u32_at};
 
 /// DAQ lists, at most.
 pub const MAX_DAQ: usize = 8;
@@ -152,14 +152,6 @@ impl Daq {
             overruns: 0,
         }
     }
-}
-
-fn u16_at(b: &[u8], at: usize) -> Option<u16> {
-    b.get(at..at + 2).and_then(|s| s.try_into().ok()).map(u16::from_le_bytes)
-}
-
-fn u32_at(b: &[u8], at: usize) -> Option<u32> {
-    b.get(at..at + 4).and_then(|s| s.try_into().ok()).map(u32::from_le_bytes)
 }
 
 impl Daq {

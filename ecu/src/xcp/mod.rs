@@ -199,11 +199,12 @@ impl Packet {
     }
 }
 
-/// GET_DAQ_EVENT_INFO's event channel.
-fn daq_event_of(args: &[u8]) -> Option<u16> {
-    args.get(1..3).and_then(|s| s.try_into().ok()).map(u16::from_le_bytes)
+/// An Intel-order u16 of a packet's parameters at `at`.
+fn u16_at(b: &[u8], at: usize) -> Option<u16> {
+    b.get(at..at + 2).and_then(|s| s.try_into().ok()).map(u16::from_le_bytes)
 }
 
+/// An Intel-order u32 of a packet's parameters at `at`.
 fn u32_at(b: &[u8], at: usize) -> Option<u32> {
     b.get(at..at + 4).and_then(|s| s.try_into().ok()).map(u32::from_le_bytes)
 }
@@ -246,7 +247,7 @@ impl XcpSlave {
             Some(r) => {
                 // GET_DAQ_EVENT_INFO: the name is uploaded from the MTA
                 if pid == daq::cmd::GET_DAQ_EVENT_INFO
-                    && let Some((ext, addr, _)) = daq_event_of(args).and_then(|e| mem.event_name(e))
+                    && let Some((ext, addr, _)) = u16_at(args, 1).and_then(|e| mem.event_name(e))
                 {
                     self.mta = (ext, addr);
                 }
