@@ -29,21 +29,31 @@ T0 = 1765000000  # 2025-12-06 05:46:40 UTC
 # series below |x| = 0.1 (plant/src/model/friction.rs): each cell within
 # 3e-13 of its column's largest value.
 
+# Every digest again when the fuel was integrated at the point the engine's
+# work is booked at (its applied torque at the step's midpoint speed) instead
+# of the step's start (plant/src/model/mod.rs, #33): only the fuel columns of
+# the CSVs moved (the paper runs' fuel by at most 0.5 mg, UDDS's 840.32 ->
+# 840.04 g) and, in the traces, only PLANT_Energy frames (0x306: 4, 8 and 6
+# of the paper runs' 38,000, 19,000 and 38,000 frames, 13,176 of UDDS's
+# 1,574,350); every other cell and frame is the same bits. With it a 10 ms
+# plant step gives UDDS's fuel within 0.0003 % of the 1 ms step's (0.63 %
+# before).
+
 PAPER = {
     "engine-drive": {
-        "csv": "86c3aebc064dad774e4301434328d22ab23aad7a540f13e2178532264fb406e0",
-        "log": "68e10d30b00f81ac0ac433e306c0c59b3c67d1afba54218cfcf0edbcdaadc494",
-        "lockstep_log": "ad193b3412f89b621824a5abde44726383a557fa59bba4f7fcb021b72c035f2f",
+        "csv": "9977bf9667f5c568336c6b00cf06bb3341208ff34ca715e22e595ee7257a7e59",
+        "log": "125b9f7d49618fbd6afb684f46bb3385c2733d4932a01569fb643359b090c3d5",
+        "lockstep_log": "c1ed8ae029c08c0c2931a43001553ceb808d3d7e7cd1284ae3f0edb08ebe0c41",
     },
     "recharge": {
-        "csv": "638788305f5aed1f4365513493d75cbd6bd5577555039dd55497cf9f2daaacd9",
-        "log": "3860f8e88bd1193385ec91e5a9ae08cb01b21d16facd0314db9d9e9a36729b99",
-        "lockstep_log": "3c9b5092c72d6848304475f6b0b12d545edf7bce24f10b5115cd369013d86c7b",
+        "csv": "f9d3dfe19ccae4701126d178187fc1f3c9420020945d976fd1b478c986561940",
+        "log": "af7039bc472197f1fc6b75ff55e0557cfc43d246ff380aa85fceeb9e84f10f09",
+        "lockstep_log": "1b7316ea160065910c5fe55b46a088a45d94847f553da73bc397fede22267123",
     },
     "synergy": {
-        "csv": "ecd1b313b76dd956b311bb9b53f0a88952344df162c345876610f227d31e6aaf",
-        "log": "fa0f719aa509793ab7ed4f82df21e0ce1791324ec6643bd31f8dd30a3e998ce5",
-        "lockstep_log": "c8b31c4d3466a808603cb4e369a0e2d752517d7feb416bc20d3abb86432cba69",
+        "csv": "ab4ddd6a60585427081fb399284bc2c551c0db7d9757165e7b37e888fb4b6c6c",
+        "log": "002ded5ede3db72c2460ed34f4b98ece6c9ab6133d4b7303331dd62c5c0784ef",
+        "lockstep_log": "ae04973e655f594d7a1fabae7c2b4918049333a2e9adfa5c2a17d9281e206f54",
     },
 }
 
@@ -61,6 +71,6 @@ PAPER = {
 # 30 mode switches, the two Charging entries on a rolling car gone, the
 # largest jerk 45.5 -> 9.8 m/s^3. The paper's three runs are the same bits.
 UDDS = {
-    "csv": "e25c8213b421bbe6b5fba0a449c742e5aefeb1d657f0719abe48386551c910c4",
-    "lockstep_log": "bae3ac780da5efd852a69965061e06836214a96864e1e9f8d372194db07c1079",
+    "csv": "2683a38a71e12d4f7210c334232de25e6a26e8f870606b1b61ef8bc5c82a709a",
+    "lockstep_log": "8e728c40376a786abd37e640b9e914c6b325f7442d36a73a57a1fb97533ed08a",
 }

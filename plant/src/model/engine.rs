@@ -9,8 +9,6 @@ use crate::units::{RPM_PER_RAD_S, rad_s_to_rpm};
 pub(super) struct EngineTerm {
     /// Brake torque on the crankshaft, with its slope (implicit).
     pub lin: Lin,
-    /// Brake torque at the step's start.
-    pub torque_nm: f64,
     /// Throttle after the idle governor.
     pub throttle_pct: f64,
 }
@@ -186,7 +184,6 @@ impl Plant {
         let t = self.engine_at(v[ENGINE], pedal_pct, ignition, cranking);
         EngineTerm {
             lin: Lin { g: Dir::unit(ENGINE), f0: t.torque_nm, df: t.slope_nm_s_per_rad.min(0.0) },
-            torque_nm: t.torque_nm,
             throttle_pct: t.throttle_pct,
         }
     }

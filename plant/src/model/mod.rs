@@ -461,7 +461,13 @@ impl Plant {
         next.v = [v1[0], v1[1], v1[2], v1[3], v1[4], v1[5]];
         next.shaft_twist_rad = s0.shaft_twist_rad + dt_s * t.driveline.shaft_direction().dot(&vm);
         next.soc = (s0.soc - currents.battery_a * dt_s * self.d.soc_per_coulomb).clamp(0.0, 1.0);
-        let fuel_rate = self.fuel_rate_g_per_s(v[ENGINE], t.engine.torque_nm, t.engine.throttle_pct);
+        // fuel at the point the engine's work is booked at (its applied
+        // torque, the midpoint speed): fuel over work (Table 2's g/kWh) is
+        // the BSFC map's there, and the rule is second order in dt. At the
+        // step's start (first order) a 10 ms step put UDDS's fuel 0.63 %
+        // above the 1 ms step's; at this point 0.0003 % (#33,
+        // sim/tests/plant_step.rs)
+        let fuel_rate = self.fuel_rate_g_per_s(vm[ENGINE], t.engine.lin.applied(&dv), t.engine.throttle_pct);
         next.fuel_used_g = s0.fuel_used_g + fuel_rate * dt_s;
         next.distance_m = s0.distance_m + vm[BODY] * dt_s;
         next.time_s = s0.time_s + dt_s;
