@@ -95,6 +95,44 @@ def drivability(path):
     }
 
 
+def test_the_plant_step_and_the_time_series_as_asked(hev, tmp_path):
+    """#33: `hev cycles` runs the 10 ms plant step unless told otherwise, its
+    series at the period and in the format asked (Parquet read by polars),
+    or none; the summary is the same whatever the series; the 1 ms reference
+    is `--step-ms 1`; a step or a period that is not allowed is a usage
+    error naming it."""
+    import polars as pl
+
+    def cycles(out, *args):
+        r = subprocess.run([hev, "cycles", "udds", "--out", str(tmp_path / out), *args], capture_output=True,
+                           text=True, timeout=600)
+        assert r.returncode == 0, r.stderr
+        return r, {x["powertrain"]: x for x in csv.DictReader(open(tmp_path / out / "cycles.csv"))}
+
+    r, parquet = cycles("p", "--series", "parquet", "--sample-ms", "100")
+    assert "plant step 10 ms" in r.stderr, r.stderr
+    t = pl.read_parquet(tmp_path / "p" / "udds-hybrid.parquet")
+    assert t.height == 13691 and t.columns[0] == "time_s", t.shape
+    steps = t["time_s"].diff().drop_nulls()
+    assert (steps - 0.1).abs().max() < 1e-9, steps.describe()
+    assert abs(t["fuel_used_g"][-1] - float(parquet["hybrid"]["fuel_g"])) <= 0.005  # cycles.csv: 2 decimals
+    _, none = cycles("n", "--series", "none")
+    assert not list((tmp_path / "n").glob("udds-*")), list((tmp_path / "n").iterdir())
+    assert none == parquet, "the summary does not depend on the series"
+    r, reference = cycles("r", "--step-ms", "1", "--series", "none")
+    assert "plant step 1 ms" in r.stderr, r.stderr
+    for car in ("hybrid", "conventional"):
+        fast, ref = float(none[car]["fuel_g"]), float(reference[car]["fuel_g"])
+        assert abs(fast - ref) < 0.005 * ref, (car, fast, ref)
+    # two runs, not one twice (the hybrid's differ by 3 mg, under cycles.csv's 10 mg)
+    assert none["conventional"]["fuel_g"] != reference["conventional"]["fuel_g"]
+    for args, needle in ((["--step-ms", "3"], "plant step 3 ms"), (["--sample-ms", "15"], "15 ms"),
+                         (["--step-ms", "5", "--set", "solver.step_s=0.002"], "plant step given twice")):
+        r = subprocess.run([hev, "cycles", "udds", "--out", str(tmp_path / "x"), *args], capture_output=True,
+                           text=True, timeout=60)
+        assert r.returncode == 2 and needle in r.stderr, (args, r.returncode, r.stderr)
+
+
 def test_run_follows_a_trace_file(hev, tmp_path):
     trace = tmp_path / "hill.csv"
     trace.write_text("time_s,speed_mps\n0,0\n5,0\n15,10\n40,10\n50,0\n60,0\n")

@@ -31,10 +31,19 @@ def hev_runs(hev, tmp_path_factory):
     return out
 
 
-@pytest.mark.parametrize("name", PAPER_RUNS)
-def test_a_run_equals_hev_run(name, hev_runs):
-    r = hevrig.run(name)
-    csv = hev_runs / f"{name}.csv"
+@pytest.fixture(scope="module")
+def hev_runs_fast(hev, tmp_path_factory):
+    out = tmp_path_factory.mktemp("hev-run-fast")
+    subprocess.run([hev, "run", "all", "--out", str(out), "--step-ms", "10"], check=True, capture_output=True)
+    return out
+
+
+@pytest.mark.parametrize("name, step_ms", [*((n, 1) for n in PAPER_RUNS), *((n, None) for n in PAPER_RUNS)])
+def test_a_run_equals_hev_run(name, step_ms, hev_runs, hev_runs_fast):
+    """At the reference step, `hev run`'s own (the vehicle file's 1 ms); by
+    default, the fast step's, `hev run --step-ms 10`'s (#33)."""
+    r = hevrig.run(name, step_ms=step_ms)
+    csv = (hev_runs if step_ms == 1 else hev_runs_fast) / f"{name}.csv"
     header = csv.read_text().split("\n", 1)[0].split(",")
     expected = pl.read_csv(csv, schema={c: pl.Float64 for c in header})
     assert r.timeseries.columns == expected.columns
@@ -45,6 +54,21 @@ def test_a_run_equals_hev_run(name, hev_runs):
     assert r.summary["soc_end_pct"] == expected["soc_pct"][-1]
     assert r.summary["scenario"] == name
     assert r.to_pandas().shape == (expected.height, len(expected.columns))
+
+
+def test_the_time_series_at_the_period_asked_or_none():
+    """#33: every k-th tick's sample, the same values; None: no series and
+    the same summary (what a sweep takes)."""
+    full = hevrig.run("engine-drive", set={"scenario.duration_s": 4})
+    coarse = hevrig.run("engine-drive", set={"scenario.duration_s": 4}, sample_ms=100)
+    bare = hevrig.run("engine-drive", set={"scenario.duration_s": 4}, sample_ms=None)
+    assert full.timeseries.height == 401 and coarse.timeseries.height == 41
+    assert coarse.timeseries.equals(full.timeseries.gather_every(10))
+    assert bare.timeseries is None and bare.summary == full.summary == coarse.summary
+    assert "no samples" in repr(bare)
+    for bad in (15, 0, -10, 2.5):
+        with pytest.raises(hevrig.ParameterError, match="sample_ms"):
+            hevrig.run("engine-drive", set={"scenario.duration_s": 1}, sample_ms=bad)
 
 
 def test_overrides_change_the_run_and_the_vehicle_api():
@@ -76,6 +100,10 @@ def test_overrides_change_the_run_and_the_vehicle_api():
         (lambda: hevrig.run("synergy", set={"scenario.name": "x"}), hevrig.ParameterError, "scenario.name"),
         (lambda: hevrig.run("no-such-run"), hevrig.ScenarioError, "no-such-run"),
         (lambda: hevrig.run("synergy", set=[("vehicle.mass_kg", 1)]), hevrig.ParameterError, "mapping"),
+        (lambda: hevrig.run("synergy", step_ms=3), hevrig.ParameterError, "plant step 3 ms"),
+        (lambda: hevrig.run("synergy", step_ms=2.5), hevrig.ParameterError, "step_ms"),
+        (lambda: hevrig.run("synergy", step_ms=5, set={"solver.step_s": 0.002}), hevrig.ParameterError,
+         "plant step given twice"),
         (lambda: hevrig.Vehicle.load("/nonexistent/car.toml"), hevrig.ParameterError, "/nonexistent/car.toml"),
         (lambda: hevrig.Vehicle.paper().with_(vehicle__mass_kg="heavy"), hevrig.ParameterError, "mass_kg"),
         (lambda: hevrig.Vehicle.paper()["vehicle.nope"], hevrig.ParameterError, "vehicle.nope"),

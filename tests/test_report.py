@@ -121,6 +121,10 @@ def test_report_renders_the_records_it_is_given_without_simulating(hev, tmp_path
     (res / "cycles" / "cycles.json").unlink()
     r = subprocess.run([hev, "report", "--results", str(res), "--out", str(out)], capture_output=True, text=True)
     assert r.returncode != 0 and "cycles.json" in r.stderr, r.stderr
+    # cycles recorded without their time series: refused, saying which to write
+    subprocess.run([hev, "cycles", "--series", "none", "--out", str(res / "cycles")], capture_output=True, check=True)
+    r = subprocess.run([hev, "report", "--results", str(res), "--out", str(out)], capture_output=True, text=True)
+    assert r.returncode != 0 and "--series none" in r.stderr and "--series csv" in r.stderr, r.stderr
     # a vehicle of its own does not apply to recorded runs
     r = subprocess.run([hev, "report", "--results", str(res), "--set", "psd.ring_to_sun_ratio=2.5"],
                        capture_output=True, text=True)

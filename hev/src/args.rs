@@ -1,7 +1,7 @@
 //! Arguments shared by the commands, and the value parsers that check a
 //! range once, where clap reads it (a value out of range is a usage error,
 //! exit 2, naming the option).
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use hev_plant::VehicleParams;
@@ -31,6 +31,76 @@ impl VehicleArgs {
             sets.push(format!("psd.ring_to_sun_ratio={xi:?}"));
         }
         Ok(hev_plant::load::load_vehicle(self.vehicle.as_deref(), &sets)?)
+    }
+}
+
+/// What a run's time series is written as.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SeriesFormat {
+    /// CSV, every float in its shortest round-trip form (the report reads it).
+    Csv,
+    /// Parquet, one DOUBLE column per CSV column (polars, pandas, DuckDB).
+    Parquet,
+    /// None: the summary only.
+    None,
+}
+
+/// A run's time series: how often, and as what.
+#[derive(clap::Args)]
+pub struct SeriesArgs {
+    /// The time series' sample period, ms: a multiple of the ECU's 10 ms
+    /// (default 10: every tick). The summary is the same at any period.
+    #[arg(long, default_value_t = 10, value_parser = sample_ms)]
+    pub sample_ms: u64,
+    /// The time series as csv (default), parquet, or none.
+    #[arg(long, value_enum, default_value = "csv")]
+    pub series: SeriesFormat,
+}
+
+fn sample_ms(s: &str) -> Result<u64, String> {
+    let ms: u64 = s.trim().parse().map_err(|_| format!("{s:?} is not a whole number of ms"))?;
+    if ms == 0 || !ms.is_multiple_of(10) || ms > 3_600_000 {
+        return Err(format!("{ms} ms: the samples are the ECU's 10 ms ticks; give a multiple of 10 up to an hour"));
+    }
+    Ok(ms)
+}
+
+impl Default for SeriesArgs {
+    /// Every tick, as CSV (what the report reads).
+    fn default() -> Self {
+        SeriesArgs { sample_ms: 10, series: SeriesFormat::Csv }
+    }
+}
+
+impl SeriesArgs {
+    /// Writes `samples` (one per 10 ms tick) as `dir/stem.csv` or
+    /// `.parquet`, every `sample_ms`; returns the file's name ("" for none).
+    pub fn write(&self, dir: &Path, stem: &str, samples: &[hev_plant::Sample]) -> Result<String, CliError> {
+        let every = usize::try_from(self.sample_ms / 10).unwrap_or(usize::MAX);
+        match self.series {
+            SeriesFormat::None => Ok(String::new()),
+            SeriesFormat::Csv => {
+                let name = format!("{stem}.csv");
+                let path = dir.join(&name);
+                let mut w = crate::error::create(&path)?;
+                let rows = samples.iter().step_by(every);
+                (|| -> std::io::Result<()> {
+                    use std::io::Write as _;
+                    writeln!(w, "{}", hev_plant::runs::CSV_HEADER)?;
+                    for s in rows {
+                        hev_plant::runs::write_csv_row(&mut w, s)?;
+                    }
+                    w.flush()
+                })()
+                .map_err(|source| CliError::Output { path, source })?;
+                Ok(name)
+            }
+            SeriesFormat::Parquet => {
+                let name = format!("{stem}.parquet");
+                hev_sweep::table::write_series(&dir.join(&name), samples.iter().step_by(every))?;
+                Ok(name)
+            }
+        }
     }
 }
 

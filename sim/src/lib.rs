@@ -25,6 +25,7 @@ pub mod pacing;
 pub mod plant_node;
 pub mod results;
 pub mod scenario;
+pub mod step;
 pub mod trace;
 pub mod uds_client;
 
@@ -38,6 +39,21 @@ pub enum SimError {
     Step {
         /// The vehicle file's step.
         step_s: f64,
+    },
+    /// A plant step that is not held to the reference's answers.
+    #[error(
+        "plant step {step_ms} ms: not one of the validated steps (1, 2, 5, 10 ms), which divide the ECU's 10 ms \
+         task and hold the 1 ms reference's figures (docs/speed.md)"
+    )]
+    StepNotValidated {
+        /// The step asked for.
+        step_ms: u64,
+    },
+    /// The step given twice, as `--step-ms` and as an override.
+    #[error("plant step given twice: --step-ms {step_ms} and --set solver.step_s=...; give one")]
+    StepTwice {
+        /// The step asked for.
+        step_ms: u64,
     },
     /// The plant refused a step.
     #[error("plant at {t_ms} ms: {source}")]

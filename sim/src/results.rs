@@ -153,6 +153,14 @@ impl Series {
     /// A record's series: its samples CSV (in `dir`) and its mode changes.
     pub fn load(dir: &Path, csv: &str, changes: &[ModeChange]) -> Result<Self, ResultsError> {
         let path = dir.join(csv);
+        if !csv.ends_with(".csv") {
+            let what = if csv.is_empty() {
+                "time series (written with --series none)".into()
+            } else {
+                format!("CSV time series ({csv} is not one)")
+            };
+            return Err(ResultsError::Missing { path, what, hint: SERIES_HINT });
+        }
         let f = std::fs::File::open(&path).map_err(|source| ResultsError::Io { path: path.clone(), source })?;
         let samples =
             read_csv(std::io::BufReader::new(f)).map_err(|source| ResultsError::Csv { path: path.clone(), source })?;
@@ -352,6 +360,7 @@ pub struct PaperResults {
     pub checks: Vec<Check>,
 }
 
+const SERIES_HINT: &str = "the report reads the CSVs `hev run` and `hev cycles` write with --series csv (the default)";
 const RUNS_HINT: &str = "`hev run all --out DIR` writes every run the report needs";
 const CYCLES_HINT: &str = "`hev cycles udds hwfet --out DIR` writes the cycles the report needs";
 

@@ -26,6 +26,11 @@ pub struct RunSpec {
     /// The swept keys' values (the table's parameter columns); also in `sets`.
     #[serde(default)]
     pub swept: Vec<(String, f64)>,
+    /// The plant's step, ms (one of `hev_sim::step::VALIDATED_STEPS_MS`).
+    /// None: `hev_sim::step::FAST_STEP_MS`, unless `sets` set
+    /// `solver.step_s` (then that).
+    #[serde(default)]
+    pub step_ms: Option<u64>,
 }
 
 /// The summary figures of a row, in column order. Each is `None` where it
@@ -140,14 +145,17 @@ type SplitSets<'a> = (Vec<String>, Vec<(&'a str, &'a str)>, Vec<(&'a str, &'a st
 impl RunSpec {
     /// A run of `scenario` with `sets`.
     pub fn new(scenario: &str, vehicle: Option<PathBuf>, sets: Vec<(String, String)>) -> Self {
-        RunSpec { scenario: scenario.to_string(), vehicle, sets, swept: Vec::new() }
+        RunSpec { scenario: scenario.to_string(), vehicle, sets, swept: Vec::new(), step_ms: None }
     }
 
     /// The run's key: a hash of the scenario, the vehicle file's contents
-    /// (not its path) and the overrides sorted by key, as 16 hex digits.
-    /// Equal parameters give equal keys, on any machine.
+    /// (not its path), the plant's step and the overrides sorted by key, as
+    /// 16 hex digits. Equal parameters give equal keys, on any machine.
+    /// (Version 2: the step is in it, and a run without one takes the fast
+    /// step, #33.)
     pub fn key(&self) -> String {
-        let mut h = fnv1a(b"hevrig-run-1\n", 0xCBF2_9CE4_8422_2325);
+        let mut h = fnv1a(b"hevrig-run-2\n", 0xCBF2_9CE4_8422_2325);
+        h = fnv1a(self.step_ms.map_or_else(|| "step=default\n".to_string(), |ms| format!("step={ms}\n")).as_bytes(), h);
         h = fnv1a(self.scenario.as_bytes(), h);
         h = fnv1a(b"\nvehicle=", h);
         match &self.vehicle {
@@ -189,6 +197,8 @@ impl RunSpec {
     pub fn prepare(&self) -> Result<(VehicleParams, Calibration, Scenario), RunError> {
         let (vehicle_sets, cal_sets, sc_sets) = self.split_sets();
         let params = hev_plant::load::load_vehicle(self.vehicle.as_deref(), &vehicle_sets)
+            .map_err(|e| RunError::Parameter(e.to_string()))?;
+        let params = hev_sim::step::choose(&params, self.step_ms, &vehicle_sets)
             .map_err(|e| RunError::Parameter(e.to_string()))?;
         let mut sc = Scenario::load(&self.scenario).map_err(|e| RunError::Scenario(e.to_string()))?;
         for (field, v) in sc_sets {
@@ -369,6 +379,8 @@ mod tests {
         assert_eq!(a.key(), b.key());
         assert_ne!(a.key(), spec(&[("vehicle.mass_kg", "1301"), ("scenario.duration_s", "1")]).key());
         assert_ne!(a.key(), RunSpec { scenario: "synergy".into(), ..a.clone() }.key());
+        assert_ne!(a.key(), RunSpec { step_ms: Some(1), ..a.clone() }.key());
+        assert_ne!(a.key(), RunSpec { step_ms: Some(10), ..a.clone() }.key());
         assert_eq!(a.key().len(), 16);
     }
 
@@ -421,6 +433,7 @@ mod tests {
         assert_eq!(m("tracking_violations"), None, "no cycle, no tracking");
         let (params, _, sc) = ok.prepare().unwrap();
         assert_eq!((params.vehicle.mass_kg, sc.duration_s), (1300.0, 0.5), "the overrides are applied");
+        assert_eq!(params.solver.step_s, 0.01, "the fast step by default");
         let plain = closed_loop::run(&sc, &params, None, false).unwrap();
         assert_eq!(m("frames").unwrap(), plain.frames as f64);
         assert_eq!(m("fuel_used_g").unwrap(), summarise(&plain.result).fuel_used_g);
@@ -431,5 +444,17 @@ mod tests {
         assert!(cal.error.as_deref().unwrap().contains("calibration.soc_target_pct"), "{:?}", cal.error);
         let soc = row(&spec(&[("scenario.initial_soc_pct", "120")]), &columns);
         assert!(soc.error.as_deref().unwrap().contains("initial_soc_pct"), "{:?}", soc.error);
+        let step = row(&RunSpec { step_ms: Some(3), ..ok.clone() }, &columns);
+        assert!(step.error.as_deref().unwrap().contains("plant step 3 ms"), "{:?}", step.error);
+    }
+
+    #[test]
+    fn the_step_is_the_fast_one_the_asked_one_or_the_sets_one() {
+        let step = |r: &RunSpec| r.prepare().unwrap().0.solver.step_s;
+        assert_eq!(step(&spec(&[])), 0.01);
+        assert_eq!(step(&RunSpec { step_ms: Some(1), ..spec(&[]) }), 0.001);
+        assert_eq!(step(&spec(&[("solver.step_s", "0.002")])), 0.002);
+        let twice = RunSpec { step_ms: Some(5), ..spec(&[("solver.step_s", "0.002")]) };
+        assert!(twice.prepare().is_err());
     }
 }

@@ -3,6 +3,7 @@
 //! ```toml
 //! scenarios = ["engine-drive", "udds"]     # built-in names or files
 //! vehicle = "my-car.toml"                  # optional, relative to this file
+//! step_ms = 1                              # optional: the plant's step, ms (default 10)
 //! [set]                                    # fixed overrides, every run
 //! "scenario.duration_s" = 20
 //! [grid]                                   # every combination
@@ -51,6 +52,8 @@ struct SpecFile {
     grid: BTreeMap<String, Vec<f64>>,
     #[serde(default)]
     lhs: Option<LhsFile>,
+    #[serde(default)]
+    step_ms: Option<u64>,
 }
 
 #[derive(Deserialize)]
@@ -75,6 +78,8 @@ pub struct SweepSpec {
     pub keys: Vec<String>,
     /// The points: one value per key each.
     pub points: Vec<Vec<f64>>,
+    /// The plant's step, ms ([`RunSpec::step_ms`]).
+    pub step_ms: Option<u64>,
 }
 
 impl SweepSpec {
@@ -142,7 +147,10 @@ impl SweepSpec {
         if let Some(k) = fixed.iter().map(|(k, _)| k).find(|k| keys.contains(k)) {
             return Err(bad(format!("{k}: both fixed in [set] and swept")));
         }
-        Ok(SweepSpec { scenarios: f.scenarios, vehicle, fixed, keys, points })
+        if let Some(ms) = f.step_ms.filter(|ms| !hev_sim::step::VALIDATED_STEPS_MS.contains(ms)) {
+            return Err(bad(hev_sim::SimError::StepNotValidated { step_ms: ms }.to_string()));
+        }
+        Ok(SweepSpec { scenarios: f.scenarios, vehicle, fixed, keys, points, step_ms: f.step_ms })
     }
 
     /// Reads and parses a sweep file.
@@ -170,6 +178,7 @@ impl SweepSpec {
                     vehicle: self.vehicle.clone(),
                     sets,
                     swept: self.keys.iter().cloned().zip(p.iter().copied()).collect(),
+                    step_ms: self.step_ms,
                 });
             }
         }
@@ -303,6 +312,7 @@ mod tests {
                 "both fixed",
             ),
             ("scenarios = [\"recharge\"]\nspeed = 3", "unknown field"),
+            ("scenarios = [\"recharge\"]\nstep_ms = 3", "plant step 3 ms"),
             (
                 "scenarios = [\"recharge\"]\n[grid]\n\"vehicle.mass_kg\" = [1,2,3,4,5,6,7,8,9,10,11]\n\"vehicle.drag_coefficient\" = [1,2,3,4,5,6,7,8,9,10,11]\n\"psd.ring_to_sun_ratio\" = [1,2,3,4,5,6,7,8,9,10,11]\n\"scenario.grade_pct\" = [1,2,3,4,5,6,7,8,9,10,11]\n\"scenario.wind_speed_mps\" = [1,2,3,4,5,6,7,8,9,10,11]\n\"scenario.initial_soc_pct\" = [1,2,3,4,5,6,7,8,9,10,11]",
                 "more than 1000000 runs",
@@ -313,6 +323,14 @@ mod tests {
                 parse(text).map(|s| format!("accepted, {} points", s.points.len())).unwrap_or_else(|e| e.to_string());
             assert!(e.starts_with("s.toml: ") && e.contains(needle), "{text:?} gave {e:?}, not {needle:?}");
         }
+    }
+
+    #[test]
+    fn the_step_goes_to_every_run() {
+        let s = parse("step_ms = 1\nscenarios = [\"recharge\", \"udds\"]\n[grid]\n\"vehicle.mass_kg\" = [1100, 1200]")
+            .unwrap();
+        assert!(s.runs().iter().all(|r| r.step_ms == Some(1)) && s.runs().len() == 4);
+        assert!(parse("scenarios = [\"recharge\"]").unwrap().runs().iter().all(|r| r.step_ms.is_none()));
     }
 
     #[test]

@@ -147,6 +147,37 @@ pub fn write(out: &Path, columns: &[String], rows: &[Row]) -> Result<(), TableEr
     std::fs::rename(&tmp, out).map_err(|e| file_error(out, e))
 }
 
+/// Writes a run's time series as Parquet: one required DOUBLE column per
+/// name of `hev_plant::runs::CSV_HEADER`, one row per sample (the CSV's
+/// values, the same bits). Atomically, as [`write`].
+pub fn write_series<'a>(
+    out: &Path,
+    samples: impl Iterator<Item = &'a hev_plant::Sample> + Clone,
+) -> Result<(), TableError> {
+    let tmp = out.with_extension("parquet.partial");
+    let names: Vec<&str> = hev_plant::runs::CSV_HEADER.split(',').collect();
+    let fields = names.iter().map(|n| Arc::new(double_column(n, Repetition::REQUIRED))).collect();
+    let schema = Type::group_type_builder("series").with_fields(fields).build().expect("the series schema");
+    let file = File::create(&tmp).map_err(|e| file_error(&tmp, e))?;
+    let props = Arc::new(
+        WriterProperties::builder().set_created_by(format!("hev-sweep {}", env!("CARGO_PKG_VERSION"))).build(),
+    );
+    let mut w = SerializedFileWriter::new(file, Arc::new(schema), props).map_err(|e| file_error(&tmp, e))?;
+    let mut group = w.next_row_group().map_err(|e| file_error(&tmp, e))?;
+    for i in 0..names.len() {
+        let values: Vec<f64> = samples.clone().map(|s| hev_plant::runs::csv_values(s)[i]).collect();
+        let mut cw = group
+            .next_column()
+            .map_err(|e| file_error(&tmp, e))?
+            .ok_or_else(|| file_error(&tmp, "schema and columns disagree"))?;
+        cw.typed::<DoubleType>().write_batch(&values, None, None).map_err(|e| file_error(&tmp, e))?;
+        cw.close().map_err(|e| file_error(&tmp, e))?;
+    }
+    group.close().map_err(|e| file_error(&tmp, e))?;
+    w.close().map_err(|e| file_error(&tmp, e))?;
+    std::fs::rename(&tmp, out).map_err(|e| file_error(out, e))
+}
+
 /// Reads a table written by [`write`] for a sweep with these parameter
 /// columns (another sweep's table is refused, naming both).
 pub fn read(path: &Path, columns: &[String]) -> Result<Vec<Row>, TableError> {
@@ -200,6 +231,49 @@ mod tests {
                 .collect(),
             mode_sequence: error.is_none().then(|| "STARTUP > CHARGING".to_string()),
         }
+    }
+
+    #[test]
+    fn a_series_reads_back_as_its_csv_values() {
+        let dir = std::env::temp_dir().join(format!("hev-sweep-series-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("s.parquet");
+        let mut plant = hev_plant::Plant::new(hev_plant::VehicleParams::paper());
+        let act = hev_plant::Actuators { throttle_pct: 30.0, ignition_on: true, ..Default::default() };
+        let mut samples = Vec::new();
+        for _ in 0..50 {
+            plant.advance(&act, &hev_plant::Environment::default()).unwrap();
+            samples.push(plant.sample());
+        }
+        write_series(&path, samples.iter().step_by(2)).unwrap();
+        let reader = SerializedFileReader::new(File::open(&path).unwrap()).unwrap();
+        let names: Vec<String> =
+            reader.metadata().file_metadata().schema_descr().columns().iter().map(|c| c.name().to_string()).collect();
+        assert_eq!(names.join(","), hev_plant::runs::CSV_HEADER);
+        let rows: Vec<Vec<f64>> = reader
+            .get_row_iter(None)
+            .unwrap()
+            .map(|r| {
+                r.unwrap()
+                    .get_column_iter()
+                    .map(|(_, f)| match f {
+                        Field::Double(x) => *x,
+                        other => panic!("{other:?}"),
+                    })
+                    .collect()
+            })
+            .collect();
+        assert_eq!(rows.len(), 25, "every other sample");
+        for (row, s) in rows.iter().zip(samples.iter().step_by(2)) {
+            let want = hev_plant::runs::csv_values(s);
+            assert!(row.iter().zip(&want).all(|(a, b)| a.to_bits() == b.to_bits()), "{row:?} vs {want:?}");
+        }
+        assert!(
+            rows[1][0] > rows[0][0] && rows[24][0] > 0.04,
+            "the time runs: {:?}",
+            rows.iter().map(|r| r[0]).collect::<Vec<_>>()
+        );
+        std::fs::remove_dir_all(dir).unwrap();
     }
 
     #[test]

@@ -5,8 +5,8 @@ use hev_plant::VehicleParams;
 
 use hev_sim::results::{self, CycleRecord, CycleResults, FuelBasis};
 
-use crate::args::{VehicleArgs, equivalence_factor, soc_pct};
-use crate::error::{CliError, create_dir, write_samples};
+use crate::args::{SeriesArgs, VehicleArgs, equivalence_factor, soc_pct};
+use crate::error::{CliError, create_dir};
 
 /// Fuel economy on the EPA's cycles: UDDS (city) and HWFET (highway).
 ///
@@ -30,13 +30,33 @@ pub struct Args {
     /// Folder for the CSVs.
     #[arg(long, default_value = "out")]
     out: PathBuf,
+    /// The plant's step, ms: 1 (the reference, the vehicle file's), 2, 5 or
+    /// 10 (default, unless --set solver.step_s gives one), each held to the
+    /// reference's figures (docs/speed.md).
+    #[arg(long)]
+    step_ms: Option<u64>,
+    #[command(flatten)]
+    series: SeriesArgs,
     #[command(flatten)]
     vehicle: VehicleArgs,
 }
 
 /// Runs it.
 pub fn exec(a: Args) -> Result<(), CliError> {
-    run_cycles(&a.cycles, a.initial_soc_pct, a.ecms_equivalence_factor, &a.out, &a.vehicle.load()?).map(|_| ())
+    let params = hev_sim::step::choose(&a.vehicle.load()?, a.step_ms, &a.vehicle.sets)
+        .map_err(|e| CliError::Usage(e.to_string()))?;
+    let step_ms = params.solver.step_s * 1000.0 / f64::from(params.solver.substeps);
+    eprintln!("  plant step {step_ms} ms");
+    run_cycles(&a.cycles, a.initial_soc_pct, a.ecms_equivalence_factor, &a.out, &params, &a.series)?;
+    if step_ms > 1.0 + 1e-9 {
+        // the fuel figures hold at every validated step; drivability's transients do not
+        println!(
+            "plant step {step_ms} ms: fuel, SOC and tracking as the 1 ms reference's (within 0.5 %); jerk and band slip \
+             are smoothed by the step (UDDS's peak jerk 9 % lower at 10 ms, 4 % at 5 ms, 1 % at 2 ms: docs/speed.md): \
+             --step-ms 1 for drivability"
+        );
+    }
+    Ok(())
 }
 
 /// Runs every car on every cycle into `out`: each run's CSV, the table,
@@ -47,6 +67,7 @@ pub fn run_cycles(
     ecms_factor: Option<f64>,
     out: &Path,
     params: &VehicleParams,
+    series: &SeriesArgs,
 ) -> Result<CycleResults, CliError> {
     use hev_sim::cycle_results::{self, Powertrain};
     let traces = cycles
@@ -65,15 +86,13 @@ pub fn run_cycles(
                 cal.ecms.equivalence_factor = f as f32;
             }
             let (res, r) = cycle_results::run_calibrated(&sc, p, cal, params, &basis)?;
-            let csv_name = format!("{}-{}.csv", c.name, p.name());
-            let csv = out.join(&csv_name);
-            write_samples(&csv, &r.result.samples)?;
+            let csv_name = series.write(out, &format!("{}-{}", c.name, p.name()), &r.result.samples)?;
             eprintln!(
-                "  {} {}: {:.0}x real time, csv {}",
+                "  {} {}: {:.0}x real time, series {}",
                 c.name,
                 p.name(),
                 sc.duration_s / t0.elapsed().as_secs_f64(),
-                csv.display()
+                if csv_name.is_empty() { "none".into() } else { out.join(&csv_name).display().to_string() }
             );
             let modes = results::mode_changes(&r.result.samples, &r.modes);
             records.push(CycleRecord { result: res, samples_csv: csv_name, modes });

@@ -52,7 +52,8 @@ pub fn exec(a: Args) -> Result<(), CliError> {
             // the same runs as `hev run all` and `hev cycles`, recorded
             let params = a.vehicle.load()?;
             let dir = a.out.join("results");
-            crate::cmd::run::closed_loop_runs("all", &dir, None, false, &params)?;
+            let series = crate::args::SeriesArgs::default();
+            crate::cmd::run::closed_loop_runs("all", &dir, None, false, &params, &series)?;
             let cycles = hev_report::cycles::CYCLES.map(String::from);
             crate::cmd::cycles::run_cycles(
                 &cycles,
@@ -60,6 +61,7 @@ pub fn exec(a: Args) -> Result<(), CliError> {
                 None,
                 &dir.join("cycles"),
                 &params,
+                &series,
             )?;
             dir
         }

@@ -10,7 +10,7 @@ use hev_sim::open_loop::PaperRun;
 use hev_sim::results::{self, FuelBasis, PaperResults, RunRecord, Verdict};
 use hev_sim::scenario::{BUILT_IN, Scenario};
 
-use crate::args::{ClockArgs, VehicleArgs, sim_length_s};
+use crate::args::{ClockArgs, SeriesArgs, VehicleArgs, sim_length_s};
 use crate::error::{CliError, create, create_dir, write_samples};
 use crate::summary::{SUMMARY_FOOTER, SUMMARY_HEADER, summary_line};
 
@@ -47,6 +47,13 @@ pub struct Args {
     /// The interface named on the trace's lines (where a replay goes).
     #[arg(long, default_value = "vcan0")]
     channel: String,
+    /// The plant's step, ms: 1, 2, 5 or 10, each held to the reference's
+    /// figures (docs/speed.md). Default: the vehicle file's (the paper's
+    /// car: 1 ms, the reference, whose traces and CSVs are pinned).
+    #[arg(long)]
+    step_ms: Option<u64>,
+    #[command(flatten)]
+    series: SeriesArgs,
     #[command(flatten)]
     clock: ClockArgs,
     #[command(flatten)]
@@ -56,11 +63,17 @@ pub struct Args {
 /// Runs it.
 pub fn exec(a: Args) -> Result<(), CliError> {
     let params = a.vehicle.load()?;
+    let params = match a.step_ms {
+        Some(ms) => {
+            hev_sim::step::choose(&params, Some(ms), &a.vehicle.sets).map_err(|e| CliError::Usage(e.to_string()))?
+        }
+        None => params,
+    };
     if a.open_loop {
         return run_open_loop(&a.scenario, &a.out, a.duration_s, &params);
     }
     let trace = a.log.then(|| (a.clock.t0_us(), a.channel.as_str(), a.handshake));
-    closed_loop_runs(&a.scenario, &a.out, trace, a.realtime, &params).map(|_| ())
+    closed_loop_runs(&a.scenario, &a.out, trace, a.realtime, &params, &a.series).map(|_| ())
 }
 
 /// Runs scenarios closed loop into `out`: each run's CSV (and trace), its
@@ -73,6 +86,7 @@ pub fn closed_loop_runs(
     log: Option<(u64, &str, bool)>,
     realtime: bool,
     params: &VehicleParams,
+    series: &SeriesArgs,
 ) -> Result<PaperResults, CliError> {
     let all = which == "all";
     let names: Vec<String> =
@@ -108,9 +122,8 @@ pub fn closed_loop_runs(
             w.flush().map_err(|source| CliError::Output { path: out.join(format!("{}.log", sc.name)), source })?;
         }
         let wall = t0.elapsed().as_secs_f64();
-        let csv_name = format!("{}.csv", sc.name);
+        let csv_name = series.write(out, &sc.name, &r.result.samples)?;
         let csv = out.join(&csv_name);
-        write_samples(&csv, &r.result.samples)?;
         let s = summarise(&r.result);
         let modes: Vec<&str> = r.modes.iter().map(|m| m.name()).collect();
         println!("{}", summary_line(&sc.name, &r.result, &modes, &basis));
@@ -128,12 +141,12 @@ pub fn closed_loop_runs(
             );
         }
         eprintln!(
-            "  {}: {} frames, {:.0}x real time, energy residual {:.1e}, csv {}",
+            "  {}: {} frames, {:.0}x real time, energy residual {:.1e}, series {}",
             sc.name,
             r.frames,
             sc.duration_s / wall,
             s.energy_residual_rel,
-            csv.display()
+            if csv_name.is_empty() { "none".into() } else { csv.display().to_string() }
         );
         if realtime {
             let (p50, p99, max) = r.lateness_us;

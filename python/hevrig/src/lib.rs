@@ -13,6 +13,7 @@ use hev_sweep::{Row, RunError, RunSpec, SweepSpec};
 use pyo3::create_exception;
 use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
+use pyo3::types::PyBytes;
 
 create_exception!(_native, HevError, PyException, "Any error of the rig.");
 create_exception!(
@@ -52,18 +53,40 @@ fn version() -> &'static str {
     env!("CARGO_PKG_VERSION")
 }
 
-/// A run for Python: (summary JSON, CSV column names, one list per column).
-type RunOutput = (String, Vec<&'static str>, Vec<Vec<f64>>);
+/// A run for Python: (summary JSON, CSV column names, one buffer of
+/// native-endian f64 per column (none without a time series), the sample
+/// count). Buffers, not lists: a
+/// list is a Python float object per value (3.3 M on UDDS, most of the
+/// run's time); numpy reads a buffer as it is.
+type RunOutput<'py> = (String, Vec<&'static str>, Vec<Bound<'py, PyBytes>>, usize);
 
 /// A sweep's plan for Python: (parameter columns, (key, run JSON) per run).
 type Plan = (Vec<String>, Vec<(String, String)>);
 
 /// Runs a scenario closed loop (ECU + plant on the in-process bus).
-/// Returns (summary JSON, CSV column names, one list per column).
+/// Returns (summary JSON, CSV column names, one f64 buffer per column, the
+/// sample count).
 #[pyfunction]
-#[pyo3(signature = (scenario, sets, vehicle=None))]
-fn run(py: Python<'_>, scenario: &str, sets: Vec<(String, String)>, vehicle: Option<PathBuf>) -> PyResult<RunOutput> {
-    let spec = run_spec(scenario, sets, vehicle)?;
+#[pyo3(signature = (scenario, sets, vehicle=None, step_ms=None, sample_ms=Some(10)))]
+fn run<'py>(
+    py: Python<'py>,
+    scenario: &str,
+    sets: Vec<(String, String)>,
+    vehicle: Option<PathBuf>,
+    step_ms: Option<u64>,
+    sample_ms: Option<u64>,
+) -> PyResult<RunOutput<'py>> {
+    // the samples are the ECU's 10 ms ticks: every k-th of them, or none
+    let every = match sample_ms {
+        None => None,
+        Some(ms) if ms > 0 && ms.is_multiple_of(10) => Some(usize::try_from(ms / 10).unwrap_or(usize::MAX)),
+        Some(ms) => {
+            return Err(ParameterError::new_err(format!(
+                "sample_ms={ms}: the samples are the ECU's 10 ms ticks; give a multiple of 10, or None for no time series"
+            )));
+        }
+    };
+    let spec = RunSpec { step_ms, ..run_spec(scenario, sets, vehicle)? };
     let outcome = py.detach(|| hev_sweep::run_one(&spec)).map_err(run_error)?;
     let mut summary = serde_json::Map::new();
     summary.insert("key".into(), spec.key().into());
@@ -74,13 +97,18 @@ fn run(py: Python<'_>, scenario: &str, sets: Vec<(String, String)>, vehicle: Opt
     summary.insert("mode_sequence".into(), outcome.mode_sequence.clone().into());
     let names: Vec<&'static str> = hev_plant::runs::CSV_HEADER.split(',').collect();
     let samples = &outcome.closed_loop.result.samples;
-    let mut columns = vec![Vec::with_capacity(samples.len()); names.len()];
-    for s in samples {
+    let Some(every) = every else {
+        return Ok((serde_json::Value::Object(summary).to_string(), names, Vec::new(), 0));
+    };
+    let rows = samples.len().div_ceil(every);
+    let mut columns = vec![Vec::with_capacity(rows * 8); names.len()];
+    for s in samples.iter().step_by(every) {
         for (c, v) in columns.iter_mut().zip(hev_plant::runs::csv_values(s)) {
-            c.push(v);
+            c.extend_from_slice(&v.to_ne_bytes());
         }
     }
-    Ok((serde_json::Value::Object(summary).to_string(), names, columns))
+    let buffers = columns.iter().map(|c| PyBytes::new(py, c)).collect();
+    Ok((serde_json::Value::Object(summary).to_string(), names, buffers, rows))
 }
 
 /// Loads and checks a vehicle (a file, or the paper's) with overrides;

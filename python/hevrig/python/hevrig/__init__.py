@@ -30,6 +30,7 @@ import os
 from pathlib import Path
 from typing import Any, Mapping, Optional, Union
 
+import numpy as np
 import polars as pl
 
 from . import _native
@@ -156,19 +157,22 @@ class Vehicle:
 class Result:
     """A closed-loop run: `summary` (dict) and `timeseries` (polars)."""
 
-    def __init__(self, summary: dict, timeseries: pl.DataFrame):
+    def __init__(self, summary: dict, timeseries: Optional[pl.DataFrame]):
         self.summary = summary
         self.timeseries = timeseries
 
     def to_pandas(self):
         """The time series as a pandas DataFrame (needs pandas and pyarrow)."""
+        if self.timeseries is None:
+            raise ParameterError("this run was made without a time series (sample_ms=None)")
         return self.timeseries.to_pandas()
 
     def __repr__(self) -> str:
         s = self.summary
+        n = "no" if self.timeseries is None else self.timeseries.height
         return (
             f"Result({s['scenario']}: {s['fuel_used_g']:.2f} g, SOC {s['soc_start_pct']:.1f} -> "
-            f"{s['soc_end_pct']:.1f} %, {self.timeseries.height} samples)"
+            f"{s['soc_end_pct']:.1f} %, {n} samples)"
         )
 
 
@@ -176,6 +180,8 @@ def run(
     scenario: str,
     set: Optional[Mapping[str, Any]] = None,
     vehicle: Union[None, PathLike, Vehicle] = None,
+    step_ms: Optional[int] = None,
+    sample_ms: Optional[int] = 10,
 ) -> Result:
     """Runs a scenario closed loop: the ECU firmware and the plant on the
     in-process bus, every frame encoded and E2E-checked, as `hev run`.
@@ -184,6 +190,11 @@ def run(
     or cycle file. `set`: overrides by key — a vehicle file's
     `section.key`, `calibration.<field>`, or `scenario.<field>`
     (initial_soc_pct, duration_s, grade_pct, wind_speed_mps).
+    `step_ms`: the plant's step, 1 (the reference), 2, 5 or 10 (the
+    default, unless `set` has `solver.step_s`), each held to the
+    reference's figures (docs/speed.md). `sample_ms`: the time series'
+    period, a multiple of the ECU's 10 ms; None for none (the summary
+    only, as a sweep takes it: `timeseries` is then None).
     """
     if not isinstance(scenario, (str, os.PathLike)):
         raise ScenarioError(f"scenario must be a name or a path, not {type(scenario).__name__}")
@@ -193,10 +204,19 @@ def run(
         path, sets = vehicle.path, list(vehicle.sets) + sets
     elif vehicle is not None:
         path = os.fspath(vehicle)
-    summary, names, columns = _native.run(os.fspath(scenario), sets, path)
+    for name, v in (("step_ms", step_ms), ("sample_ms", sample_ms)):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int)):
+            raise ParameterError(f"{name} must be an integer number of ms, not {v!r}")
+        if v is not None and v <= 0:
+            raise ParameterError(f"{name}={v}: must be positive")
+    summary, names, buffers, n = _native.run(os.fspath(scenario), sets, path, step_ms, sample_ms)
     s = json.loads(summary)
     order = ["key", "scenario", *_native.metrics(), "mode_sequence"]
-    return Result({k: s[k] for k in order}, pl.DataFrame(dict(zip(names, columns))))
+    if sample_ms is None:
+        return Result({k: s[k] for k in order}, None)
+    # each column a buffer of n native f64, read in place by numpy
+    columns = [pl.Series(name, np.frombuffer(b, dtype=np.float64, count=n)) for name, b in zip(names, buffers)]
+    return Result({k: s[k] for k in order}, pl.DataFrame(columns))
 
 
 def decode(trace_path: PathLike) -> pl.DataFrame:
