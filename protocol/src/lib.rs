@@ -14,6 +14,7 @@
 pub mod busload;
 pub mod e2e;
 mod frame;
+pub mod secoc;
 pub mod signal;
 pub mod slcan;
 

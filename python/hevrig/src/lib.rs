@@ -356,6 +356,44 @@ fn bench_secret() -> Vec<u8> {
     hev_ecu::uds::BENCH_SECRET.to_vec()
 }
 
+fn key16(key: &[u8]) -> PyResult<hev_protocol::secoc::Key> {
+    key.try_into().map_err(|_| ParameterError::new_err(format!("an AES-128 key is 16 bytes, not {}", key.len())))
+}
+
+/// AES-128 CMAC (RFC 4493) of `message`: the primitive SecOC's
+/// authenticator truncates (for checking against another implementation).
+#[pyfunction]
+fn aes_cmac<'py>(py: Python<'py>, key: &[u8], message: &[u8]) -> PyResult<Bound<'py, PyBytes>> {
+    use cmac::Mac;
+    let mut mac = <cmac::Cmac<aes::Aes128> as cmac::digest::KeyInit>::new((&key16(key)?).into());
+    mac.update(message);
+    Ok(PyBytes::new(py, &mac.finalize().into_bytes()))
+}
+
+/// The SecOC secured PDU (profile 1) of `authentic` under `data_id` with
+/// the freshness value (trip, reset, message counters): the payload, the
+/// freshness value's low byte, the CMAC's leftmost 3 bytes.
+#[pyfunction]
+fn secoc_secure<'py>(
+    py: Python<'py>,
+    key: &[u8],
+    data_id: u16,
+    trip: u16,
+    reset: u32,
+    message: u32,
+    authentic: &[u8],
+) -> PyResult<Bound<'py, PyBytes>> {
+    use hev_protocol::secoc::{Freshness, MESSAGE_MAX, RESET_MAX, secure_with};
+    if reset > RESET_MAX || message > MESSAGE_MAX {
+        return Err(ParameterError::new_err(format!(
+            "reset {reset} (at most {RESET_MAX}) or message {message} (at most {MESSAGE_MAX}) out of range"
+        )));
+    }
+    let s = secure_with(&key16(key)?, data_id, Freshness { trip, reset, message }, authentic)
+        .map_err(|e| ParameterError::new_err(format!("{e:?}")))?;
+    Ok(PyBytes::new(py, s.as_bytes()))
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();
@@ -383,6 +421,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
         wrap_pyfunction!(dids, m)?,
         wrap_pyfunction!(dtcs, m)?,
         wrap_pyfunction!(bench_secret, m)?,
+        wrap_pyfunction!(aes_cmac, m)?,
+        wrap_pyfunction!(secoc_secure, m)?,
     ] {
         m.add_function(f)?;
     }

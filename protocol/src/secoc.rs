@@ -1,0 +1,587 @@
+//! AUTOSAR SecOC (SWS Secure Onboard Communication; PRS SecOC Protocol,
+//! "profile 1: 24Bit-CMAC-8Bit-FV"): a truncated AES-128 CMAC (RFC 4493)
+//! over the data ID, the authentic payload and the complete freshness value,
+//! with the freshness value's low 8 bits sent beside it.
+//!
+//! **The secured PDU** (PRS SecOC, "Secured I-PDU"): the authentic payload,
+//! then the truncated freshness value (1 byte), then the truncated
+//! authenticator (the CMAC's leftmost 3 bytes).
+//!
+//! **Data to authenticator** (PRS SecOC, "Authenticator"): the data ID (2
+//! bytes, big-endian), the authentic payload, the complete freshness value (8
+//! bytes, big-endian). The complete value is never sent: the receiver
+//! rebuilds it from its own state and the truncated bits, and a wrong
+//! rebuild (a replay, a forgery) fails the MAC.
+//!
+//! **The freshness value** (SWS SecOC's freshness value manager, "Freshness
+//! Value based on a trip counter, a reset counter and message counters"),
+//! 64 bits, most significant first:
+//!
+//! | bits | field | changes |
+//! |---|---|---|
+//! | 63..48 | trip counter (16 bits) | +1 each key cycle, at the master's start-up; kept in the records |
+//! | 47..28 | reset counter (20 bits) | +1 each reset cycle of the master (its sync message) |
+//! | 27..2 | message counter (26 bits) | +1 each secured PDU sent; 0 when the reset counter moves |
+//! | 1..0 | reset flag | the reset counter's low 2 bits |
+//!
+//! The truncated value sent is bits 7..0: the message counter's low 6 bits
+//! and the reset flag. The fields' order makes the 64-bit value grow with
+//! every secured PDU of a sender: a receiver accepts a value only if it is
+//! strictly greater than the last it accepted (SWS SecOC, "the freshness
+//! value shall be greater than the last accepted").
+//!
+//! This module is `no_std` and allocation-free: every buffer is a fixed
+//! array, and every input length is checked before it is used.
+use aes::Aes128;
+use cmac::{Cmac, Mac};
+
+/// Bytes of the truncated authenticator (profile 1: 24 bits).
+pub const MAC_BYTES: usize = 3;
+/// Bytes of the truncated freshness value sent (profile 1: 8 bits).
+pub const FV_TX_BYTES: usize = 1;
+/// What SecOC adds to an authentic payload.
+pub const AUTH_BYTES: usize = FV_TX_BYTES + MAC_BYTES;
+/// The largest authentic payload this stack secures (a classic frame).
+pub const MAX_AUTHENTIC_BYTES: usize = 8;
+
+/// Bits of each counter of the freshness value.
+pub const TRIP_BITS: u32 = 16;
+/// Reset counter bits.
+pub const RESET_BITS: u32 = 20;
+/// Message counter bits.
+pub const MESSAGE_BITS: u32 = 26;
+/// The message counter's bits sent beside the reset flag.
+pub const MESSAGE_TX_BITS: u32 = 6;
+
+/// Largest trip counter.
+pub const TRIP_MAX: u16 = u16::MAX;
+/// Largest reset counter: at it, the master starts a new trip.
+pub const RESET_MAX: u32 = (1 << RESET_BITS) - 1;
+/// Largest message counter: at it, a sender refuses to send until the
+/// next reset cycle (its value would repeat).
+pub const MESSAGE_MAX: u32 = (1 << MESSAGE_BITS) - 1;
+
+/// A 128-bit key.
+pub type Key = [u8; 16];
+
+/// The complete freshness value of one secured PDU.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Freshness {
+    /// Key cycles of the freshness master.
+    pub trip: u16,
+    /// Reset cycles within the trip.
+    pub reset: u32,
+    /// Secured PDUs of this sender within the reset cycle.
+    pub message: u32,
+}
+
+impl Freshness {
+    /// The 64-bit value (the layout above; the reset flag from `reset`).
+    pub const fn value(&self) -> u64 {
+        ((self.trip as u64) << 48)
+            | (((self.reset & RESET_MAX) as u64) << 28)
+            | (((self.message & MESSAGE_MAX) as u64) << 2)
+            | (self.reset & 3) as u64
+    }
+
+    /// The 8 bits sent: the message counter's low 6 bits, the reset flag.
+    pub const fn truncated(&self) -> u8 {
+        (((self.message & 0x3F) << 2) | (self.reset & 3)) as u8
+    }
+}
+
+/// Why a secured PDU was refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SecOcError {
+    /// Shorter than the authentication information, or an authentic part
+    /// longer than [`MAX_AUTHENTIC_BYTES`].
+    Length(usize),
+    /// No sync message accepted yet: there is no trip and reset to build
+    /// the freshness value from.
+    NotSynchronised,
+    /// The reset flag names a reset cycle neither the receiver's nor the
+    /// next nor the last one.
+    ResetFlag(u8),
+    /// No rebuilt freshness value made the MAC match (a forgery, a replay
+    /// from another trip, or more frames lost than the attempts cover).
+    Mac,
+    /// The MAC matched a freshness value not newer than the last accepted:
+    /// a replay.
+    Replay,
+    /// The sender's message counter is exhausted for this reset cycle.
+    Exhausted,
+}
+
+/// The CMAC of `data_id || authentic || fv` (data to authenticator), all 16
+/// bytes.
+pub fn cmac(key: &Key, data_id: u16, authentic: &[u8], fv: u64) -> [u8; 16] {
+    let mut mac = <Cmac<Aes128> as cmac::digest::KeyInit>::new(key.into());
+    mac.update(&data_id.to_be_bytes());
+    mac.update(authentic);
+    mac.update(&fv.to_be_bytes());
+    mac.finalize().into_bytes().into()
+}
+
+/// Whether the CMAC's leftmost [`MAC_BYTES`] equal `received`, in constant
+/// time (cmac's own truncated verify).
+fn mac_matches(key: &Key, data_id: u16, authentic: &[u8], fv: u64, received: &[u8; MAC_BYTES]) -> bool {
+    let mut mac = <Cmac<Aes128> as cmac::digest::KeyInit>::new(key.into());
+    mac.update(&data_id.to_be_bytes());
+    mac.update(authentic);
+    mac.update(&fv.to_be_bytes());
+    mac.verify_truncated_left(received).is_ok()
+}
+
+/// A secured PDU: the authentic payload and the authentication information.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Secured {
+    bytes: [u8; MAX_AUTHENTIC_BYTES + AUTH_BYTES],
+    len: usize,
+}
+
+impl Secured {
+    /// Its bytes.
+    pub fn as_bytes(&self) -> &[u8] {
+        &self.bytes[..self.len]
+    }
+}
+
+/// The sending side of one secured PDU: its data ID and message counter.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SecOcSender {
+    data_id: u16,
+    /// The reset cycle the counter counts in.
+    at: (u16, u32),
+    message: u32,
+}
+
+impl SecOcSender {
+    /// A sender of `data_id`'s PDUs.
+    pub const fn new(data_id: u16) -> Self {
+        Self { data_id, at: (0, 0), message: 0 }
+    }
+
+    /// Secures `authentic` with the next freshness value of the reset cycle
+    /// `(trip, reset)` (the freshness master's, from its sync message).
+    pub fn secure(&mut self, key: &Key, trip: u16, reset: u32, authentic: &[u8]) -> Result<Secured, SecOcError> {
+        if authentic.len() > MAX_AUTHENTIC_BYTES {
+            return Err(SecOcError::Length(authentic.len()));
+        }
+        if (trip, reset) != self.at {
+            // a new reset cycle: the message counter starts again
+            self.at = (trip, reset);
+            self.message = 0;
+        }
+        if self.message > MESSAGE_MAX {
+            return Err(SecOcError::Exhausted);
+        }
+        let fv = Freshness { trip, reset, message: self.message };
+        self.message += 1;
+        secure_with(key, self.data_id, fv, authentic)
+    }
+}
+
+/// The secured PDU of `authentic` with the freshness value `fv` (what a
+/// sender makes; a tester or an attacker makes any).
+pub fn secure_with(key: &Key, data_id: u16, fv: Freshness, authentic: &[u8]) -> Result<Secured, SecOcError> {
+    let n = authentic.len();
+    if n > MAX_AUTHENTIC_BYTES {
+        return Err(SecOcError::Length(n));
+    }
+    let mac = cmac(key, data_id, authentic, fv.value());
+    let mut bytes = [0u8; MAX_AUTHENTIC_BYTES + AUTH_BYTES];
+    bytes[..n].copy_from_slice(authentic);
+    bytes[n] = fv.truncated();
+    bytes[n + 1..n + AUTH_BYTES].copy_from_slice(&mac[..MAC_BYTES]);
+    Ok(Secured { bytes, len: n + AUTH_BYTES })
+}
+
+/// A verified PDU: its authentic part and the freshness value it carried.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Verified<'a> {
+    /// The authentic payload.
+    pub authentic: &'a [u8],
+    /// The rebuilt, accepted freshness value.
+    pub freshness: Freshness,
+    /// Rebuilds tried beyond the first (a gap of more than 63 frames).
+    pub extra_attempts: u8,
+}
+
+/// The receiving side of one secured PDU.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SecOcReceiver {
+    data_id: u16,
+    /// The last accepted freshness value.
+    last: Option<Freshness>,
+    /// Further rebuilds (each the next 64 message counts) after the first
+    /// fails: SWS SecOC's `SecOCFreshnessCounterSyncAttempts`.
+    sync_attempts: u8,
+}
+
+impl SecOcReceiver {
+    /// A receiver of `data_id` that tries `sync_attempts` further rebuilds
+    /// (64 message counts each) when the first fails.
+    pub const fn new(data_id: u16, sync_attempts: u8) -> Self {
+        Self { data_id, last: None, sync_attempts }
+    }
+
+    /// The last accepted freshness value.
+    pub const fn last(&self) -> Option<Freshness> {
+        self.last
+    }
+
+    /// Verifies a secured PDU against the reset cycle `(trip, reset)` of
+    /// the receiver's last sync message (None: none accepted). Moves its
+    /// state only on an accepted PDU: a forgery or a replay changes nothing.
+    pub fn verify<'a>(
+        &mut self,
+        key: &Key,
+        sync: Option<(u16, u32)>,
+        secured: &'a [u8],
+    ) -> Result<Verified<'a>, SecOcError> {
+        let n = secured.len().checked_sub(AUTH_BYTES).ok_or(SecOcError::Length(secured.len()))?;
+        if n > MAX_AUTHENTIC_BYTES {
+            return Err(SecOcError::Length(secured.len()));
+        }
+        let (trip, latest_reset) = sync.ok_or(SecOcError::NotSynchronised)?;
+        let (authentic, auth) = secured.split_at(n);
+        let tx = auth[0];
+        let mut received = [0u8; MAC_BYTES];
+        received.copy_from_slice(&auth[1..]);
+        // the reset cycle the sender was in: ours, or one either side of it
+        // (its sync and our frames cross on the bus)
+        let flag = u32::from(tx & 3);
+        let reset = [latest_reset, latest_reset.wrapping_add(1), latest_reset.wrapping_sub(1)]
+            .into_iter()
+            .find(|r| *r <= RESET_MAX && r & 3 == flag)
+            .ok_or(SecOcError::ResetFlag(tx & 3))?;
+        // the message counter: the last accepted one's high bits with the
+        // received low 6, one more 64 when the low bits did not grow
+        let low = u32::from(tx >> 2);
+        let base = match self.last {
+            Some(l) if (l.trip, l.reset) == (trip, reset) => Some(l.message),
+            _ => None,
+        };
+        let mut message = match base {
+            Some(m) if low > (m & 0x3F) => (m & !0x3F) | low,
+            Some(m) => ((m & !0x3F) + 0x40) | low,
+            None => low,
+        };
+        for attempt in 0..=self.sync_attempts {
+            if message > MESSAGE_MAX {
+                break;
+            }
+            let fv = Freshness { trip, reset, message };
+            if mac_matches(key, self.data_id, authentic, fv.value(), &received) {
+                if self.last.is_some_and(|l| fv <= l) {
+                    return Err(SecOcError::Replay);
+                }
+                self.last = Some(fv);
+                return Ok(Verified { authentic, freshness: fv, extra_attempts: attempt });
+            }
+            message += 0x40;
+        }
+        Err(SecOcError::Mac)
+    }
+}
+
+/// The freshness master's sync message (SWS SecOC's freshness value
+/// manager, "TripResetSyncMsg"): the trip and reset counters, authenticated
+/// with the master's key over its own data ID and the value (trip, reset,
+/// message 0).
+pub const SYNC_BYTES: usize = 2 + 3 + MAC_BYTES;
+
+/// The sync message's payload: trip (2 bytes BE), reset (3 bytes BE), the
+/// CMAC's leftmost 3 bytes.
+pub fn sync_message(key: &Key, data_id: u16, trip: u16, reset: u32) -> [u8; SYNC_BYTES] {
+    let mut p = [0u8; SYNC_BYTES];
+    p[..2].copy_from_slice(&trip.to_be_bytes());
+    p[2..5].copy_from_slice(&reset.to_be_bytes()[1..]);
+    let fv = Freshness { trip, reset, message: 0 }.value();
+    let mac = cmac(key, data_id, &p[..5], fv);
+    p[5..].copy_from_slice(&mac[..MAC_BYTES]);
+    p
+}
+
+/// A slave's view of the freshness master: the latest verified sync, and
+/// the lowest trip it may accept (the records' trip: a sync from an earlier
+/// key cycle, replayed after a power cycle, is refused).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FreshnessSlave {
+    data_id: u16,
+    latest: Option<(u16, u32)>,
+    min_trip: u16,
+}
+
+impl FreshnessSlave {
+    /// A slave that has accepted no sync, and accepts none of a trip below
+    /// `min_trip` (the last trip it stored).
+    pub const fn new(data_id: u16, min_trip: u16) -> Self {
+        Self { data_id, latest: None, min_trip }
+    }
+
+    /// The latest verified reset cycle.
+    pub const fn latest(&self) -> Option<(u16, u32)> {
+        self.latest
+    }
+
+    /// Takes a sync message; returns the trip to store when it starts a new
+    /// one. Refused: a bad MAC, a length, or a reset cycle not newer than the
+    /// latest (a replayed sync).
+    pub fn take_sync(&mut self, key: &Key, payload: &[u8]) -> Result<Option<u16>, SecOcError> {
+        let p: &[u8; SYNC_BYTES] = payload.try_into().map_err(|_| SecOcError::Length(payload.len()))?;
+        let trip = u16::from_be_bytes([p[0], p[1]]);
+        let reset = u32::from_be_bytes([0, p[2], p[3], p[4]]);
+        if reset > RESET_MAX {
+            return Err(SecOcError::ResetFlag((reset & 3) as u8));
+        }
+        let fv = Freshness { trip, reset, message: 0 }.value();
+        let mut received = [0u8; MAC_BYTES];
+        received.copy_from_slice(&p[5..]);
+        if !mac_matches(key, self.data_id, &p[..5], fv, &received) {
+            return Err(SecOcError::Mac);
+        }
+        if trip < self.min_trip || self.latest.is_some_and(|l| (trip, reset) <= l) {
+            return Err(SecOcError::Replay);
+        }
+        let new_trip = self.latest.is_none_or(|(t, _)| t != trip);
+        self.latest = Some((trip, reset));
+        self.min_trip = trip;
+        Ok(new_trip.then_some(trip))
+    }
+}
+
+/// The freshness master: its trip (from the records, +1 at each start-up)
+/// and its reset counter (+1 each reset cycle).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FreshnessMaster {
+    trip: u16,
+    reset: u32,
+}
+
+impl FreshnessMaster {
+    /// The master at start-up, from the trip its records kept: the next
+    /// trip (None: the trip counter is exhausted and the keys must change).
+    pub fn start(stored_trip: u16) -> Option<Self> {
+        Some(Self { trip: stored_trip.checked_add(1)?, reset: 1 })
+    }
+
+    /// The current (trip, reset) cycle.
+    pub const fn cycle(&self) -> (u16, u32) {
+        (self.trip, self.reset)
+    }
+
+    /// The next reset cycle; at the reset counter's end, a new trip (to
+    /// store) from reset 1. None: the trip counter is exhausted.
+    pub fn next_reset(&mut self) -> Option<(u16, u32)> {
+        if self.reset >= RESET_MAX {
+            self.trip = self.trip.checked_add(1)?;
+            self.reset = 1;
+        } else {
+            self.reset += 1;
+        }
+        Some(self.cycle())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn hex(s: &str) -> [u8; 16] {
+        let mut out = [0u8; 16];
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = u8::from_str_radix(&s[2 * i..2 * i + 2], 16).unwrap();
+        }
+        out
+    }
+
+    /// RFC 4493 section 4's four examples (AES-128, key 2b7e1516...): the
+    /// CMAC this module calls, on the RFC's messages.
+    #[test]
+    fn the_cmac_is_rfc_4493s() {
+        let key = hex("2b7e151628aed2a6abf7158809cf4f3c");
+        let blocks = [
+            "6bc1bee22e409f96e93d7e117393172a",
+            "ae2d8a571e03ac9c9eb76fac45af8e51",
+            "30c81c46a35ce411e5fbc1191a0a52ef",
+            "f69f2445df4f9b17ad2b417be66c3710",
+        ]
+        .map(hex);
+        let mut m = [0u8; 64];
+        for (k, b) in blocks.iter().enumerate() {
+            m[16 * k..16 * k + 16].copy_from_slice(b);
+        }
+        let cases = [
+            (0, "bb1d6929e95937287fa37d129b756746"),
+            (16, "070a16b46b4d4144f79bdd9dd04a287c"),
+            (40, "dfa66747de9ae63030ca32611497c827"),
+            (64, "51f0bebf7e3b9d92fc49741779363cfe"),
+        ];
+        for (len, want) in cases {
+            let mut mac = <Cmac<Aes128> as cmac::digest::KeyInit>::new((&key).into());
+            mac.update(&m[..len]);
+            let got: [u8; 16] = mac.finalize().into_bytes().into();
+            assert_eq!(got, hex(want), "RFC 4493 example with {len} bytes");
+        }
+    }
+
+    const KEY: Key = [7; 16];
+
+    #[test]
+    fn a_secured_pdu_verifies_once_and_its_replay_does_not() {
+        let mut tx = SecOcSender::new(0x0200);
+        let mut rx = SecOcReceiver::new(0x0200, 2);
+        let sync = Some((3, 9));
+        let a = tx.secure(&KEY, 3, 9, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap();
+        assert_eq!(a.as_bytes().len(), 12);
+        let v = rx.verify(&KEY, sync, a.as_bytes()).unwrap();
+        assert_eq!(
+            (v.authentic, v.freshness),
+            (&[1u8, 2, 3, 4, 5, 6, 7, 8][..], Freshness { trip: 3, reset: 9, message: 0 })
+        );
+        // a replay fails the MAC: the receiver rebuilds only values newer
+        // than the last it accepted, and the frame's MAC is of an older one
+        assert_eq!(rx.verify(&KEY, sync, a.as_bytes()), Err(SecOcError::Mac), "the same frame again");
+        let b = tx.secure(&KEY, 3, 9, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap();
+        assert_ne!(a, b, "the same payload, another freshness value, another MAC");
+        assert!(rx.verify(&KEY, sync, b.as_bytes()).is_ok());
+        assert_eq!(rx.verify(&KEY, sync, a.as_bytes()), Err(SecOcError::Mac), "an older frame after a newer one");
+        // a frame of the last reset cycle after one of this cycle: its MAC
+        // is good, its value older
+        let old = tx.secure(&KEY, 3, 9, &[0; 8]).unwrap();
+        assert!(rx.verify(&KEY, Some((3, 10)), tx.secure(&KEY, 3, 10, &[0; 8]).unwrap().as_bytes()).is_ok());
+        assert_eq!(rx.verify(&KEY, Some((3, 10)), old.as_bytes()), Err(SecOcError::Replay));
+    }
+
+    #[test]
+    fn a_forgery_fails_and_changes_nothing() {
+        let mut tx = SecOcSender::new(0x0201);
+        let mut rx = SecOcReceiver::new(0x0201, 2);
+        let sync = Some((1, 1));
+        let good = tx.secure(&KEY, 1, 1, &[9; 8]).unwrap();
+        for i in 0..12 {
+            for bit in 0..8 {
+                let mut bad = [0u8; 12];
+                bad.copy_from_slice(good.as_bytes());
+                bad[i] ^= 1 << bit;
+                let before = rx;
+                assert!(rx.verify(&KEY, sync, &bad).is_err(), "byte {i} bit {bit} flipped");
+                assert_eq!(rx, before);
+            }
+        }
+        assert_eq!(rx.verify(&[8; 16], sync, good.as_bytes()), Err(SecOcError::Mac), "another key");
+        assert_eq!(
+            SecOcReceiver::new(0x0202, 2).verify(&KEY, sync, good.as_bytes()),
+            Err(SecOcError::Mac),
+            "another data ID"
+        );
+        assert_eq!(rx.verify(&KEY, None, good.as_bytes()), Err(SecOcError::NotSynchronised));
+        assert!(rx.verify(&KEY, sync, good.as_bytes()).is_ok());
+        for len in [0, 3, 13, 40] {
+            assert_eq!(rx.verify(&KEY, sync, &[0u8; 40][..len]), Err(SecOcError::Length(len)));
+        }
+    }
+
+    /// Frames lost: up to 63 the low bits rebuild the counter; beyond, each
+    /// further attempt covers 64 more (two: up to 191 lost); beyond those,
+    /// the MAC fails until the next reset cycle's sync.
+    #[test]
+    fn lost_frames_are_bridged_by_the_attempts_and_no_further() {
+        let sync = Some((2, 5));
+        for (lost, ok, attempts) in
+            [(0, true, 0), (62, true, 0), (63, true, 0), (64, true, 1), (127, true, 1), (191, true, 2), (192, false, 0)]
+        {
+            let mut tx = SecOcSender::new(0x0100);
+            let mut rx = SecOcReceiver::new(0x0100, 2);
+            rx.verify(&KEY, sync, tx.secure(&KEY, 2, 5, &[0; 8]).unwrap().as_bytes()).unwrap();
+            for _ in 0..lost {
+                tx.secure(&KEY, 2, 5, &[0; 8]).unwrap();
+            }
+            let frame = tx.secure(&KEY, 2, 5, &[0; 8]).unwrap();
+            match rx.verify(&KEY, sync, frame.as_bytes()) {
+                Ok(v) => {
+                    assert!(ok, "{lost} lost: accepted");
+                    assert_eq!((v.freshness.message, v.extra_attempts), (lost + 1, attempts), "{lost} lost");
+                }
+                Err(e) => assert!(!ok && e == SecOcError::Mac, "{lost} lost: {e:?}"),
+            }
+            // the next reset cycle's sync: the counter starts again, and verifies
+            let next = Some((2, 6));
+            assert!(rx.verify(&KEY, next, tx.secure(&KEY, 2, 6, &[0; 8]).unwrap().as_bytes()).is_ok());
+        }
+    }
+
+    #[test]
+    fn the_reset_flag_bridges_a_sync_and_frames_that_cross() {
+        let mut tx = SecOcSender::new(0x0100);
+        let mut rx = SecOcReceiver::new(0x0100, 0);
+        // the sender is already in reset cycle 6, the receiver's sync says 5
+        assert!(rx.verify(&KEY, Some((1, 5)), tx.secure(&KEY, 1, 6, &[1; 8]).unwrap().as_bytes()).is_ok());
+        // the receiver has 7, a late frame of 6 (newer than its last) is taken
+        let mut rx = SecOcReceiver::new(0x0100, 0);
+        assert!(rx.verify(&KEY, Some((1, 7)), tx.secure(&KEY, 1, 6, &[1; 8]).unwrap().as_bytes()).is_ok());
+        // two cycles away: the flag cannot say which
+        let frame = tx.secure(&KEY, 1, 6, &[1; 8]).unwrap();
+        let e = SecOcReceiver::new(0x0100, 0).verify(&KEY, Some((1, 8)), frame.as_bytes());
+        assert_eq!(e, Err(SecOcError::ResetFlag(2)));
+    }
+
+    /// A sync message from an earlier trip (a replay after a power cycle)
+    /// is refused, as is every frame of that trip; the current trip's go.
+    #[test]
+    fn a_power_cycle_makes_the_last_trips_frames_and_syncs_stale() {
+        let old_sync = sync_message(&KEY, 0x080, 4, 17);
+        let mut tx = SecOcSender::new(0x0200);
+        let old_frame = tx.secure(&KEY, 4, 17, &[5; 8]).unwrap();
+        // after the power cycle: the master is at trip 5, the slave stored 5
+        let master = FreshnessMaster::start(4).unwrap();
+        assert_eq!(master.cycle(), (5, 1));
+        let mut slave = FreshnessSlave::new(0x080, 5);
+        assert_eq!(slave.take_sync(&KEY, &old_sync), Err(SecOcError::Replay));
+        assert_eq!(slave.take_sync(&KEY, &sync_message(&KEY, 0x080, 5, 1)), Ok(Some(5)), "a new trip: store it");
+        assert_eq!(
+            slave.take_sync(&KEY, &sync_message(&KEY, 0x080, 5, 1)),
+            Err(SecOcError::Replay),
+            "the same sync again"
+        );
+        assert_eq!(slave.take_sync(&KEY, &sync_message(&KEY, 0x080, 5, 2)), Ok(None));
+        let mut forged = sync_message(&KEY, 0x080, 5, 3);
+        forged[7] ^= 1;
+        assert_eq!(slave.take_sync(&KEY, &forged), Err(SecOcError::Mac));
+        let mut rx = SecOcReceiver::new(0x0200, 4);
+        assert!(rx.verify(&KEY, slave.latest(), old_frame.as_bytes()).is_err(), "the old trip's frame");
+        assert!(rx.verify(&KEY, slave.latest(), tx.secure(&KEY, 5, 2, &[5; 8]).unwrap().as_bytes()).is_ok());
+    }
+
+    /// The reset counter's end starts a new trip from reset 1; the values
+    /// keep growing across it, so nothing of the old trip is newer.
+    #[test]
+    fn the_reset_counter_rolls_over_into_a_new_trip() {
+        let mut m = FreshnessMaster { trip: 9, reset: RESET_MAX - 1 };
+        assert_eq!(m.next_reset(), Some((9, RESET_MAX)));
+        assert_eq!(m.next_reset(), Some((10, 1)));
+        let last_of_old = Freshness { trip: 9, reset: RESET_MAX, message: MESSAGE_MAX };
+        assert!(Freshness { trip: 10, reset: 1, message: 0 }.value() > last_of_old.value());
+        let mut end = FreshnessMaster { trip: TRIP_MAX, reset: RESET_MAX };
+        assert_eq!(end.next_reset(), None, "the trip counter is exhausted: new keys");
+        assert_eq!(FreshnessMaster::start(TRIP_MAX), None);
+    }
+
+    #[test]
+    fn the_value_orders_as_its_fields_and_the_truncation_is_its_low_byte() {
+        let a = Freshness { trip: 1, reset: 2, message: 3 };
+        assert_eq!(a.value() & 0xFF, u64::from(a.truncated()));
+        assert_eq!(a.value(), (1 << 48) | (2 << 28) | (3 << 2) | 2);
+        let mut vs = [
+            Freshness { trip: 0, reset: RESET_MAX, message: MESSAGE_MAX },
+            Freshness { trip: 1, reset: 0, message: 0 },
+            Freshness { trip: 1, reset: 0, message: 1 },
+            Freshness { trip: 1, reset: 1, message: 0 },
+        ];
+        let sorted = vs;
+        vs.sort();
+        assert_eq!(vs, sorted);
+        assert!(sorted.windows(2).all(|w| w[0].value() < w[1].value()));
+    }
+}
