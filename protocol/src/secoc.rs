@@ -110,6 +110,8 @@ pub enum SecOcError {
     Replay,
     /// The sender's message counter is exhausted for this reset cycle.
     Exhausted,
+    /// A sync message's reset counter beyond [`RESET_MAX`].
+    Range(u32),
 }
 
 /// The CMAC of `data_id || authentic || fv` (data to authenticator), all 16
@@ -333,7 +335,7 @@ impl FreshnessSlave {
         let trip = u16::from_be_bytes([p[0], p[1]]);
         let reset = u32::from_be_bytes([0, p[2], p[3], p[4]]);
         if reset > RESET_MAX {
-            return Err(SecOcError::ResetFlag((reset & 3) as u8));
+            return Err(SecOcError::Range(reset));
         }
         let fv = Freshness { trip, reset, message: 0 }.value();
         let mut received = [0u8; MAC_BYTES];
@@ -566,6 +568,70 @@ mod tests {
         let mut end = FreshnessMaster { trip: TRIP_MAX, reset: RESET_MAX };
         assert_eq!(end.next_reset(), None, "the trip counter is exhausted: new keys");
         assert_eq!(FreshnessMaster::start(TRIP_MAX), None);
+    }
+
+    /// Every payload length from 0 to 8 secures and verifies; 9 is refused
+    /// without spending a message count.
+    #[test]
+    fn every_length_up_to_a_classic_frame_and_no_further() {
+        let mut tx = SecOcSender::new(0x0100);
+        let mut rx = SecOcReceiver::new(0x0100, 0);
+        for n in 0..=MAX_AUTHENTIC_BYTES {
+            let p = [0xA5u8; 8];
+            let s = tx.secure(&KEY, 1, 1, &p[..n]).unwrap();
+            assert_eq!(s.as_bytes().len(), n + AUTH_BYTES);
+            let v = rx.verify(&KEY, Some((1, 1)), s.as_bytes()).unwrap();
+            assert_eq!((v.authentic, v.freshness.message), (&p[..n], n as u32));
+            assert_eq!(rx.last(), Some(v.freshness));
+        }
+        assert_eq!(tx.secure(&KEY, 1, 1, &[0; 9]), Err(SecOcError::Length(9)));
+        assert_eq!(secure_with(&KEY, 1, Freshness::default(), &[0; 9]), Err(SecOcError::Length(9)));
+        let next = tx.secure(&KEY, 1, 1, &[]).unwrap();
+        assert_eq!(
+            rx.verify(&KEY, Some((1, 1)), next.as_bytes()).unwrap().freshness.message,
+            9,
+            "the refusal spent no count"
+        );
+    }
+
+    /// A long run of frames, each taken at the first rebuild, with gaps
+    /// inside a 64-count block and across blocks: the high bits are the
+    /// last accepted one's, not zero.
+    #[test]
+    fn a_long_run_keeps_the_counters_high_bits() {
+        let mut tx = SecOcSender::new(0x0100);
+        let mut rx = SecOcReceiver::new(0x0100, 0);
+        let sync = Some((1, 1));
+        for k in 0..300u32 {
+            let s = tx.secure(&KEY, 1, 1, &[k as u8; 8]).unwrap();
+            // every seventh frame lost from 200 on
+            if k >= 200 && k % 7 == 0 {
+                continue;
+            }
+            let v = rx.verify(&KEY, sync, s.as_bytes()).unwrap();
+            assert_eq!((v.freshness.message, v.extra_attempts), (k, 0));
+        }
+    }
+
+    /// The counters' ends: the message counter's last value is sent and
+    /// taken, then the sender stops until the next cycle; a sync at the
+    /// reset counter's last value is taken, beyond it refused.
+    #[test]
+    fn the_counters_last_values_are_used_and_no_further() {
+        let mut tx = SecOcSender { data_id: 0x0100, at: (1, 1), message: MESSAGE_MAX - 1 };
+        let mut rx = SecOcReceiver::new(0x0100, 0);
+        rx.last = Some(Freshness { trip: 1, reset: 1, message: MESSAGE_MAX - 2 });
+        for m in [MESSAGE_MAX - 1, MESSAGE_MAX] {
+            let s = tx.secure(&KEY, 1, 1, &[0; 8]).unwrap();
+            assert_eq!(rx.verify(&KEY, Some((1, 1)), s.as_bytes()).unwrap().freshness.message, m);
+        }
+        assert_eq!(tx.secure(&KEY, 1, 1, &[0; 8]), Err(SecOcError::Exhausted));
+        assert!(tx.secure(&KEY, 1, 2, &[0; 8]).is_ok(), "the next reset cycle starts from 0");
+        let mut slave = FreshnessSlave::new(0x080, 1);
+        assert_eq!(slave.take_sync(&KEY, &sync_message(&KEY, 0x080, 1, RESET_MAX)), Ok(Some(1)));
+        let mut beyond = sync_message(&KEY, 0x080, 1, RESET_MAX);
+        beyond[2] = 0x10; // reset 0x10FFFF: 21 bits
+        assert_eq!(slave.take_sync(&KEY, &beyond), Err(SecOcError::Range(0x10_FFFF)));
     }
 
     #[test]

@@ -332,6 +332,108 @@ mod tests {
         }
     }
 
+    /// Two made-up figure sets, one a copy of the other with each kind of
+    /// figure moved: the comparison finds each, with its bound.
+    fn made_up() -> Figures {
+        let summary = hev_plant::runs::Summary {
+            settled_engine_speed_rpm: 1500.0,
+            settled_mg_speed_rpm: -2000.0,
+            settled_carrier_speed_rpm: 450.0,
+            final_vehicle_speed_kph: 77.0,
+            soc_start_pct: 50.0,
+            soc_end_pct: 44.0,
+            fuel_used_g: 45.0,
+            distance_m: 500.0,
+            wheel_energy_kwh: 0.1,
+            fuel_consumption_g_per_kwh: Some(335.0),
+            mileage_km_per_l: Some(7.7),
+            rolled_back: false,
+            energy_residual_rel: 0.0,
+            battery_net_kwh: 0.07,
+            fuel_energy_kwh: 0.5,
+            engine_work_kwh: 0.13,
+        };
+        let corrected = hev_plant::runs::FuelCorrection {
+            method: hev_plant::runs::CorrectionMethod::WithinTolerance,
+            net_energy_share: 0.0,
+            corrected_fuel_g: 45.0,
+            fuel_consumption_g_per_kwh: Some(500.0),
+            mileage_km_per_l: Some(5.0),
+        };
+        Figures {
+            cycles: vec![("udds hybrid from 55 %".into(), 840.0, 55.0, 0)],
+            drivability: vec![("udds hybrid from 55 %".into(), [9.8, 1.5, 0.0, 30.0, 155.0, 0.48])],
+            runs: vec![RunRecord {
+                name: "synergy".into(),
+                samples_csv: String::new(),
+                ring_to_sun_ratio: 2.0,
+                summary,
+                corrected,
+                modes: Vec::new(),
+            }],
+            audit_failures: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn the_comparison_finds_each_moved_figure_against_its_bound() {
+        let reference = made_up();
+        let same = reference.against(&reference);
+        assert_eq!(same.len(), 3 + 4 + 4);
+        assert!(same.iter().all(|d| d.holds() && d.error == 0.0), "{same:?}");
+        let mut moved = made_up();
+        moved.cycles[0].1 = 840.0 * 1.004; // within 0.5 %
+        moved.cycles[0].2 = 55.0 * 1.006; // beyond
+        moved.cycles[0].3 = 1;
+        moved.runs[0].summary.settled_mg_speed_rpm = -2000.0 + 1.5; // beyond 1 rpm
+        moved.runs[0].summary.settled_engine_speed_rpm = 1500.0 - 0.5; // within
+        moved.runs[0].summary.final_vehicle_speed_kph = 77.0 + 0.2; // beyond 0.1 km/h
+        moved.runs[0].corrected.mileage_km_per_l = Some(5.0 * 0.99); // beyond 0.5 %
+        moved.runs[0].summary.fuel_consumption_g_per_kwh = None; // one has it, the other not
+        moved.audit_failures = vec!["a check".into()];
+        let d = moved.against(&reference);
+        let failing: Vec<&str> = d.iter().filter(|x| !x.holds()).map(|x| x.name.as_str()).collect();
+        assert_eq!(
+            failing,
+            [
+                "udds hybrid from 55 % end SOC %",
+                "udds hybrid from 55 % EPA tracking violations",
+                "synergy settled MG rpm",
+                "synergy final km/h",
+                "synergy Table 2 g/kWh (one of the two has none)",
+                "synergy Table 2 corrected km/L",
+                "audit: a check",
+            ]
+        );
+        let fuel = &d[0];
+        assert!(fuel.relative && (fuel.error - 0.004).abs() < 1e-12 && fuel.bound == 0.005, "{fuel:?}");
+        let rpm = d.iter().find(|x| x.name == "synergy settled MG rpm").unwrap();
+        assert!(!rpm.relative && (rpm.error - 1.5).abs() < 1e-12 && rpm.reference == -2000.0, "{rpm:?}");
+        // the step's own violations count, not their difference from the
+        // reference's: a reference that leaves the envelope excuses nothing
+        let (mut bad_ref, mut bad) = (made_up(), made_up());
+        (bad_ref.cycles[0].3, bad.cycles[0].3) = (2, 2);
+        assert!(!bad.against(&bad_ref)[2].holds());
+        let nan = Deviation { error: f64::NAN, ..fuel.clone() };
+        assert!(!nan.holds(), "a NaN never holds");
+        let table = to_table(10, &d);
+        assert!(table.contains("10 ms") && table.matches("FAIL").count() == 7 && table.contains("PASS"), "{table}");
+    }
+
+    #[test]
+    fn drivability_is_shown_with_its_relative_error_and_no_bound() {
+        let reference = made_up();
+        let mut moved = made_up();
+        moved.drivability[0].1[0] = 9.8 * 0.9;
+        let d = moved.shown_against(&reference);
+        assert_eq!(d.len(), 6);
+        assert!((d[0].error - 0.1).abs() < 1e-12 && d[0].bound.is_nan() && d[0].name.ends_with("peak jerk m/s3"));
+        assert!(d[1..].iter().all(|x| x.error == 0.0));
+        let table = to_table(10, &d);
+        assert_eq!(table.matches("shown").count(), 6, "{table}");
+        assert!(!table.contains("PASS") && !table.contains("FAIL"));
+    }
+
     #[test]
     fn the_fast_step_unless_the_overrides_set_one() {
         let p = VehicleParams::paper();
