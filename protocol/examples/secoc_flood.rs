@@ -29,6 +29,7 @@ fn flood(seed: u64, frames: u64) -> (u64, u64) {
     // one genuine frame first: the receiver has a last value, as on a bus
     let genuine = SecOcSender::new(0x0200).secure(&key, 7, 3, &[0; 8]).expect("secures");
     rx.verify(&key, sync, genuine.as_bytes()).expect("the genuine frame");
+    let start = rx;
     let (mut state, mut accepted) = (seed, 0);
     let mut pdu = [0u8; 12];
     for _ in 0..frames {
@@ -37,7 +38,11 @@ fn flood(seed: u64, frames: u64) -> (u64, u64) {
         pdu[8..].copy_from_slice(&b.to_le_bytes()[..4]);
         if rx.verify(&key, sync, &pdu).is_ok() {
             accepted += 1;
-            // an accepted forgery moves the receiver on, as it would on a bus
+            // back to the state after the genuine frame, so that every
+            // forgery meets the same receiver and the rate is the per-frame
+            // one (on a bus an accepted forgery in the next cycle would move
+            // it there, and halve the rate after it)
+            rx = start;
         }
     }
     (accepted, frames)
