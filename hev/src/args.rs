@@ -83,16 +83,9 @@ impl SeriesArgs {
                 let name = format!("{stem}.csv");
                 let path = dir.join(&name);
                 let mut w = crate::error::create(&path)?;
-                let rows = samples.iter().step_by(every);
-                (|| -> std::io::Result<()> {
-                    use std::io::Write as _;
-                    writeln!(w, "{}", hev_plant::runs::CSV_HEADER)?;
-                    for s in rows {
-                        hev_plant::runs::write_csv_row(&mut w, s)?;
-                    }
-                    w.flush()
-                })()
-                .map_err(|source| CliError::Output { path, source })?;
+                hev_plant::runs::write_csv(&mut w, samples.iter().step_by(every))
+                    .and_then(|()| std::io::Write::flush(&mut w))
+                    .map_err(|source| CliError::Output { path, source })?;
                 Ok(name)
             }
             SeriesFormat::Parquet => {

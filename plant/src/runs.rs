@@ -182,7 +182,7 @@ pub fn read_csv<R: io::BufRead>(r: R) -> Result<Vec<Sample>, CsvError> {
 
 /// Writes samples as CSV with a header row (full precision; time as
 /// [`exact_time`]).
-pub fn write_csv<W: Write>(mut w: W, samples: &[Sample]) -> io::Result<()> {
+pub fn write_csv<'a, W: Write>(mut w: W, samples: impl IntoIterator<Item = &'a Sample>) -> io::Result<()> {
     writeln!(w, "{CSV_HEADER}")?;
     for s in samples {
         write_csv_row(&mut w, s)?;

@@ -117,21 +117,22 @@ pub enum SecOcError {
 /// The CMAC of `data_id || authentic || fv` (data to authenticator), all 16
 /// bytes.
 pub fn cmac(key: &Key, data_id: u16, authentic: &[u8], fv: u64) -> [u8; 16] {
+    fed(key, data_id, authentic, fv).finalize().into_bytes().into()
+}
+
+/// The CMAC state fed with the data to authenticator.
+fn fed(key: &Key, data_id: u16, authentic: &[u8], fv: u64) -> Cmac<Aes128> {
     let mut mac = <Cmac<Aes128> as cmac::digest::KeyInit>::new(key.into());
     mac.update(&data_id.to_be_bytes());
     mac.update(authentic);
     mac.update(&fv.to_be_bytes());
-    mac.finalize().into_bytes().into()
+    mac
 }
 
 /// Whether the CMAC's leftmost [`MAC_BYTES`] equal `received`, in constant
 /// time (cmac's own truncated verify).
 fn mac_matches(key: &Key, data_id: u16, authentic: &[u8], fv: u64, received: &[u8; MAC_BYTES]) -> bool {
-    let mut mac = <Cmac<Aes128> as cmac::digest::KeyInit>::new(key.into());
-    mac.update(&data_id.to_be_bytes());
-    mac.update(authentic);
-    mac.update(&fv.to_be_bytes());
-    mac.verify_truncated_left(received).is_ok()
+    fed(key, data_id, authentic, fv).verify_truncated_left(received).is_ok()
 }
 
 /// A secured PDU: the authentic payload and the authentication information.
@@ -166,9 +167,6 @@ impl SecOcSender {
     /// Secures `authentic` with the next freshness value of the reset cycle
     /// `(trip, reset)` (the freshness master's, from its sync message).
     pub fn secure(&mut self, key: &Key, trip: u16, reset: u32, authentic: &[u8]) -> Result<Secured, SecOcError> {
-        if authentic.len() > MAX_AUTHENTIC_BYTES {
-            return Err(SecOcError::Length(authentic.len()));
-        }
         if (trip, reset) != self.at {
             // a new reset cycle: the message counter starts again
             self.at = (trip, reset);
@@ -177,9 +175,10 @@ impl SecOcSender {
         if self.message > MESSAGE_MAX {
             return Err(SecOcError::Exhausted);
         }
-        let fv = Freshness { trip, reset, message: self.message };
+        let secured = secure_with(key, self.data_id, Freshness { trip, reset, message: self.message }, authentic)?;
+        // a refused payload spends no count
         self.message += 1;
-        secure_with(key, self.data_id, fv, authentic)
+        Ok(secured)
     }
 }
 
