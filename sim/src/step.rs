@@ -199,9 +199,17 @@ impl Figures {
         for ((n, fuel, soc, viol), (_, rfuel, rsoc, rviol)) in self.cycles.iter().zip(&reference.cycles) {
             out.push(Deviation::relative(format!("{n} fuel g"), *rfuel, *fuel, t.cycle_fuel_rel));
             out.push(Deviation::relative(format!("{n} end SOC %"), *rsoc, *soc, t.cycle_end_soc_rel));
-            let v =
-                Deviation::absolute(format!("{n} EPA tracking violations"), f64::from(*rviol), f64::from(*viol), 0.0);
-            out.push(Deviation { error: f64::from(*viol), bound: f64::from(t.cycle_tracking_violations), ..v });
+            // the step's own count against the bound, not its difference
+            // from the reference's: a reference's violations excuse nothing
+            let (viol, rviol) = (f64::from(*viol), f64::from(*rviol));
+            out.push(Deviation {
+                name: format!("{n} EPA tracking violations"),
+                reference: rviol,
+                value: viol,
+                error: viol,
+                bound: f64::from(t.cycle_tracking_violations),
+                relative: false,
+            });
         }
         for (r, rr) in self.runs.iter().zip(&reference.runs) {
             let (s, rs) = (&r.summary, &rr.summary);
@@ -240,20 +248,11 @@ impl Figures {
             }
         }
         for name in &self.audit_failures {
-            out.push(Deviation {
-                name: format!("audit: {name}"),
-                reference: 0.0,
-                value: 1.0,
-                error: 1.0,
-                bound: 0.0,
-                relative: false,
-            });
+            out.push(Deviation::absolute(format!("audit: {name}"), 0.0, 1.0, 0.0));
         }
         out
     }
-}
 
-impl Figures {
     /// The drivability figures beside the reference's, relative errors with
     /// no bound: a longer step smooths the launches' transients (the 10 ms
     /// step's peak jerk on UDDS is 9 % below the 1 ms step's), so the fast
@@ -264,15 +263,7 @@ impl Figures {
         let mut out = Vec::new();
         for ((n, v), (_, rv)) in self.drivability.iter().zip(&reference.drivability) {
             for ((what, a), b) in NAMES.iter().zip(v).zip(rv) {
-                let error = if a == b { 0.0 } else { (a - b).abs() / b.abs().max(f64::MIN_POSITIVE) };
-                out.push(Deviation {
-                    name: format!("{n} {what}"),
-                    reference: *b,
-                    value: *a,
-                    error,
-                    bound: f64::NAN,
-                    relative: true,
-                });
+                out.push(Deviation::relative(format!("{n} {what}"), *b, *a, f64::NAN));
             }
         }
         out
