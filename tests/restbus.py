@@ -135,8 +135,11 @@ class Restbus:
 
     # Every cyclic plant frame the ECU receives, as the DBC's receivers say
     # (the lockstep tick excepted): a new input in the DBC is played here too.
+    # Not the SecOC cryptographic PDUs (no E2E of their own): this restbus
+    # has no keys, and an unprovisioned ECU asks for none (#31).
     PLANT = [m.name for m in DB.messages
-             if m.senders == ["PLANT"] and "ECU" in m.receivers and m.cycle_time and m.name != "PLANT_Sync"]
+             if m.senders == ["PLANT"] and "ECU" in m.receivers and m.cycle_time and m.name != "PLANT_Sync"
+             and m.name in DATA_ID]
 
     SYNC = DB.get_message_by_name("PLANT_Sync")
     ACK = DB.get_message_by_name("ECU_SyncAck")

@@ -27,8 +27,25 @@ def test_cantools_parses_the_dbc_without_warnings(caplog):
         with caplog.at_level(logging.WARNING):
             db = cantools.database.load_file(str(DBC), strict=True)
     assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
-    assert len(db.messages) == 22
+    assert len(db.messages) == 27
     diag = [m for m in db.messages if m.name.startswith("DIAG_")]
+    # SecOC (#31): a cryptographic PDU after each secured frame, and the
+    # freshness master's sync; no E2E of their own (the MAC covers them)
+    secoc = [m for m in db.messages if m.name.endswith("Auth") or m.name == "ECU_FreshnessSync"]
+    pairs = {m.name[: -len("Auth")]: m for m in secoc if m.name.endswith("Auth")}
+    assert sorted(pairs) == ["DRIVER_Command", "ECU_ActuatorCommand", "ECU_MgCommand", "PLANT_Battery"]
+    for name, pdu in pairs.items():
+        authentic = db.get_message_by_name(name)
+        assert pdu.senders == authentic.senders and pdu.cycle_time == authentic.cycle_time, name
+        assert pdu.frame_id > authentic.frame_id, f"{pdu.name} must lose arbitration to {name}: it follows it"
+        assert [(s.name, s.start, s.length) for s in pdu.signals] == [
+            ("MessageLink", 0, 4), ("FreshnessValue", 8, 8), ("Authenticator", 16, 24)], name
+        assert "E2EDataId" not in pdu.dbc.attributes and "SecOC" in pdu.comment, name
+        assert "key" in pdu.comment and "never in this file" in pdu.comment, name
+    sync = db.get_message_by_name("ECU_FreshnessSync")
+    assert [(s.name, s.start, s.length) for s in sync.signals] == [
+        ("TripCounter", 0, 16), ("ResetCounter", 16, 24), ("Authenticator", 40, 24)]
+    assert sync.cycle_time == 1000 and "E2EDataId" not in sync.dbc.attributes
     # XCP on CAN (ASAM MCD-1 XCP, Part 3): one ID each way, event frames
     # without E2E (the packets are XCP's), named in the A2L's XCP_ON_CAN
     xcp = [m for m in db.messages if m.name.startswith("XCP_")]
@@ -52,6 +69,8 @@ def test_cantools_parses_the_dbc_without_warnings(caplog):
         if m in diag or m in xcp:
             continue
         assert m.cycle_time is not None and m.cycle_time > 0, m.name
+        if m in secoc:
+            continue
         assert m.dbc.attributes["E2EDataId"].value > 0, m.name
         assert m.comment, m.name
         for s in m.signals:

@@ -66,3 +66,81 @@ def test_a_bad_key_or_counter_is_refused_naming_it():
         _native.secoc_secure(bytes(16), 1, 1, 1 << 20, 0, b"")
     with pytest.raises(hevrig.ParameterError, match="Length"):
         _native.secoc_secure(bytes(16), 1, 1, 1, 0, bytes(9))
+
+
+# The secured frames of the rig (authentic ID -> (its PDU's ID, its sender's key)).
+SECURED = {0x100: (0x110, "driver"), 0x200: (0x220, "ecu"), 0x201: (0x221, "ecu"), 0x302: (0x312, "plant")}
+SYNC_ID = 0x0C0
+
+
+def candump(path):
+    """(id, bytes) of each candump line, in order."""
+    out = []
+    for line in path.read_text().splitlines():
+        _, _, frame = line.split()
+        i, d = frame.split("#")
+        out.append((int(i, 16), bytes.fromhex(d)))
+    return out
+
+
+def test_a_secured_traces_macs_are_the_independent_authenticators(hev, tmp_path):
+    """`hev run synergy --keys` (the in-process rig secured): every sync and
+    every cryptographic PDU in its candump trace verified here, with
+    Python's CMAC and this file's own freshness rebuild (the receiver's:
+    the sync's trip and reset, the reset flag naming this, the next or the
+    last cycle, the message counter's high bits from the sender's last)."""
+    import subprocess
+    import tomllib
+
+    keys_file = tmp_path / "keys.toml"
+    subprocess.run([hev, "keys", "new", str(keys_file)], check=True, capture_output=True)
+    keys = {k: bytes.fromhex(v) for k, v in tomllib.loads(keys_file.read_text()).items()}
+    r = subprocess.run([hev, "run", "synergy", "--keys", str(keys_file), "--log", "--series", "none",
+                        "--out", str(tmp_path)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert not any(k.hex() in r.stdout + r.stderr for k in keys.values()), "a key in the output"
+    frames = candump(tmp_path / "synergy.log")
+    assert not any(k.hex() in (tmp_path / "synergy.log").read_text() for k in keys.values())
+    cycle = None
+    last = {}  # authentic ID -> (trip, reset, message) last verified
+    held = {}
+    verified = syncs = 0
+    for i, d in frames:
+        if i == SYNC_ID:
+            trip, reset = int.from_bytes(d[0:2], "little"), int.from_bytes(d[2:5], "little")
+            fv = freshness(trip, reset, 0)
+            mac = openssl_cmac(keys["ecu"], SYNC_ID.to_bytes(2, "big") + d[:5] + fv.to_bytes(8, "big"))
+            assert mac[:3] == d[5:8], (trip, reset)
+            assert cycle is None or (trip, reset) > cycle
+            cycle, syncs = (trip, reset), syncs + 1
+        elif i in SECURED:
+            held[i] = d
+        else:
+            a = next((a for a, (p, _) in SECURED.items() if p == i), None)
+            if a is None:
+                continue
+            frame = held.pop(a)
+            assert d[0] == frame[1] & 0x0F, "the link: the authentic frame's E2E counter"
+            assert d[5:] == bytes(3)
+            key = keys[SECURED[a][1]]
+            trip, latest = cycle
+            flag, low = d[1] & 3, d[1] >> 2
+            reset = next(r for r in (latest, latest + 1, latest - 1) if r & 3 == flag)
+            t, r_, m = last.get(a, (None, None, None))
+            if (t, r_) == (trip, reset):
+                message = (m & ~0x3F) | low if low > (m & 0x3F) else ((m & ~0x3F) + 0x40) | low
+            else:
+                message = low
+            fv = freshness(trip, reset, message)
+            mac = openssl_cmac(key, a.to_bytes(2, "big") + frame + fv.to_bytes(8, "big"))
+            assert mac[:3] == d[2:5], (hex(a), trip, reset, message)
+            # and a single flipped bit of the frame would not have verified
+            bad = bytes([frame[0], frame[1], frame[2] ^ 1]) + frame[3:]
+            assert openssl_cmac(key, a.to_bytes(2, "big") + bad + fv.to_bytes(8, "big"))[:3] != d[2:5]
+            last[a] = (trip, reset, message)
+            verified += 1
+    # synergy runs 40 s: a sync a second; 10 ms commands and battery frames,
+    # 20 ms driver frames, each with its PDU (the plant's and the driver's
+    # from the first sync they took)
+    assert syncs == 40, syncs
+    assert verified > 4000 * 3 + 2000 - 10, verified

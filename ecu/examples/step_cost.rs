@@ -1,8 +1,11 @@
 //! Runs the controller over realistic, pre-encoded traffic for N steps: the
 //! workload `ci/ecu-cost` counts with callgrind, inside `Ecu::step` and
 //! `Ecu::receive` only. With `daq`, an XCP master has a DAQ list of every
-//! live value running on the 10 ms event (sampled inside the step).
-//! Usage: step_cost [N] [daq]
+//! live value running on the 10 ms event (sampled inside the step). With
+//! `secoc`, the ECU provisioned with SecOC keys (#31): DRIVER_Command and
+//! PLANT_Battery each followed by its PDU, which the ECU verifies, and the
+//! ECU's two commands each followed by the PDU it makes.
+//! Usage: step_cost [N] [daq|secoc]
 use std::hint::black_box;
 
 use hev_ecu::{Calibration, Ecu, faults::FaultMemory};
@@ -14,8 +17,23 @@ fn main() {
     let n: u32 = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(10_000);
     let warm = 100;
     let steps = traffic::traffic(warm + n);
-    let mut ecu = Ecu::new(Calibration::default(), FaultMemory::default());
-    let daq = std::env::args().nth(2).as_deref() == Some("daq");
+    let mode = std::env::args().nth(2);
+    let secoc = mode.as_deref() == Some("secoc");
+    let keys = hev_protocol::secured::RigKeys::derived(1);
+    let mut ecu = if secoc {
+        use hev_ecu::secure::{SECOC_RECORD_VERSION, SecOcRecord};
+        use hev_ecu::storage::{self, Block, RamStorage};
+        let mut s = RamStorage::default();
+        storage::store(&mut s, Block::SecOc, SECOC_RECORD_VERSION, &SecOcRecord::new(&keys, 0)).expect("stored");
+        Ecu::from_storage(&mut s, 0)
+    } else {
+        Ecu::new(Calibration::default(), FaultMemory::default())
+    };
+    let (driver_key, plant_key) =
+        (hev_protocol::secoc::MacKey::new(&keys.driver), hev_protocol::secoc::MacKey::new(&keys.plant));
+    let mut tx_driver = hev_protocol::secured::SecuredSender::new(hev_protocol::secured::DRIVER_COMMAND);
+    let mut tx_battery = hev_protocol::secured::SecuredSender::new(hev_protocol::secured::BATTERY);
+    let daq = mode.as_deref() == Some("daq");
     if daq {
         start_daq(&mut ecu);
     }
@@ -25,12 +43,31 @@ fn main() {
         let now = (k as u32 + 1) * 10;
         for (id, data) in step {
             ecu.receive(now, *id, false, data);
+            // the PDU after its frame, made (outside the counted functions)
+            // in the master's cycle of the moment
+            let pdu = match (secoc, ecu.secoc_status().cycle, *id) {
+                (true, Some(c), hev_protocol::messages::DriverCommand::ID) => {
+                    Some((hev_protocol::messages::DriverCommandAuth::ID, tx_driver.crypto_pdu(&driver_key, c, data)))
+                }
+                (true, Some(c), hev_protocol::messages::PlantBattery::ID) => {
+                    Some((hev_protocol::messages::PlantBatteryAuth::ID, tx_battery.crypto_pdu(&plant_key, c, data)))
+                }
+                _ => None,
+            };
+            if let Some((pid, Ok(p))) = pdu {
+                ecu.receive(now, pid, false, &p);
+            }
         }
         sent += black_box(ecu.step(now)).len();
         dtos += std::iter::from_fn(|| ecu.xcp_poll()).count();
     }
     println!("{} steps after {warm} warm-up, mode {:?}, {sent} frames out, {dtos} XCP packets", n, ecu.mode());
     assert!(!daq || dtos >= (warm + n) as usize, "the DAQ list ran");
+    let s = ecu.secoc_status();
+    assert!(
+        !secoc || (s.driver.failed, s.battery.failed) == (0, 0) && s.battery.verified >= warm + n,
+        "SecOC verified every PDU: {s:?}"
+    );
 }
 
 /// CONNECT, then one DAQ list of every live value, packed into ODTs as a

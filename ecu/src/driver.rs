@@ -354,6 +354,13 @@ where
             storage::store(s, Block::Calibration, CALIBRATION_VERSION, self.ecu.calibration())?;
             wrote += 1;
         }
+        // SecOC's trip first: nothing goes out under a trip not yet stored
+        if self.ecu.take_secoc_dirty()
+            && let Some(r) = self.ecu.secoc_record()
+        {
+            storage::store(s, Block::SecOc, crate::secure::SECOC_RECORD_VERSION, r)?;
+            wrote += 1;
+        }
         if self.ecu.take_diag_dirty() {
             storage::store(s, Block::Diagnostic, DIAG_RECORD_VERSION, self.ecu.diag_record())?;
             wrote += 1;

@@ -50,6 +50,10 @@ pub enum Dtc {
     MgOverspeed,
     /// The CAN controller went bus-off: nothing sent until it recovered.
     CanBusOff,
+    /// DRIVER_Command failed SecOC's verification too often (#31).
+    DriverAuthentication,
+    /// PLANT_Battery failed SecOC's verification too often (#31).
+    PlantAuthentication,
 }
 
 /// What the controller saw when a DTC was first set.

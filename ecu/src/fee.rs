@@ -172,9 +172,11 @@ pub struct RamMedium<const S: usize> {
 pub const RECORD_SLOT: usize = max_slot();
 
 const fn max_slot() -> usize {
-    let (c, f, d) = (slot_len(Block::Calibration), slot_len(Block::FaultMemory), slot_len(Block::Diagnostic));
-    let m = if c > f { c } else { f };
-    if m > d { m } else { d }
+    const fn max(a: usize, b: usize) -> usize {
+        if a > b { a } else { b }
+    }
+    let cal_faults = max(slot_len(Block::Calibration), slot_len(Block::FaultMemory));
+    max(cal_faults, max(slot_len(Block::Diagnostic), slot_len(Block::SecOc)))
 }
 
 impl<const S: usize> RamMedium<S> {

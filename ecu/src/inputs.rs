@@ -7,6 +7,7 @@ use hev_protocol::messages::{
     DriverCommand, DriverCommandKeyOn, DriverCommandManualMgSwitch, DriverCommandModeRequest, PlantBattery,
     PlantBrakes, PlantDrive, PlantEngine, PlantMotorGenerator, PlantSync, PlantVehicle,
 };
+use hev_protocol::secured::Inbound;
 
 use crate::faults::Dtc;
 use crate::mg_control::MgInputs;
@@ -290,7 +291,8 @@ impl Ecu {
     /// functions of their own under whole-program optimisation, where
     /// `ci/ecu-cost` counts their instructions.
     #[inline(never)]
-    pub fn receive(&mut self, now_ms: u32, id: u16, extended: bool, data: &[u8]) {
+    pub fn receive(&mut self, now_ms: u32, id_in: u16, extended: bool, data: &[u8]) {
+        let id = id_in;
         // a diagnostic frame: to the ISO-TP connection (a driver with a
         // finer clock calls `diag_receive` itself, with microseconds)
         if !extended && (id == crate::diag::REQUEST_ID || id == crate::diag::FUNCTIONAL_ID) {
@@ -311,6 +313,22 @@ impl Ecu {
             }
             return;
         }
+        // SecOC: a secured frame is held until its cryptographic PDU has
+        // verified it; only an authentic one goes on
+        let authentic;
+        let (id, data) = if !self.secoc_provisioned() {
+            (id_in, data)
+        } else {
+            match self.secoc_receive(now_ms, id_in, data) {
+                Inbound::Plain(d) => (id_in, d),
+                Inbound::Authentic(a, raw) => {
+                    authentic = raw;
+                    (a, &authentic[..])
+                }
+                Inbound::Held | Inbound::Refused(..) => return,
+            }
+        };
+        let counters = &mut self.inputs.counters;
         let Some(input) = Input::from_id(id) else {
             counters.ignored = counters.ignored.saturating_add(1);
             return;

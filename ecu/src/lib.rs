@@ -37,6 +37,7 @@ pub mod mg_control;
 mod outbox;
 mod records;
 mod schedule;
+pub mod secure;
 pub mod storage;
 pub mod table1;
 #[cfg(any(test, feature = "testbench"))]
@@ -214,6 +215,9 @@ pub struct Ecu {
     cal_reference: Calibration,
     /// XCP: the slave and its packets to send.
     xcp: calmeas::XcpLink,
+    /// SecOC: the keys, the freshness master, the secured frames' senders
+    /// and receivers.
+    security: secure::Security,
 }
 
 impl Ecu {
@@ -240,6 +244,7 @@ impl Ecu {
             bus_off_count: 0,
             cal_reference: cal,
             xcp: calmeas::XcpLink::default(),
+            security: secure::Security::new(),
         }
     }
 

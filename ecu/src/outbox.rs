@@ -1,6 +1,7 @@
-//! Frames out: each step's ECU_ActuatorCommand and ECU_MgCommand, every
-//! tenth ECU_Status, and the lockstep answer last; each E2E-protected by
-//! its own sender.
+//! Frames out: SecOC's sync when due, each step's ECU_ActuatorCommand and
+//! ECU_MgCommand (each followed by its cryptographic PDU when provisioned),
+//! every tenth ECU_Status, and the lockstep answer last; each E2E-protected
+//! by its own sender.
 use hev_protocol::Message;
 use hev_protocol::e2e::E2eSender;
 use hev_protocol::messages::{EcuActuatorCommand, EcuActuatorCommandEngineRunCmd, EcuMgCommand, EcuStatus, EcuSyncAck};
@@ -9,7 +10,7 @@ use crate::faults::Dtc;
 use crate::{Ecu, MgSwitch};
 
 /// Frames one step sends.
-pub type Outbox = heapless::Vec<Message, 5>;
+pub type Outbox = heapless::Vec<Message, 8>;
 
 /// One E2E sender (alive counter) per message the ECU sends.
 pub(crate) struct Senders {
@@ -26,11 +27,17 @@ impl Senders {
 }
 
 impl Ecu {
-    pub(crate) fn outbox(&mut self) -> Outbox {
+    pub(crate) fn outbox(&mut self, now_ms: u32) -> Outbox {
         let mut out = Outbox::new();
         // 0x28 CommunicationControl: a tester switched the normal messages off
         if !self.diag.tx_enabled() {
             return out;
+        }
+        // the freshness master's sync first: a slave takes it before the
+        // cryptographic PDUs it builds values for
+        let secured = self.secoc_provisioned();
+        if secured && let Some(sync) = self.secoc_sync_due(now_ms) {
+            let _ = out.push(sync);
         }
         let c = self.cmd;
         let mut m = EcuActuatorCommand::new();
@@ -47,13 +54,21 @@ impl Ecu {
         m.set_cmd_active_mode(self.decision.mode.command());
         let mut msg = Message::from(m);
         msg.protect(&mut self.tx.cmd);
+        let auth = if secured { self.secoc_crypto_pdu(&msg) } else { None };
         let _ = out.push(msg);
+        if let Some(a) = auth {
+            let _ = out.push(a);
+        }
         let mut g = EcuMgCommand::new();
         g.set_mg_current_cmd_a_saturating(if c.mg_switch == MgSwitch::Grounded { 0.0 } else { c.mg_current_a });
         g.set_regen_brake_torque_nm_saturating(0);
         let mut msg = Message::from(g);
         msg.protect(&mut self.tx.mg);
+        let auth = if secured { self.secoc_crypto_pdu(&msg) } else { None };
         let _ = out.push(msg);
+        if let Some(a) = auth {
+            let _ = out.push(a);
+        }
         let status_every = (EcuStatus::SPEC.cycle_time_ms as u32 / self.cal.task_period_ms.max(1) as u32).max(1);
         if self.schedule.step_count % status_every == 1 || status_every == 1 {
             let _ = out.push(self.status_message());

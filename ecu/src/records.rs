@@ -59,6 +59,27 @@ impl Ecu {
         self.diag.record =
             storage::load(s, storage::Block::Diagnostic, crate::diag::DIAG_RECORD_VERSION).unwrap_or_default();
         self.diag.power_up(now_ms);
+        // SecOC's keys and trip: none (or unreadable) leaves the ECU
+        // unprovisioned (no DTC: a provisioning tool writes them)
+        if let Ok(r) = storage::load::<_, crate::secure::SecOcRecord>(
+            s,
+            storage::Block::SecOc,
+            crate::secure::SECOC_RECORD_VERSION,
+        ) {
+            self.provision(r);
+            // the trip this start moved to, stored before anything is sent
+            // under it; a store that fails leaves the ECU unprovisioned (a
+            // trip that might repeat after the next reset is not used)
+            let stored = self
+                .secoc_record()
+                .map(|r| storage::store(s, storage::Block::SecOc, crate::secure::SECOC_RECORD_VERSION, r));
+            match stored {
+                Some(Ok(())) => {
+                    self.take_secoc_dirty();
+                }
+                _ => self.unprovision(),
+            }
+        }
         if !cal_ok {
             self.set_dtc(Dtc::CalibrationInvalid, now_ms, 0);
         }

@@ -70,6 +70,9 @@ impl Ecu {
         s.next_due_ms = Some(next);
         s.step_count = s.step_count.wrapping_add(1);
         self.supervise(now_ms);
+        if self.secoc_provisioned() {
+            self.secoc_supervise(now_ms);
+        }
         self.operation_cycle();
         let mode = self.decide_mode(now_ms);
         if mode != self.decision.mode {
@@ -89,7 +92,7 @@ impl Ecu {
         let in_mode = test.is_none();
         let target = test.unwrap_or_else(|| self.target(mode));
         self.apply(target, in_mode, dt_ms as f32 / 1000.0, now_ms);
-        let out = self.outbox();
+        let out = self.outbox(now_ms);
         // the step's values as it leaves them: XCP's 10 ms event
         self.xcp_sample(now_ms);
         out

@@ -17,11 +17,13 @@ pub enum Block {
     FaultMemory,
     /// The diagnostic record (the VIN).
     Diagnostic,
+    /// The SecOC record: the keys and the freshness master's trip counter.
+    SecOc,
 }
 
 impl Block {
     /// Every block.
-    pub const ALL: [Block; 3] = [Block::Calibration, Block::FaultMemory, Block::Diagnostic];
+    pub const ALL: [Block; 4] = [Block::Calibration, Block::FaultMemory, Block::Diagnostic, Block::SecOc];
 
     /// Its place in [`Block::ALL`].
     pub const fn index(self) -> usize {
@@ -172,10 +174,14 @@ pub const FAULT_MEMORY_RECORD_MAX: usize = HEADER + FaultMemory::POSTCARD_MAX_SI
 /// The largest diagnostic record, bytes.
 pub const DIAG_RECORD_MAX: usize = HEADER + DiagRecord::POSTCARD_MAX_SIZE + TRAILER;
 
+/// The largest SecOC record, bytes.
+pub const SECOC_RECORD_MAX: usize = HEADER + crate::secure::SecOcRecord::POSTCARD_MAX_SIZE + TRAILER;
+
 const _: () = assert!(
     CALIBRATION_RECORD_MAX <= RECORD_CAPACITY
         && FAULT_MEMORY_RECORD_MAX <= RECORD_CAPACITY
         && DIAG_RECORD_MAX <= RECORD_CAPACITY
+        && SECOC_RECORD_MAX <= RECORD_CAPACITY
 );
 
 /// The largest record of a block: the room a store must give it.
@@ -184,6 +190,7 @@ pub const fn record_max(block: Block) -> usize {
         Block::Calibration => CALIBRATION_RECORD_MAX,
         Block::FaultMemory => FAULT_MEMORY_RECORD_MAX,
         Block::Diagnostic => DIAG_RECORD_MAX,
+        Block::SecOc => SECOC_RECORD_MAX,
     }
 }
 
@@ -196,6 +203,8 @@ pub struct RamStorage {
     pub faults: heapless::Vec<u8, RECORD_CAPACITY>,
     /// Stored diagnostic record bytes.
     pub diagnostic: heapless::Vec<u8, RECORD_CAPACITY>,
+    /// Stored SecOC record bytes.
+    pub secoc: heapless::Vec<u8, RECORD_CAPACITY>,
 }
 
 impl Storage for RamStorage {
@@ -204,6 +213,7 @@ impl Storage for RamStorage {
             Block::Calibration => &self.calibration,
             Block::FaultMemory => &self.faults,
             Block::Diagnostic => &self.diagnostic,
+            Block::SecOc => &self.secoc,
         };
         if src.is_empty() {
             return Err(StorageError::Empty);
@@ -217,6 +227,7 @@ impl Storage for RamStorage {
             Block::Calibration => &mut self.calibration,
             Block::FaultMemory => &mut self.faults,
             Block::Diagnostic => &mut self.diagnostic,
+            Block::SecOc => &mut self.secoc,
         };
         dst.clear();
         dst.extend_from_slice(data).map_err(|_| StorageError::TooLarge)

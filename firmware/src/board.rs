@@ -221,6 +221,8 @@ static mut NV_CALIBRATION: [[u8; slot_len(Block::Calibration)]; SLOTS] = [[0xFF;
 static mut NV_FAULT_MEMORY: [[u8; slot_len(Block::FaultMemory)]; SLOTS] = [[0xFF; slot_len(Block::FaultMemory)]; SLOTS];
 #[unsafe(link_section = ".uninit.hev_nv")]
 static mut NV_DIAGNOSTIC: [[u8; slot_len(Block::Diagnostic)]; SLOTS] = [[0xFF; slot_len(Block::Diagnostic)]; SLOTS];
+#[unsafe(link_section = ".uninit.hev_nv")]
+static mut NV_SECOC: [[u8; slot_len(Block::SecOc)]; SLOTS] = [[0xFF; slot_len(Block::SecOc)]; SLOTS];
 
 /// The kept RAM as a Fee medium: one exists ([`nv_storage`] hands it out
 /// once), and its slots are reached only through it, so `&mut self` is the
@@ -252,6 +254,9 @@ impl Medium for NvMedium {
                 Block::Diagnostic => (*core::hint::black_box(core::ptr::addr_of_mut!(NV_DIAGNOSTIC)))
                     .get_mut(slot)
                     .map(|s| s.as_mut_slice()),
+                Block::SecOc => {
+                    (*core::hint::black_box(core::ptr::addr_of_mut!(NV_SECOC))).get_mut(slot).map(|s| s.as_mut_slice())
+                }
             }
         }
         .unwrap_or(&mut none);

@@ -14,17 +14,18 @@ fuzz_target!(|input: &[u8]| {
     let (init, mut ops) = input.split_at(input.len().min(64));
     // the slots' first bytes from the input (the rest erased)
     for (k, &b) in init.iter().enumerate() {
-        let (block, slot) = (Block::ALL[k % 3], (k / 3) % 2);
+        let n = Block::ALL.len();
+        let (block, slot) = (Block::ALL[k % n], (k / n) % 2);
         fee.medium.with_slot(block, slot, |bytes| {
             let at = (k * 37) % bytes.len();
             bytes[at] = b;
         });
     }
     let _ = Ecu::from_storage(&mut fee, 0);
-    let mut written: [Option<Vec<u8>>; 3] = [None, None, None];
+    let mut written: [Option<Vec<u8>>; Block::ALL.len()] = Default::default();
     while let Some((&op, rest)) = ops.split_first() {
         ops = rest;
-        let block = Block::ALL[usize::from(op % 3)];
+        let block = Block::ALL[usize::from(op) % Block::ALL.len()];
         match op >> 6 {
             0 | 1 => {
                 // a record of some length

@@ -56,6 +56,7 @@ enum Cmd {
     Sweep(cmd::sweep::Args),
     Diag(cmd::diag::Args),
     A2l(cmd::a2l::Args),
+    Keys(cmd::keys::Args),
 }
 
 impl Cmd {
@@ -76,6 +77,7 @@ impl Cmd {
             Cmd::Sweep(a) => ("sweep", cmd::sweep::exec(a)),
             Cmd::Diag(a) => ("diag", cmd::diag::exec(a)),
             Cmd::A2l(a) => ("a2l", cmd::a2l::exec(a)),
+            Cmd::Keys(a) => ("keys", cmd::keys::exec(a)),
         }
     }
 }

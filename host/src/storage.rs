@@ -21,6 +21,7 @@ impl FileStorage {
             Block::Calibration => "calibration.bin",
             Block::FaultMemory => "faults.bin",
             Block::Diagnostic => "diagnostic.bin",
+            Block::SecOc => "secoc.bin",
         })
     }
 }

@@ -55,10 +55,15 @@ mod tests {
         assert_eq!(frame_bits_worst_case(0), 55);
     }
 
+    /// The schedule's worst case (every frame with its most stuff bits)
+    /// under 45 % of 500 kbit/s: SecOC's cryptographic PDUs (#31) took it
+    /// from 31.1 % to 40.5 %; half the bus is the usual design ceiling, and
+    /// this leaves room for the diagnostic and XCP traffic beside it.
     #[test]
-    fn schedule_stays_under_40_percent_at_500k() {
+    fn schedule_stays_under_45_percent_at_500k() {
         let l = load(500_000.0);
-        assert!(l < 0.40, "{l}");
+        assert!(l < 0.45, "{l}");
+        assert!(l > 0.40, "the cryptographic PDUs counted: {l}");
         assert!(l > 0.1, "every cyclic frame counted: {l}");
     }
 }

@@ -15,6 +15,7 @@ pub mod busload;
 pub mod e2e;
 mod frame;
 pub mod secoc;
+pub mod secured;
 pub mod signal;
 pub mod slcan;
 

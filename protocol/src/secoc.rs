@@ -112,17 +112,59 @@ pub enum SecOcError {
     Exhausted,
     /// A sync message's reset counter beyond [`RESET_MAX`].
     Range(u32),
+    /// A cryptographic PDU with no authentic frame held, or with the link
+    /// of another (`secured`): nothing to authenticate.
+    Unpaired,
 }
 
 /// The CMAC of `data_id || authentic || fv` (data to authenticator), all 16
 /// bytes.
-pub fn cmac(key: &Key, data_id: u16, authentic: &[u8], fv: u64) -> [u8; 16] {
+pub fn cmac<K: SecOcKey + ?Sized>(key: &K, data_id: u16, authentic: &[u8], fv: u64) -> [u8; 16] {
     fed(key, data_id, authentic, fv).finalize().into_bytes().into()
 }
 
+/// A key as the CMAC takes it: a bare [`Key`] (its AES key schedule and
+/// CMAC subkeys worked out at each use: tools, tests), or a [`MacKey`]
+/// (worked out once: a node's frames).
+pub trait SecOcKey {
+    /// A CMAC state under this key, fed nothing yet.
+    fn cmac_state(&self) -> Cmac<Aes128>;
+}
+
+impl SecOcKey for Key {
+    fn cmac_state(&self) -> Cmac<Aes128> {
+        <Cmac<Aes128> as cmac::digest::KeyInit>::new(self.into())
+    }
+}
+
+/// A key with its AES-128 key schedule and CMAC subkeys (RFC 4493, 2.3)
+/// worked out once: each message then starts from a copy of that state.
+#[derive(Clone)]
+pub struct MacKey(Cmac<Aes128>);
+
+impl MacKey {
+    /// The key's CMAC state.
+    pub fn new(key: &Key) -> Self {
+        MacKey(key.cmac_state())
+    }
+}
+
+impl SecOcKey for MacKey {
+    fn cmac_state(&self) -> Cmac<Aes128> {
+        self.0.clone()
+    }
+}
+
+impl core::fmt::Debug for MacKey {
+    /// Never the key: a key is not for logs.
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str("MacKey(..)")
+    }
+}
+
 /// The CMAC state fed with the data to authenticator.
-fn fed(key: &Key, data_id: u16, authentic: &[u8], fv: u64) -> Cmac<Aes128> {
-    let mut mac = <Cmac<Aes128> as cmac::digest::KeyInit>::new(key.into());
+fn fed<K: SecOcKey + ?Sized>(key: &K, data_id: u16, authentic: &[u8], fv: u64) -> Cmac<Aes128> {
+    let mut mac = key.cmac_state();
     mac.update(&data_id.to_be_bytes());
     mac.update(authentic);
     mac.update(&fv.to_be_bytes());
@@ -131,7 +173,13 @@ fn fed(key: &Key, data_id: u16, authentic: &[u8], fv: u64) -> Cmac<Aes128> {
 
 /// Whether the CMAC's leftmost [`MAC_BYTES`] equal `received`, in constant
 /// time (cmac's own truncated verify).
-fn mac_matches(key: &Key, data_id: u16, authentic: &[u8], fv: u64, received: &[u8; MAC_BYTES]) -> bool {
+fn mac_matches<K: SecOcKey + ?Sized>(
+    key: &K,
+    data_id: u16,
+    authentic: &[u8],
+    fv: u64,
+    received: &[u8; MAC_BYTES],
+) -> bool {
     fed(key, data_id, authentic, fv).verify_truncated_left(received).is_ok()
 }
 
@@ -166,7 +214,13 @@ impl SecOcSender {
 
     /// Secures `authentic` with the next freshness value of the reset cycle
     /// `(trip, reset)` (the freshness master's, from its sync message).
-    pub fn secure(&mut self, key: &Key, trip: u16, reset: u32, authentic: &[u8]) -> Result<Secured, SecOcError> {
+    pub fn secure<K: SecOcKey + ?Sized>(
+        &mut self,
+        key: &K,
+        trip: u16,
+        reset: u32,
+        authentic: &[u8],
+    ) -> Result<Secured, SecOcError> {
         if (trip, reset) != self.at {
             // a new reset cycle: the message counter starts again
             self.at = (trip, reset);
@@ -184,7 +238,12 @@ impl SecOcSender {
 
 /// The secured PDU of `authentic` with the freshness value `fv` (what a
 /// sender makes; a tester or an attacker makes any).
-pub fn secure_with(key: &Key, data_id: u16, fv: Freshness, authentic: &[u8]) -> Result<Secured, SecOcError> {
+pub fn secure_with<K: SecOcKey + ?Sized>(
+    key: &K,
+    data_id: u16,
+    fv: Freshness,
+    authentic: &[u8],
+) -> Result<Secured, SecOcError> {
     let n = authentic.len();
     if n > MAX_AUTHENTIC_BYTES {
         return Err(SecOcError::Length(n));
@@ -231,12 +290,17 @@ impl SecOcReceiver {
         self.last
     }
 
+    /// The same receiver with nothing accepted yet (a reset).
+    pub const fn forgotten(&self) -> Self {
+        Self { last: None, ..*self }
+    }
+
     /// Verifies a secured PDU against the reset cycle `(trip, reset)` of
     /// the receiver's last sync message (None: none accepted). Moves its
     /// state only on an accepted PDU: a forgery or a replay changes nothing.
-    pub fn verify<'a>(
+    pub fn verify<'a, K: SecOcKey + ?Sized>(
         &mut self,
-        key: &Key,
+        key: &K,
         sync: Option<(u16, u32)>,
         secured: &'a [u8],
     ) -> Result<Verified<'a>, SecOcError> {
@@ -292,33 +356,46 @@ impl SecOcReceiver {
 /// message 0).
 pub const SYNC_BYTES: usize = 2 + 3 + MAC_BYTES;
 
-/// The sync message's payload: trip (2 bytes BE), reset (3 bytes BE), the
-/// CMAC's leftmost 3 bytes.
-pub fn sync_message(key: &Key, data_id: u16, trip: u16, reset: u32) -> [u8; SYNC_BYTES] {
+/// The sync message's payload (`ECU_FreshnessSync`'s signals, little-endian
+/// as the DBC's): trip (bytes 0..2), reset (bytes 2..5), the CMAC's leftmost
+/// 3 bytes (5..8), the CMAC over the data ID, bytes 0..5 and the value.
+pub fn sync_message<K: SecOcKey + ?Sized>(key: &K, data_id: u16, trip: u16, reset: u32) -> [u8; SYNC_BYTES] {
     let mut p = [0u8; SYNC_BYTES];
-    p[..2].copy_from_slice(&trip.to_be_bytes());
-    p[2..5].copy_from_slice(&reset.to_be_bytes()[1..]);
+    p[..2].copy_from_slice(&trip.to_le_bytes());
+    p[2..5].copy_from_slice(&reset.to_le_bytes()[..3]);
     let fv = Freshness { trip, reset, message: 0 }.value();
     let mac = cmac(key, data_id, &p[..5], fv);
     p[5..].copy_from_slice(&mac[..MAC_BYTES]);
     p
 }
 
-/// A slave's view of the freshness master: the latest verified sync, and
-/// the lowest trip it may accept (the records' trip: a sync from an earlier
-/// key cycle, replayed after a power cycle, is refused).
+/// A slave's view of the freshness master: the latest sync it verified
+/// since its own start, and the floor a sync must be newer than (from its
+/// records: a sync of an earlier key cycle, or the master's last ones
+/// before the slave's reset, replayed, is refused).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct FreshnessSlave {
     data_id: u16,
     latest: Option<(u16, u32)>,
-    min_trip: u16,
+    floor: Option<(u16, u32)>,
 }
 
 impl FreshnessSlave {
     /// A slave that has accepted no sync, and accepts none of a trip below
     /// `min_trip` (the last trip it stored).
     pub const fn new(data_id: u16, min_trip: u16) -> Self {
-        Self { data_id, latest: None, min_trip }
+        // every sync has a reset counter of 1 or more: (min_trip, 0) lets
+        // the trip itself through
+        Self { data_id, latest: None, floor: Some((min_trip, 0)) }
+    }
+
+    /// A slave resumed from the cycle it last took (kept in its records
+    /// across its own reset): it refuses every sync not newer, a replay of
+    /// the master's last ones among them, and has no cycle to verify frames
+    /// in until the master's next sync (a replay of that last cycle's frames
+    /// would otherwise meet receivers that forgot what they accepted).
+    pub const fn resume(data_id: u16, last: (u16, u32)) -> Self {
+        Self { data_id, latest: None, floor: Some(last) }
     }
 
     /// The latest verified reset cycle.
@@ -329,10 +406,10 @@ impl FreshnessSlave {
     /// Takes a sync message; returns the trip to store when it starts a new
     /// one. Refused: a bad MAC, a length, or a reset cycle not newer than the
     /// latest (a replayed sync).
-    pub fn take_sync(&mut self, key: &Key, payload: &[u8]) -> Result<Option<u16>, SecOcError> {
+    pub fn take_sync<K: SecOcKey + ?Sized>(&mut self, key: &K, payload: &[u8]) -> Result<Option<u16>, SecOcError> {
         let p: &[u8; SYNC_BYTES] = payload.try_into().map_err(|_| SecOcError::Length(payload.len()))?;
-        let trip = u16::from_be_bytes([p[0], p[1]]);
-        let reset = u32::from_be_bytes([0, p[2], p[3], p[4]]);
+        let trip = u16::from_le_bytes([p[0], p[1]]);
+        let reset = u32::from_le_bytes([p[2], p[3], p[4], 0]);
         if reset > RESET_MAX {
             return Err(SecOcError::Range(reset));
         }
@@ -342,12 +419,11 @@ impl FreshnessSlave {
         if !mac_matches(key, self.data_id, &p[..5], fv, &received) {
             return Err(SecOcError::Mac);
         }
-        if trip < self.min_trip || self.latest.is_some_and(|l| (trip, reset) <= l) {
+        if self.floor.is_some_and(|f| (trip, reset) <= f) || self.latest.is_some_and(|l| (trip, reset) <= l) {
             return Err(SecOcError::Replay);
         }
         let new_trip = self.latest.is_none_or(|(t, _)| t != trip);
         self.latest = Some((trip, reset));
-        self.min_trip = trip;
         Ok(new_trip.then_some(trip))
     }
 }
@@ -365,6 +441,12 @@ impl FreshnessMaster {
     /// trip (None: the trip counter is exhausted and the keys must change).
     pub fn start(stored_trip: u16) -> Option<Self> {
         Some(Self { trip: stored_trip.checked_add(1)?, reset: 1 })
+    }
+
+    /// A master at `(trip, reset)` (a test's: the counters' ends); None
+    /// beyond [`RESET_MAX`] or at reset 0.
+    pub const fn at(trip: u16, reset: u32) -> Option<Self> {
+        if reset == 0 || reset > RESET_MAX { None } else { Some(Self { trip, reset }) }
     }
 
     /// The current (trip, reset) cycle.
@@ -629,7 +711,7 @@ mod tests {
         let mut slave = FreshnessSlave::new(0x080, 1);
         assert_eq!(slave.take_sync(&KEY, &sync_message(&KEY, 0x080, 1, RESET_MAX)), Ok(Some(1)));
         let mut beyond = sync_message(&KEY, 0x080, 1, RESET_MAX);
-        beyond[2] = 0x10; // reset 0x10FFFF: 21 bits
+        beyond[4] = 0x10; // reset 0x10FFFF: 21 bits
         assert_eq!(slave.take_sync(&KEY, &beyond), Err(SecOcError::Range(0x10_FFFF)));
     }
 

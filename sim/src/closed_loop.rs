@@ -167,6 +167,32 @@ impl<E: Can<Frame = BusFrame> + CanController> Rig<E> {
         })
     }
 
+    /// Secures the rig's frames with SecOC (#31): the keys written to the
+    /// ECU's records (as a provisioning tool writes them) and the ECU
+    /// restarted from them, as after a reset; the plant and the driver node
+    /// keyed. Before the first tick: the ECU's first step sends the sync.
+    pub fn secure(&mut self, keys: &hev_protocol::secured::RigKeys) -> Result<(), SimError> {
+        use hev_ecu::secure::{SECOC_RECORD_VERSION, SecOcRecord};
+        storage::store(&mut self.storage, Block::SecOc, SECOC_RECORD_VERSION, &SecOcRecord::new(keys, 0))
+            .map_err(|e| SimError::Records(format!("{e:?}")))?;
+        self.ecu.restart(Ecu::from_storage(&mut self.storage, self.t_ms as u32));
+        self.plant.node.secure(keys, None);
+        self.driver.secure(keys, None);
+        Ok(())
+    }
+
+    /// The ECU made again from its records, as at power-up (a reset, a
+    /// power cycle): what a tester's 0x11 does.
+    pub fn reset_ecu(&mut self) {
+        self.ecu.restart(Ecu::from_storage(&mut self.storage, self.t_ms as u32));
+        self.resets += 1;
+    }
+
+    /// The DRIVER node (its SecOC counts).
+    pub fn driver_node(&self) -> &DriverNode {
+        &self.driver
+    }
+
     /// Another node's end of the rig's bus (a console, a restbus).
     pub fn port(&self) -> Port {
         self.bus.port()
@@ -199,7 +225,12 @@ impl<E: Can<Frame = BusFrame> + CanController> Rig<E> {
                 }
             }
         }
-        while self.driver_port.receive().is_ok() {} // the scenario's driver reads nothing
+        // the scenario's driver reads nothing but the ECU's freshness sync
+        while let Ok(f) = self.driver_port.receive() {
+            if let embedded_can::Id::Standard(id) = embedded_can::Frame::id(&f) {
+                self.driver.receive(id.as_raw(), embedded_can::Frame::data(&f));
+            }
+        }
         self.plant.transmit_due(t);
         if self.handshake {
             let sync = self.plant.node.sync_message((t / 10) as u32);
@@ -254,18 +285,23 @@ pub fn run(
     log: Option<Trace<'_>>,
     realtime: bool,
 ) -> Result<ClosedLoop, SimError> {
-    run_with(sc, params, Calibration::default(), log, realtime)
+    run_with(sc, params, Calibration::default(), log, realtime, None)
 }
 
-/// As [`run`], with the ECU flashed with `cal`.
+/// As [`run`], with the ECU flashed with `cal`, and the rig secured with
+/// `keys` (SecOC, [`Rig::secure`]) when given.
 pub fn run_with(
     sc: &Scenario,
     params: &VehicleParams,
     cal: Calibration,
     log: Option<Trace<'_>>,
     realtime: bool,
+    keys: Option<&hev_protocol::secured::RigKeys>,
 ) -> Result<ClosedLoop, SimError> {
     let mut rig = Rig::with_calibration(params, sc.initial_soc_pct, cal, |p| p)?;
+    if let Some(k) = keys {
+        rig.secure(k)?;
+    }
     rig.set_handshake(log.as_ref().is_some_and(|t| t.handshake));
     let total_ms = (sc.duration_s * 1000.0).round() as u64;
     let ticks = (total_ms / 10 + 1) as usize;

@@ -134,7 +134,7 @@ pub fn run_calibrated(
     basis: &FuelBasis,
 ) -> Result<(CycleResult, ClosedLoop), SimError> {
     let cycle = sc.speed_trace.as_ref().ok_or_else(|| SimError::NoCycle { scenario: sc.name.clone() })?;
-    let r = closed_loop::run_with(sc, params, cal, None, false)?;
+    let r = closed_loop::run_with(sc, params, cal, None, false, None)?;
     let res = judge(cycle, powertrain, &r, basis);
     Ok((res, r))
 }

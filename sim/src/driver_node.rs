@@ -1,10 +1,14 @@
 //! The DRIVER node: throttle, key, mode request, the MANUAL sliders, and
 //! the road (grade, wind). Fed by a scenario (`hev run`, `hev plant`) or by
 //! the console's keys; it sends DRIVER_Command and DRIVER_Environment on
-//! their DBC cycle times, E2E-protected, on an absolute schedule.
+//! their DBC cycle times, E2E-protected, on an absolute schedule; secured
+//! ([`DriverNode::secure`], #31), each DRIVER_Command followed by its SecOC
+//! PDU, with the freshness taken from the ECU's sync.
 use hev_protocol::Message;
 use hev_protocol::e2e::E2eSender;
 use hev_protocol::messages::*;
+use hev_protocol::secoc::{FreshnessSlave, MacKey};
+use hev_protocol::secured::{self, RigKeys, SecuredSender};
 
 use crate::scenario::Scenario;
 
@@ -69,6 +73,19 @@ pub struct DriverNode {
     tx_environment: E2eSender,
     next_command_ms: u64,
     next_environment_ms: u64,
+    security: Option<Box<DriverSecurity>>,
+}
+
+/// The driver's SecOC: its key, the ECU's (for the sync), its view of the
+/// freshness master, DRIVER_Command's sender.
+#[derive(Clone, Debug)]
+struct DriverSecurity {
+    driver: MacKey,
+    ecu: MacKey,
+    slave: FreshnessSlave,
+    tx: SecuredSender,
+    /// DRIVER_Commands sent without a PDU (no sync taken yet).
+    unsecured_sent: u32,
 }
 
 /// The next due time of an absolute schedule: one period on, or from now
@@ -84,8 +101,34 @@ impl DriverNode {
         DriverNode::default()
     }
 
+    /// Secures DRIVER_Command with a rig's keys: its PDU follows it once the
+    /// node has taken the ECU's sync (`resume`: as the plant's).
+    pub fn secure(&mut self, keys: &RigKeys, resume: Option<(u16, u32)>) {
+        self.security = Some(Box::new(DriverSecurity {
+            driver: MacKey::new(&keys.driver),
+            ecu: MacKey::new(&keys.ecu),
+            slave: secured::slave(resume),
+            tx: SecuredSender::new(secured::DRIVER_COMMAND),
+            unsecured_sent: 0,
+        }));
+    }
+
+    /// A frame off the bus: the node reads the ECU's sync only.
+    pub fn receive(&mut self, id: u16, data: &[u8]) {
+        if let Some(s) = self.security.as_mut()
+            && id == secured::SYNC_ID
+        {
+            let _ = s.slave.take_sync(&s.ecu, data); // a refused sync changes nothing
+        }
+    }
+
+    /// DRIVER_Commands sent without their PDU (None: not secured).
+    pub fn unsecured_sent(&self) -> Option<u32> {
+        self.security.as_ref().map(|s| s.unsecured_sent)
+    }
+
     /// The frames due at `now_ms` with these inputs, each on its DBC cycle.
-    pub fn frames_due(&mut self, now_ms: u64, i: &DriverInputs) -> heapless::Vec<Message, 2> {
+    pub fn frames_due(&mut self, now_ms: u64, i: &DriverInputs) -> heapless::Vec<Message, 3> {
         let mut out = heapless::Vec::new();
         if now_ms >= self.next_command_ms {
             let period = DriverCommand::SPEC.cycle_time_ms as u64;
@@ -100,7 +143,19 @@ impl DriverNode {
                 .set_brake_pedal_pct_saturating(i.brake_pct);
             let mut msg: Message = m.into();
             msg.protect(&mut self.tx_command);
-            let _ = out.push(msg); // capacity 2: room for both
+            let auth = self.security.as_mut().and_then(|s| match s.slave.latest() {
+                Some(cycle) => s.tx.crypto_pdu(&s.driver, cycle, msg.as_bytes()).ok(),
+                None => {
+                    s.unsecured_sent += 1;
+                    None
+                }
+            });
+            let _ = out.push(msg); // capacity 3: room for all
+            if let Some(bytes) = auth {
+                let mut pdu = DriverCommandAuth::new();
+                pdu.as_bytes_mut().copy_from_slice(&bytes);
+                let _ = out.push(pdu.into());
+            }
         }
         if now_ms >= self.next_environment_ms {
             let period = DriverEnvironment::SPEC.cycle_time_ms as u64;

@@ -19,6 +19,7 @@ pub mod drivability;
 pub mod driver_model;
 pub mod driver_node;
 pub mod histogram;
+pub mod keys;
 pub mod live;
 pub mod open_loop;
 pub mod pacing;

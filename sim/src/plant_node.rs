@@ -3,11 +3,17 @@
 //! sends its frames at their DBC cycle times, and applies safe actuator
 //! defaults when the ECU goes quiet. The brake pedal works the friction
 //! brakes through the hydraulics whatever the ECU does.
+//!
+//! Secured ([`PlantNode::secure`], #31): it takes the ECU's commands and the
+//! driver's brake pedal only once their SecOC PDUs verified them, follows
+//! the ECU's freshness sync, and sends PLANT_Battery's PDU.
 use embedded_can::{Frame, nb::Can};
 use hev_plant::{Actuators, Environment, MgSwitch, Plant, VehicleParams};
 use hev_protocol::Message;
 use hev_protocol::e2e::{E2eReceiver, E2eSender};
 use hev_protocol::messages::*;
+use hev_protocol::secoc::{FreshnessSlave, MacKey};
+use hev_protocol::secured::{self, Inbound, RigKeys, SecuredReceiver, SecuredSender, SecuredStats};
 
 /// No ECU command for this long: safe defaults.
 pub const COMMAND_TIMEOUT_MS: u64 = 100;
@@ -33,6 +39,62 @@ pub struct PlantNode {
     pub rejected: u64,
     /// Whether the safe defaults are in force.
     pub safe_defaults: bool,
+    security: Option<Box<PlantSecurity>>,
+}
+
+/// The plant's SecOC: the keys it needs, its view of the ECU's freshness
+/// master, a receiver per secured frame it reads, PLANT_Battery's sender.
+struct PlantSecurity {
+    driver: MacKey,
+    ecu: MacKey,
+    plant: MacKey,
+    slave: FreshnessSlave,
+    rx_cmd: SecuredReceiver,
+    rx_mg: SecuredReceiver,
+    rx_drv: SecuredReceiver,
+    tx_battery: SecuredSender,
+    stats: PlantSecOcStats,
+}
+
+/// What the plant's SecOC has seen.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PlantSecOcStats {
+    /// Sync frames taken.
+    pub syncs: u32,
+    /// Sync frames refused (a MAC, a replay, a trip below the last).
+    pub syncs_refused: u32,
+    /// ECU_ActuatorCommand's receiver.
+    pub actuator_command: SecuredStats,
+    /// ECU_MgCommand's.
+    pub mg_command: SecuredStats,
+    /// DRIVER_Command's (the brake pedal).
+    pub driver_command: SecuredStats,
+    /// PLANT_Battery frames sent without a PDU (no sync taken yet).
+    pub unsecured_sent: u32,
+}
+
+impl PlantSecurity {
+    /// A frame through the receivers (the sync taken here).
+    fn receive<'a>(&mut self, id: u16, data: &'a [u8]) -> Inbound<'a> {
+        if id == secured::SYNC_ID {
+            match self.slave.take_sync(&self.ecu, data) {
+                Ok(_) => self.stats.syncs += 1,
+                Err(_) => self.stats.syncs_refused += 1,
+            }
+            return Inbound::Held;
+        }
+        let sync = self.slave.latest();
+        let taken = self
+            .rx_cmd
+            .take(&self.ecu, sync, id, data)
+            .or_else(|| self.rx_mg.take(&self.ecu, sync, id, data))
+            .or_else(|| self.rx_drv.take(&self.driver, sync, id, data))
+            .unwrap_or(Inbound::Plain(data));
+        self.stats.actuator_command = self.rx_cmd.stats;
+        self.stats.mg_command = self.rx_mg.stats;
+        self.stats.driver_command = self.rx_drv.stats;
+        taken
+    }
 }
 
 /// The plant's actuators for a controller command (the open-loop runs
@@ -81,7 +143,37 @@ impl PlantNode {
             sync_tx: E2eSender::new(),
             rejected: 0,
             safe_defaults: true,
+            security: None,
         }
+    }
+
+    /// Secures the node with a rig's keys (#31): from now on it acts on a
+    /// command or a brake pedal only once its SecOC PDU verified it, and
+    /// sends PLANT_Battery's PDU once it has taken the ECU's sync. `resume`:
+    /// the cycle it last took, as its records would keep it across its own
+    /// reset (it then takes only newer syncs); None: a new node.
+    pub fn secure(&mut self, keys: &RigKeys, resume: Option<(u16, u32)>) {
+        self.security = Some(Box::new(PlantSecurity {
+            driver: MacKey::new(&keys.driver),
+            ecu: MacKey::new(&keys.ecu),
+            plant: MacKey::new(&keys.plant),
+            slave: secured::slave(resume),
+            rx_cmd: SecuredReceiver::new(secured::ACTUATOR_COMMAND),
+            rx_mg: SecuredReceiver::new(secured::MG_COMMAND),
+            rx_drv: SecuredReceiver::new(secured::DRIVER_COMMAND),
+            tx_battery: SecuredSender::new(secured::BATTERY),
+            stats: PlantSecOcStats::default(),
+        }));
+    }
+
+    /// What its SecOC has seen (None: not secured).
+    pub fn secoc_stats(&self) -> Option<PlantSecOcStats> {
+        self.security.as_ref().map(|s| s.stats)
+    }
+
+    /// The freshness master's cycle it last took (None: none, or not secured).
+    pub fn secoc_cycle(&self) -> Option<(u16, u32)> {
+        self.security.as_ref().and_then(|s| s.slave.latest())
     }
 
     /// The actuator values in force.
@@ -91,6 +183,12 @@ impl PlantNode {
 
     /// A frame from the bus.
     pub fn receive(&mut self, now_ms: u64, id: u16, data: &[u8]) {
+        let (id, authentic) = match self.security.as_mut().map(|s| s.receive(id, data)) {
+            None | Some(Inbound::Plain(_)) => (id, None),
+            Some(Inbound::Authentic(a, raw)) => (a, Some(raw)),
+            Some(Inbound::Held | Inbound::Refused(..)) => return,
+        };
+        let data = authentic.as_ref().map_or(data, |r| &r[..]);
         match id {
             EcuActuatorCommand::ID => {
                 let Ok(m) = EcuActuatorCommand::from_bytes(data) else {
@@ -282,6 +380,22 @@ impl PlantNode {
         for m in out.iter_mut() {
             self.protect(m);
         }
+        // PLANT_Battery's cryptographic PDU, after every plant frame (its ID
+        // is above theirs)
+        if let Some(sec) = self.security.as_mut()
+            && let Some(battery) = out.iter().find(|m| m.spec().id == PlantBattery::ID)
+        {
+            match sec.slave.latest() {
+                Some(cycle) => {
+                    if let Ok(bytes) = sec.tx_battery.crypto_pdu(&sec.plant, cycle, battery.as_bytes()) {
+                        let mut pdu = PlantBatteryAuth::new();
+                        pdu.as_bytes_mut().copy_from_slice(&bytes);
+                        out.push(pdu.into());
+                    }
+                }
+                None => sec.stats.unsecured_sent += 1,
+            }
+        }
     }
 
     /// Counter and CRC, one alive counter per message (PLANT_* IDs are 0x300..=0x309).
@@ -380,9 +494,16 @@ impl<C: Can> PlantDriver<C> {
 mod tests {
     use super::*;
 
+    /// Secured and synced, every plant frame the DBC has goes out on its
+    /// cycle, PLANT_Battery's PDU among them; unsecured, all but the PDU.
     #[test]
     fn every_plant_frame_is_sent_at_its_dbc_cycle_time() {
+        let keys = RigKeys::derived(1);
         let mut node = PlantNode::new(VehicleParams::paper(), 50.0);
+        node.secure(&keys, None);
+        let master = hev_protocol::secoc::FreshnessMaster::start(0).unwrap();
+        let sync = secured::sync_frame(&MacKey::new(&keys.ecu), &master);
+        node.receive(0, secured::SYNC_ID, sync.as_bytes());
         let mut counts = std::collections::HashMap::<u16, u64>::new();
         for t in (0..1000).step_by(10) {
             for m in node.frames_due(t) {
@@ -395,5 +516,7 @@ mod tests {
         {
             assert_eq!(counts.get(&spec.id).copied(), Some(1000 / spec.cycle_time_ms as u64), "{}", spec.name);
         }
+        let mut plain = PlantNode::new(VehicleParams::paper(), 50.0);
+        assert!((0..100).step_by(10).all(|t| plain.frames_due(t).iter().all(|m| m.spec().id != PlantBatteryAuth::ID)));
     }
 }

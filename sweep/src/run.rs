@@ -279,7 +279,8 @@ pub fn run_one(spec: &RunSpec) -> Result<Outcome, RunError> {
     let (params, cal, sc) = spec.prepare()?;
     // the vehicle is the run's own (a sweep varies it): its fuel basis too
     let basis = FuelBasis::of(&params).map_err(|e| RunError::Simulation(e.to_string()))?;
-    let r = closed_loop::run_with(&sc, &params, cal, None, false).map_err(|e| RunError::Simulation(e.to_string()))?;
+    let r =
+        closed_loop::run_with(&sc, &params, cal, None, false, None).map_err(|e| RunError::Simulation(e.to_string()))?;
     let s = summarise(&r.result);
     let e = &params.engine;
     let c = basis.correct(&s);

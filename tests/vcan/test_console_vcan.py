@@ -39,7 +39,9 @@ def test_console_drives_the_processes_on_vcan0_and_shows_a_silent_bus(tmp_path):
             raise
         # the plant goes away: the console says so, the ECU is safe
         procs[1].kill()
-        n_plant = sum(1 for m in DB.messages if m.senders == ["PLANT"] and m.cycle_time and m.name != "PLANT_Sync")
+        # the plant's E2E-protected frames (an unsecured plant sends no SecOC PDU)
+        n_plant = sum(1 for m in DB.messages if m.senders == ["PLANT"] and m.cycle_time and m.name != "PLANT_Sync"
+                      and "E2EDataId" in m.dbc.attributes)
         wait_screen(s, lambda x: "ECU mode SAFE" in x and f"Timed out ({n_plant}): Engine," in x, timeout=10)
         tmux("send-keys", "-t", s, "q")
         wait_screen(s, lambda x: "CONSOLE-EXITED rc=0" in x)

@@ -9,9 +9,9 @@ pub struct Args {}
 
 /// Runs it.
 pub fn exec(_: Args) -> Result<(), CliError> {
-    println!("{:<22} {:>5} {:>6} {:>5} {:>9}", "message", "id", "cycle", "bits", "bit/s");
+    println!("{:<24} {:>5} {:>6} {:>5} {:>9}", "message", "id", "cycle", "bits", "bit/s");
     for r in busload::rows() {
-        println!("{:<22} 0x{:03X} {:>4}ms {:>5} {:>9.0}", r.name, r.id, r.cycle_ms, r.bits, r.bits_per_s);
+        println!("{:<24} 0x{:03X} {:>4}ms {:>5} {:>9.0}", r.name, r.id, r.cycle_ms, r.bits, r.bits_per_s);
     }
     println!("worst-case bit stuffing, every cyclic frame at its GenMsgCycleTime");
     println!("load at 500 kbit/s: {:.1} %", busload::load(500_000.0) * 100.0);

@@ -9,6 +9,7 @@ pub mod diag;
 pub mod ecu;
 pub mod encode;
 pub mod fil;
+pub mod keys;
 pub mod plant;
 pub mod report;
 pub mod run;

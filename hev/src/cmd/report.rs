@@ -53,7 +53,7 @@ pub fn exec(a: Args) -> Result<(), CliError> {
             let params = a.vehicle.load()?;
             let dir = a.out.join("results");
             let series = crate::args::SeriesArgs::default();
-            crate::cmd::run::closed_loop_runs("all", &dir, None, false, &params, &series)?;
+            crate::cmd::run::closed_loop_runs("all", &dir, None, false, &params, &series, None)?;
             let cycles = hev_report::cycles::CYCLES.map(String::from);
             crate::cmd::cycles::run_cycles(
                 &cycles,

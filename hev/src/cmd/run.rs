@@ -52,6 +52,10 @@ pub struct Args {
     /// car: 1 ms, the reference, whose traces and CSVs are pinned).
     #[arg(long)]
     step_ms: Option<u64>,
+    /// Secures the rig's frames with SecOC (#31) under this key file's keys
+    /// (`hev keys new`): the ECU provisioned, the plant and the driver keyed.
+    #[arg(long)]
+    keys: Option<PathBuf>,
     #[command(flatten)]
     series: SeriesArgs,
     #[command(flatten)]
@@ -73,7 +77,8 @@ pub fn exec(a: Args) -> Result<(), CliError> {
         return run_open_loop(&a.scenario, &a.out, a.duration_s, &params);
     }
     let trace = a.log.then(|| (a.clock.t0_us(), a.channel.as_str(), a.handshake));
-    closed_loop_runs(&a.scenario, &a.out, trace, a.realtime, &params, &a.series).map(|_| ())
+    let keys = a.keys.as_deref().map(hev_sim::keys::load).transpose().map_err(|e| CliError::Usage(e.to_string()))?;
+    closed_loop_runs(&a.scenario, &a.out, trace, a.realtime, &params, &a.series, keys.as_ref()).map(|_| ())
 }
 
 /// Runs scenarios closed loop into `out`: each run's CSV (and trace), its
@@ -87,6 +92,7 @@ pub fn closed_loop_runs(
     realtime: bool,
     params: &VehicleParams,
     series: &SeriesArgs,
+    keys: Option<&hev_protocol::secured::RigKeys>,
 ) -> Result<PaperResults, CliError> {
     let all = which == "all";
     let names: Vec<String> =
@@ -117,7 +123,7 @@ pub fn closed_loop_runs(
             channel,
             handshake,
         });
-        let r = closed_loop::run(&sc, params, tr, realtime)?;
+        let r = closed_loop::run_with(&sc, params, hev_ecu::Calibration::default(), tr, realtime, keys)?;
         if let Some(w) = trace.as_mut() {
             w.flush().map_err(|source| CliError::Output { path: out.join(format!("{}.log", sc.name)), source })?;
         }
