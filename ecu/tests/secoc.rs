@@ -118,7 +118,7 @@ fn a_provisioned_ecu_takes_the_driver_only_with_its_pdu_and_an_unprovisioned_one
     assert!(!plain().secoc_provisioned());
     let (mut ecu, _) = provisioned(0);
     assert_eq!(driver_status(&mut ecu, false), InputStatus::NotYetValid, "no PDU: nothing taken");
-    assert_eq!(ecu.secoc_status().driver.unpaired, 14, "each frame dropped when the next came");
+    assert_eq!(ecu.secoc_status().driver.unpaired, 15 - secured::HOLD as u32, "each pushed out of the held ones");
     let (mut ecu, _) = provisioned(0);
     assert_eq!(driver_status(&mut ecu, true), InputStatus::Valid);
     assert_eq!(ecu.secoc_status().driver.verified, 15);
@@ -195,4 +195,33 @@ fn the_sync_goes_first_at_the_first_step_then_each_reset_cycle_and_each_command_
     // unprovisioned: the frames of before SecOC
     let mut plain = Ecu::from_storage(&mut RamStorage::default(), 0);
     assert_eq!(ids(&plain.step(0))[..2], [EcuActuatorCommand::ID, EcuMgCommand::ID]);
+}
+
+/// An attacker's frames between each genuine DRIVER_Command and its PDU
+/// (they win arbitration there; the link is public, so they carry the
+/// genuine one's): up to HOLD − 1 of them, every genuine frame is still
+/// taken and the input stays valid; HOLD of them push it out.
+#[test]
+fn forged_frames_between_a_frame_and_its_pdu_do_not_keep_it_out_up_to_the_held_ones() {
+    for between in 0..=secured::HOLD {
+        let (mut ecu, _) = provisioned(0);
+        let cycle = ecu.secoc_status().cycle.unwrap();
+        let mut d = Driver::new();
+        for t in (0..300).step_by(20) {
+            let (f, pdu) = d.pair(cycle);
+            ecu.receive(t, DriverCommand::ID, false, &f);
+            let mut forged = f;
+            forged[3] ^= 0x80; // full throttle, the same link
+            for _ in 0..between {
+                ecu.receive(t, DriverCommand::ID, false, &forged);
+            }
+            ecu.receive(t, DriverCommandAuth::ID, false, &pdu);
+        }
+        let s = ecu.secoc_status().driver;
+        if between < secured::HOLD {
+            assert_eq!((s.verified, ecu.input_status(Input::Driver)), (15, InputStatus::Valid), "{between} between");
+        } else {
+            assert_eq!(s.verified, 0, "{between} between: pushed out");
+        }
+    }
 }

@@ -86,6 +86,8 @@ pub struct EcuRunReport {
     pub resets: u32,
     /// Records handed to the storage (each a durable write off the task).
     pub records_written: u64,
+    /// What SecOC saw (#31).
+    pub secoc: hev_ecu::secure::SecOcStatus,
 }
 
 struct Counts {
@@ -211,6 +213,7 @@ pub fn run(
                 c.steps += 1;
                 c.sent += f.sent as u64;
                 c.send_failed += (p.send_failed as usize + f.failed) as u64;
+                dtc_log.note(&driver.ecu);
                 c.records += store(&mut driver, &mut storage);
                 // The frames that arrive from now on belong to the next
                 // tick: they are received at its time, as on the
@@ -288,6 +291,7 @@ pub fn run(
         diag_requests,
         resets,
         records_written: c.records,
+        secoc: ecu.secoc_status(),
     })
 }
 

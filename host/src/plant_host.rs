@@ -112,12 +112,16 @@ pub struct PlantHostOptions<'a> {
     pub t0_us: u64,
     /// Lockstep: how long to wait for the ECU's answer before going on.
     pub ack_timeout: Duration,
+    /// SecOC's keys (#31): the plant and the driver node secured with them.
+    pub keys: Option<&'a hev_protocol::secured::RigKeys>,
 }
 
 /// What a plant run did.
 pub struct PlantRun {
     /// The run's figures, taken sample by sample (every 10 ms).
     pub summary: Summary,
+    /// What the plant's SecOC saw (None: not secured).
+    pub secoc: Option<hev_sim::plant_node::PlantSecOcStats>,
     /// Simulated time reached (a run stopped by a signal ends early), s.
     pub simulated_s: f64,
     /// The modes the ECU's commands carried, each change once, in order.
@@ -332,6 +336,8 @@ impl<B: PlantBus> Host<'_, B> {
             let _ = c.embedded(t, &f);
         }
         let embedded_can::Id::Standard(id) = f.id() else { return Some(false) };
+        // the driver node takes the ECU's freshness sync
+        self.driver.receive(id.as_raw(), f.data());
         Some(self.seen.note(t_ms, id.as_raw(), f.data(), tick))
     }
 
@@ -362,10 +368,15 @@ pub fn run_on<B: PlantBus>(mut o: PlantHostOptions<'_>, bus: B) -> Result<PlantR
     if step_ms == 0 || 10 % step_ms != 0 {
         return Err(SimError::Step { step_s: o.params.solver.step_s }.into());
     }
-    let plant = PlantDriver::new(PlantNode::new(o.params.clone(), o.scenario.initial_soc_pct), bus);
+    let mut plant = PlantDriver::new(PlantNode::new(o.params.clone(), o.scenario.initial_soc_pct), bus);
+    let mut driver = DriverNode::new();
+    if let Some(k) = o.keys {
+        plant.node.secure(k, None);
+        driver.secure(k, None);
+    }
     let mut h = Host {
         plant,
-        driver: DriverNode::new(),
+        driver,
         scenario_driver: ScenarioDriver::new(o.scenario, o.params),
         seen: Seen { last_mode: String::from("-"), ack_rx: E2eReceiver::new(14), last_command_ms: None },
         capture: o.log.take().map(|w| candump::Capture::new(w, o.channel)),
@@ -449,6 +460,7 @@ pub fn run_on<B: PlantBus>(mut o: PlantHostOptions<'_>, bus: B) -> Result<PlantR
     Ok(PlantRun {
         simulated_s: summary.last().map_or(0.0, |s| s.time_s),
         summary: summary.finish(&h.plant.node.plant),
+        secoc: h.plant.node.secoc_stats(),
         modes,
         csv_error,
         frames_sent: h.sent,

@@ -152,6 +152,29 @@ impl Storage for FileStorage {
     }
 }
 
+/// SecOC's provisioning (#31), as an end-of-line tool writes the keys: the
+/// SecOC record in `dir` with `keys`. The trip counter goes on from the
+/// stored record if its keys are these (a replay across the provisioning
+/// must still fail), and starts at 0 with new keys (nothing under them was
+/// ever sent). Returns the trip the record holds. The write is durable
+/// ([`FileStorage`]) before the ECU starts.
+pub fn provision_secoc(dir: &std::path::Path, keys: &hev_protocol::secured::RigKeys) -> Result<u16, crate::HostError> {
+    use hev_ecu::secure::{SECOC_RECORD_VERSION, SecOcRecord};
+    use hev_ecu::storage::{load, store};
+    let err = |e: hev_ecu::storage::RecordError| crate::HostError::Storage {
+        path: dir.join("secoc.bin"),
+        source: std::io::Error::other(format!("the SecOC record: {e:?}")),
+    };
+    std::fs::create_dir_all(dir).map_err(|source| crate::HostError::Storage { path: dir.to_path_buf(), source })?;
+    let mut s = FileStorage(dir.to_path_buf());
+    let trip = match load::<_, SecOcRecord>(&mut s, Block::SecOc, SECOC_RECORD_VERSION) {
+        Ok(r) if r.keys() == *keys => r.trip,
+        _ => 0,
+    };
+    store(&mut s, Block::SecOc, SECOC_RECORD_VERSION, &SecOcRecord::new(keys, trip)).map_err(err)?;
+    Ok(trip)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -18,6 +18,13 @@
 //! without its PDU, a PDU without its frame or with another frame's link,
 //! a MAC that fails, a replay: each is dropped and counted, and the frame
 //! is treated as missing (the input's timeout is what acts on it).
+//!
+//! It holds the last [`HOLD`] authentic frames, not one: an attacker's
+//! frame that wins arbitration between a genuine frame and its PDU (the
+//! link is public: it can copy it) would otherwise push the genuine frame
+//! out, and a flood would then keep every genuine frame from being taken.
+//! A PDU is tried against each held frame with its link, newest first;
+//! the one it verifies is taken with every older one (superseded).
 use crate::messages::{
     DriverCommand, DriverCommandAuth, EcuActuatorCommand, EcuActuatorCommandAuth, EcuFreshnessSync, EcuMgCommand,
     EcuMgCommandAuth, PlantBattery, PlantBatteryAuth,
@@ -61,6 +68,11 @@ pub const SECURED: [SecuredFrame; 4] = [DRIVER_COMMAND, ACTUATOR_COMMAND, MG_COM
 pub const SYNC_ID: u16 = EcuFreshnessSync::ID;
 /// The master's reset cycle: a sync, with the next reset counter, this often.
 pub const RESET_CYCLE_MS: u32 = EcuFreshnessSync::CYCLE_TIME_MS as u32;
+/// Authentic frames a receiver holds for their PDUs. A PDU costs at most
+/// `HOLD × (1 + SYNC_ATTEMPTS)` CMACs (9), when each held frame carries its
+/// link.
+pub const HOLD: usize = 3;
+
 /// Further rebuilds a receiver tries when the first fails (SWS SecOC's
 /// `SecOCFreshnessCounterSyncAttempts`): with 2, up to 191 lost frames of
 /// one sender in a reset cycle are bridged.
@@ -148,8 +160,9 @@ pub struct SecuredStats {
     /// Cryptographic PDUs whose MAC failed, replays, reset flags that name
     /// no cycle, wrong lengths: SecOC's verification failures.
     pub failed: u32,
-    /// An authentic frame never authenticated (another came first), or a
-    /// cryptographic PDU with no frame held or another frame's link.
+    /// An authentic frame never authenticated (pushed out of the held ones,
+    /// or superseded by a newer one taken), or a cryptographic PDU with no
+    /// held frame of its link.
     pub unpaired: u32,
 }
 
@@ -159,7 +172,8 @@ pub struct SecuredStats {
 pub struct SecuredReceiver {
     frame: SecuredFrame,
     rx: SecOcReceiver,
-    held: Option<[u8; 8]>,
+    /// The held frames, oldest first.
+    held: [Option<[u8; 8]>; HOLD],
     /// What it has seen.
     pub stats: SecuredStats,
 }
@@ -167,23 +181,32 @@ pub struct SecuredReceiver {
 impl SecuredReceiver {
     /// A receiver of `frame`.
     pub const fn new(frame: SecuredFrame) -> Self {
-        Self { frame, rx: SecOcReceiver::new(frame.data_id(), SYNC_ATTEMPTS), held: None, stats: SecuredStats::zero() }
+        Self {
+            frame,
+            rx: SecOcReceiver::new(frame.data_id(), SYNC_ATTEMPTS),
+            held: [None; HOLD],
+            stats: SecuredStats::zero(),
+        }
     }
 
-    /// The authentic frame arrived: held until its cryptographic PDU (one
-    /// held before it, never authenticated, is dropped and counted).
-    /// Refused: a length other than 8 (the frame is then not held).
+    /// The authentic frame arrived: held until its cryptographic PDU (the
+    /// oldest held, never authenticated, pushed out and counted when all
+    /// [`HOLD`] are taken). Refused: a length other than 8 (not held).
     pub fn hold(&mut self, data: &[u8]) -> Result<(), SecOcError> {
         let frame: [u8; 8] = data.try_into().map_err(|_| SecOcError::Length(data.len()))?;
-        if self.held.replace(frame).is_some() {
+        if self.held[0].is_some() {
             self.stats.unpaired = self.stats.unpaired.saturating_add(1);
         }
+        self.held.rotate_left(1);
+        self.held[HOLD - 1] = Some(frame);
         Ok(())
     }
 
-    /// Its cryptographic PDU arrived: the held frame if this PDU verifies
-    /// it in the reset cycle `sync` (the freshness master's latest). The
-    /// held frame is used up either way.
+    /// Its cryptographic PDU arrived: the held frame it verifies in the
+    /// reset cycle `sync` (the freshness master's latest), tried newest
+    /// first among those with its link. That frame and every older one are
+    /// then released; when none verifies, the held frames stay (the genuine
+    /// PDU of one of them may still come).
     pub fn authenticate<K: SecOcKey + ?Sized>(
         &mut self,
         key: &K,
@@ -207,16 +230,24 @@ impl SecuredReceiver {
         pdu: &[u8],
     ) -> Result<[u8; 8], SecOcError> {
         let pdu: &[u8; 8] = pdu.try_into().map_err(|_| SecOcError::Length(pdu.len()))?;
-        let held = self.held.take().ok_or(SecOcError::Unpaired)?;
-        if pdu[0] != message_link(&held) {
-            // not this frame's PDU: the frame is dropped with it
-            return Err(SecOcError::Unpaired);
+        let mut why = SecOcError::Unpaired;
+        for k in (0..HOLD).rev() {
+            let Some(held) = self.held[k].filter(|h| message_link(h) == pdu[0]) else { continue };
+            let mut secured = [0u8; 12];
+            secured[..8].copy_from_slice(&held);
+            secured[8..].copy_from_slice(&pdu[1..5]);
+            match self.rx.verify(key, sync, &secured) {
+                Ok(_) => {
+                    // older frames are superseded by this one
+                    let older = self.held[..k].iter().filter(|h| h.is_some()).count() as u32;
+                    self.stats.unpaired = self.stats.unpaired.saturating_add(older);
+                    self.held[..=k].fill(None);
+                    return Ok(held);
+                }
+                Err(e) => why = e,
+            }
         }
-        let mut secured = [0u8; 12];
-        secured[..8].copy_from_slice(&held);
-        secured[8..].copy_from_slice(&pdu[1..5]);
-        self.rx.verify(key, sync, &secured)?;
-        Ok(held)
+        Err(why)
     }
 
     /// A frame of any ID off the bus: this receiver's authentic frame is
@@ -248,7 +279,7 @@ impl SecuredReceiver {
     /// its counts.
     pub fn reset(&mut self) {
         self.rx = self.rx.forgotten();
-        self.held = None;
+        self.held = [None; HOLD];
     }
 }
 
@@ -319,8 +350,8 @@ mod tests {
         let (k, cycle) = (key(), Some((3, 7)));
         let mut tx = SecuredSender::new(ACTUATOR_COMMAND);
         let mut rx = SecuredReceiver::new(ACTUATOR_COMMAND);
-        let frames: [[u8; 8]; 4] = {
-            let mut it = commands(4);
+        let frames: [[u8; 8]; 6] = {
+            let mut it = commands(6);
             core::array::from_fn(|_| it.next().unwrap())
         };
         let pdus = frames.map(|f| tx.crypto_pdu(&k, (3, 7), &f).unwrap());
@@ -330,23 +361,41 @@ mod tests {
         assert_eq!(rx.authenticate(&k, cycle, &pdus[0]), Ok(frames[0]));
         // the PDU again: nothing held
         assert_eq!(rx.authenticate(&k, cycle, &pdus[0]), Err(SecOcError::Unpaired));
-        // a frame with another's PDU: the link differs
+        // a frame with another's PDU: no held frame has its link
         rx.hold(&frames[2]).unwrap();
         assert_eq!(rx.authenticate(&k, cycle, &pdus[1]), Err(SecOcError::Unpaired));
-        // a frame changed after it was secured (one bit of the throttle)
+        // a frame changed after it was secured (one bit of the throttle):
+        // the MAC fails; the frame stays held, and frames[2]'s own PDU still
+        // takes frames[2]
         let mut changed = frames[3];
         changed[5] ^= 1;
         rx.hold(&changed).unwrap();
         assert_eq!(rx.authenticate(&k, cycle, &pdus[3]), Err(SecOcError::Mac));
-        // a frame held and another arriving before its PDU: the first dropped
-        rx.hold(&frames[1]).unwrap();
-        rx.hold(&frames[3]).unwrap();
-        assert_eq!(rx.authenticate(&k, cycle, &pdus[3]), Ok(frames[3]));
+        assert_eq!(rx.authenticate(&k, cycle, &pdus[2]), Ok(frames[2]));
+        assert_eq!(rx.stats, SecuredStats { verified: 2, failed: 1, unpaired: 2 });
+        // an attacker's frame with the genuine one's link, between the
+        // genuine frame and its PDU: the genuine frame is still taken
+        let mut forged = frames[4];
+        forged[2] ^= 0xFF;
+        rx.hold(&frames[4]).unwrap();
+        rx.hold(&forged).unwrap();
+        assert_eq!(rx.authenticate(&k, cycle, &pdus[4]), Ok(frames[4]), "the forgery in between");
+        // more frames than it holds: the oldest pushed out, counted
+        for _ in 0..HOLD {
+            rx.hold(&forged).unwrap();
+        }
+        rx.hold(&frames[5]).unwrap();
+        assert_eq!(rx.authenticate(&k, cycle, &pdus[5]), Ok(frames[5]));
         // lengths
         assert_eq!(rx.hold(&[0; 7]), Err(SecOcError::Length(7)));
-        rx.hold(&frames[3]).unwrap();
-        assert_eq!(rx.authenticate(&k, cycle, &pdus[3][..5]), Err(SecOcError::Length(5)));
-        assert_eq!(rx.stats, SecuredStats { verified: 2, failed: 2, unpaired: 3 });
+        assert_eq!(rx.authenticate(&k, cycle, &pdus[5][..5]), Err(SecOcError::Length(5)));
+        // verified: frames 0, 2, 4, 5; failed: the changed frame's MAC and
+        // the short PDU; unpaired: the two PDUs above, the changed frame
+        // (superseded by frames[4]), two forgeries pushed out and two
+        // superseded by frames[5]
+        let s = rx.stats;
+        assert_eq!((s.verified, s.failed), (4, 2), "{s:?}");
+        assert_eq!(s.unpaired, 2 + 1 + 2 + 2, "{s:?}");
     }
 
     #[test]

@@ -32,6 +32,12 @@ pub struct Args {
     /// minutes into the run (ci/soak checks that nothing happens there).
     #[arg(long, default_value_t = 0)]
     clock_start_ms: u64,
+    /// Provisions the ECU's SecOC keys (#31) from this key file (`hev keys
+    /// new`) into its records before it starts: it then authenticates
+    /// DRIVER_Command and PLANT_Battery and secures its commands. The
+    /// records keep them: a later start without --keys is still secured.
+    #[arg(long)]
+    keys: Option<PathBuf>,
 }
 
 /// Runs it.
@@ -41,6 +47,11 @@ pub fn exec(a: Args) -> Result<(), CliError> {
     let storage = a.storage.or_else(hev_host::storage::default_dir).ok_or_else(|| {
         CliError::Usage("no --storage DIR, and neither XDG_STATE_HOME nor HOME to keep the records in".into())
     })?;
+    if let Some(file) = &a.keys {
+        let keys = hev_sim::keys::load(file).map_err(|e| CliError::Usage(e.to_string()))?;
+        let trip = hev_host::storage::provision_secoc(&storage, &keys)?;
+        eprintln!("hev ecu: SecOC keys provisioned from {} (trip counter {trip})", file.display());
+    }
     ecu(&a.can, a.duration_s, &storage, a.lockstep, a.clock_start_ms)
 }
 
@@ -73,5 +84,15 @@ fn ecu(
         r.socket_calls as f64 / r.steps.max(1) as f64,
         r.wakeups as f64 / r.steps.max(1) as f64,
     );
+    let s = r.secoc;
+    if s.provisioned {
+        let (d, b) = (s.driver, s.battery);
+        println!(
+            "hev ecu SecOC: cycle {:?}, DRIVER_Command {} verified {} refused {} unpaired, PLANT_Battery {} verified {} refused {} unpaired",
+            s.cycle, d.verified, d.failed, d.unpaired, b.verified, b.failed, b.unpaired
+        );
+    } else {
+        println!("hev ecu SecOC: not provisioned (no keys: frames not authenticated)");
+    }
     Ok(())
 }

@@ -107,6 +107,8 @@ fn fil(
         t0_us: files.t0_us,
         // the emulated chip answers more slowly than a process
         ack_timeout: Duration::from_millis(1000),
+        // the image is not provisioned with SecOC keys (#31: not yet)
+        keys: None,
     };
     let r = hev_host::fil::run(hev_host::fil::FilOptions { image, qemu, icount, plant, bus_fault })?;
     files.flush_trace(trace)?;

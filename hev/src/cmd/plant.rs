@@ -39,6 +39,10 @@ pub struct Args {
     /// Run under SCHED_FIFO at this priority (1-99), ahead of ordinary processes.
     #[arg(long, value_parser = rt_priority)]
     rt_priority: Option<i32>,
+    /// SecOC (#31): secures the plant and the driver node with this key
+    /// file's keys (`hev keys new`; the ECU's `hev ecu --keys` the same file).
+    #[arg(long)]
+    keys: Option<PathBuf>,
     /// Lockstep: the trace's time of simulated 0 (real time uses the wall clock).
     #[command(flatten)]
     clock: ClockArgs,
@@ -52,7 +56,8 @@ pub fn exec(a: Args) -> Result<(), CliError> {
     set_rt_priority(a.rt_priority)?;
     hev_host::stop_on_signals();
     let files = PlantFiles { log: a.log, csv: a.csv, t0_us: a.clock.t0_us() };
-    plant(&a.scenario, &a.can, a.lockstep, !a.no_driver, files, &params)
+    let keys = a.keys.as_deref().map(hev_sim::keys::load).transpose().map_err(|e| CliError::Usage(e.to_string()))?;
+    plant(&a.scenario, &a.can, a.lockstep, !a.no_driver, files, &params, keys.as_ref())
 }
 
 fn plant(
@@ -62,6 +67,7 @@ fn plant(
     drive: bool,
     files: PlantFiles,
     params: &VehicleParams,
+    keys: Option<&hev_protocol::secured::RigKeys>,
 ) -> Result<(), CliError> {
     let sc = Scenario::load(scenario)?;
     let mut trace = files.open_trace()?;
@@ -77,6 +83,7 @@ fn plant(
         csv: csv.as_mut().map(|w| w as &mut dyn Write),
         t0_us: files.t0_us,
         ack_timeout: std::time::Duration::from_millis(200),
+        keys,
     })?;
     files.flush_trace(trace)?;
     print_plant_run(&sc, &r, files.csv.as_deref(), can, lockstep, params)
@@ -154,6 +161,23 @@ pub fn print_plant_run(
             r.lateness_us.1,
             r.lateness_us.2,
             r.deadline_misses
+        );
+    }
+    if let Some(s) = r.secoc {
+        let (c, m, d) = (s.actuator_command, s.mg_command, s.driver_command);
+        println!(
+            "SecOC: ECU_ActuatorCommand {} verified {} refused {} unpaired, ECU_MgCommand {} verified {} refused {} unpaired, DRIVER_Command {} verified {} refused {} unpaired, syncs {} taken {} refused",
+            c.verified,
+            c.failed,
+            c.unpaired,
+            m.verified,
+            m.failed,
+            m.unpaired,
+            d.verified,
+            d.failed,
+            d.unpaired,
+            s.syncs,
+            s.syncs_refused
         );
     }
     Ok(())
