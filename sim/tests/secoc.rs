@@ -284,9 +284,9 @@ fn rig_quiet() -> (Rig, Scenario, Port) {
 }
 
 /// A freshness jump beyond the window: a plant that heard nothing for 3 s
-/// (three syncs and 300 commands lost: its reset cycle three behind, the
-/// reset flag naming another) refuses the ECU's frames until the next sync,
-/// then verifies every one again.
+/// (the syncs of 2, 3, 4 and 5 s and 301 commands lost: its reset cycle
+/// four behind, the reset flag naming another) refuses the ECU's frames
+/// until the next sync, then verifies every one again.
 #[test]
 fn a_freshness_jump_beyond_the_window_is_recovered_by_the_next_sync() {
     let (mut rig, sc, _) = rig();

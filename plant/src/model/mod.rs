@@ -770,6 +770,69 @@ mod tests {
         assert!((st.time_s - 3000.0 * dt).abs() < 1e-9);
     }
 
+    /// The books the other tests leave at rest, against their own signals
+    /// (#32: cargo-mutants' survivors in `Plant::book`): the grade's work is
+    /// m g sin β times the distance, the wheels' drive the shaft's positive
+    /// power, the service brakes' loss their torque times the wheels'
+    /// speeds (their friction saturated at speed), and a slipping sun band
+    /// and lock-up clutch lose energy, never make it.
+    #[test]
+    fn the_grade_wheel_brake_band_and_clutch_books_are_their_signals_integrals() {
+        let p = VehicleParams::paper();
+        let mut plant = Plant::new(p.clone());
+        let dt = p.solver.step_s;
+        let hill = Environment { grade_pct: 5.0, ..Environment::default() };
+        let mg_sin = p.vehicle.mass_kg * p.vehicle.gravity_m_s2 * libm::sin(libm::atan(0.05));
+        let fd = p.driveline.final_drive_ratio;
+        let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-9);
+        // ICE only up a 5 % hill for 4 s
+        let drive = Actuators { sun_band_force_n: p.sun_band.max_force_n, throttle_pct: 40.0, ..Actuators::SAFE };
+        let (mut grade_j, mut wheel_j) = (0.0, 0.0);
+        for _ in 0..4000 {
+            let v0 = plant.state().v;
+            plant.advance(&drive, &hill).unwrap();
+            let v1 = plant.state().v;
+            grade_j += mg_sin * 0.5 * (v0[BODY] + v1[BODY]) * dt;
+            wheel_j += (plant.outputs().shaft_torque_nm * fd * 0.5 * (v0[REAR] + v1[REAR])).max(0.0) * dt;
+        }
+        let e = *plant.energy();
+        assert!(grade_j > 1000.0 && rel(e.grade_j, grade_j) < 1e-6, "{} vs {grade_j}", e.grade_j);
+        assert!(wheel_j > 1000.0 && rel(e.wheel_drive_j, wheel_j) < 1e-6, "{} vs {wheel_j}", e.wheel_drive_j);
+        // the sun band let slip (a thirtieth of its force) and the lock-up
+        // clutch half applied while the converter slips: both lose
+        let slip = Actuators {
+            sun_band_force_n: p.sun_band.max_force_n / 30.0,
+            lockup_force_n: p.lockup_clutch.max_force_n / 2.0,
+            throttle_pct: 60.0,
+            ..Actuators::SAFE
+        };
+        let before = *plant.energy();
+        for _ in 0..1000 {
+            let e0 = *plant.energy();
+            plant.advance(&slip, &hill).unwrap();
+            let e1 = *plant.energy();
+            assert!(e1.sun_band_loss_j >= e0.sun_band_loss_j && e1.lockup_clutch_loss_j >= e0.lockup_clutch_loss_j);
+        }
+        let e = *plant.energy();
+        assert!(e.sun_band_loss_j - before.sun_band_loss_j > 1.0, "{e:?}");
+        assert!(e.lockup_clutch_loss_j - before.lockup_clutch_loss_j > 10.0, "{e:?}");
+        // the brake pedal at speed, throttle off: the service brakes' loss
+        // is their torque, split between the axles, times the wheels' speeds
+        let brake = Actuators { sun_band_force_n: p.sun_band.max_force_n, brake_pedal_pct: 30.0, ..Actuators::SAFE };
+        let before = plant.energy().service_brake_loss_j;
+        let share = p.service_brakes.front_share;
+        let mut brake_j = 0.0;
+        for _ in 0..500 {
+            let v0 = plant.state().v;
+            plant.advance(&brake, &Environment::default()).unwrap();
+            let v1 = plant.state().v;
+            let (wr, wf) = (0.5 * (v0[REAR] + v1[REAR]), 0.5 * (v0[FRONT] + v1[FRONT]));
+            brake_j += plant.outputs().service_brake_torque_nm * ((1.0 - share) * wr + share * wf) * dt;
+        }
+        let lost = plant.energy().service_brake_loss_j - before;
+        assert!(brake_j > 1000.0 && rel(lost, brake_j) < 0.02, "{lost} vs {brake_j}");
+    }
+
     #[test]
     fn a_change_of_grade_reaches_the_step() {
         // the grade force is cached by the grade's bits: a new grade must
