@@ -481,6 +481,25 @@ mod tests {
         assert_eq!(Located::near(&xs, 900.0, &Hint::default()).slope(&xs, &rows[2]), (rows[2][3] - rows[2][2]) / 200.0);
     }
 
+    /// A two-knot axis (the shortest a table has) through each search:
+    /// the scan, the hint's and the memo's all find its one cell inside it
+    /// (#32: `n < 2` read as `n <= 2` in `locate_near` and `locate_memo`
+    /// clamped every such look-up to the first knot).
+    #[test]
+    fn a_two_knot_axis_is_searched_as_any_other() {
+        let xs = [0.0, 10.0];
+        let ys = [0.0, 100.0];
+        let rows: [Axis; 2] = [Vec::from_slice(&[0.0, 100.0]).unwrap(), Vec::from_slice(&[0.0, 200.0]).unwrap()];
+        let (hint, memo) = (Hint::default(), Memo::default());
+        for x in [2.5, 5.0, 7.5, 5.0] {
+            assert_eq!(Located::on(&xs, x).value(&ys), 10.0 * x);
+            assert_eq!(Located::near(&xs, x, &hint).value(&ys), 10.0 * x, "the hint's search at {x}");
+            let want = interp2(&xs, &xs, &rows, x, 5.0);
+            assert!(want > 0.0);
+            assert_eq!(interp2_near(&xs, &xs, &rows, x, 5.0, (&hint, &memo)), want, "the memo's at {x}");
+        }
+    }
+
     #[test]
     fn refuses_bad_axes() {
         assert_eq!(check_axis(&[0.0, 1.0, 1.0]), Err(TableError::NotIncreasing { index: 2 }));

@@ -774,8 +774,8 @@ mod tests {
     /// (#32: cargo-mutants' survivors in `Plant::book`): the grade's work is
     /// m g sin β times the distance, the wheels' drive the shaft's positive
     /// power, the service brakes' loss their torque times the wheels'
-    /// speeds (their friction saturated at speed), and a slipping sun band
-    /// and lock-up clutch lose energy, never make it.
+    /// speeds (their friction saturated at speed), and a slipping sun band,
+    /// lock-up clutch and ring band lose energy, never make it.
     #[test]
     fn the_grade_wheel_brake_band_and_clutch_books_are_their_signals_integrals() {
         let p = VehicleParams::paper();
@@ -831,6 +831,34 @@ mod tests {
         }
         let lost = plant.energy().service_brake_loss_j - before;
         assert!(brake_j > 1000.0 && rel(lost, brake_j) < 0.02, "{lost} vs {brake_j}");
+        // the ring band dragged while the car rolls (the sun released): it
+        // loses, never makes
+        let drag = Actuators { ring_band_force_n: p.ring_band.max_force_n / 30.0, ..Actuators::SAFE };
+        let before = plant.energy().ring_band_loss_j;
+        for _ in 0..300 {
+            let e0 = plant.energy().ring_band_loss_j;
+            plant.advance(&drag, &Environment::default()).unwrap();
+            assert!(plant.energy().ring_band_loss_j >= e0);
+        }
+        assert!(plant.energy().ring_band_loss_j - before > 1.0, "{:?}", plant.energy());
+    }
+
+    /// Before its first step a plant already reports its battery's
+    /// open-circuit voltage (no current: the terminal's too) and its current
+    /// limits at its SOC, and the ratio ξ it was made with (#32: the
+    /// survivors in `evaluate_outputs` and `ring_to_sun_ratio`).
+    #[test]
+    fn a_new_plant_reports_its_battery_and_ratio_before_any_step() {
+        let mut p = VehicleParams::paper();
+        p.psd.ring_to_sun_ratio = 2.5;
+        let plant = Plant::new(p.clone());
+        let (o, soc) = (plant.outputs(), plant.state().soc);
+        let v_oc = plant.open_circuit_voltage_v(soc);
+        let (dis, chg) = plant.battery_limits_a(soc);
+        assert!(v_oc > 100.0 && dis > 10.0 && chg > 10.0, "{v_oc} V, {dis} A, {chg} A");
+        assert_eq!((o.battery_open_circuit_v, o.battery_voltage_v), (v_oc, v_oc));
+        assert_eq!((o.battery_discharge_limit_a, o.battery_charge_limit_a), (dis, chg));
+        assert_eq!(plant.ring_to_sun_ratio(), 2.5);
     }
 
     #[test]
