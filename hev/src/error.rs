@@ -42,6 +42,9 @@ pub enum CliError {
     /// A diagnostic request the ECU refused or did not answer.
     #[error("{0}")]
     Diag(String),
+    /// A SecOC key file that cannot be read or written (`--keys`, `hev keys`).
+    #[error(transparent)]
+    Keys(#[from] hev_sim::keys::KeyFileError),
 }
 
 impl CliError {
@@ -52,7 +55,8 @@ impl CliError {
             | CliError::Vehicle(_)
             | CliError::Scenario(_)
             | CliError::Input { .. }
-            | CliError::SweepSpec(_) => 2,
+            | CliError::SweepSpec(_)
+            | CliError::Keys(_) => 2,
             _ => 1,
         }
     }

@@ -48,7 +48,7 @@ pub fn exec(a: Args) -> Result<(), CliError> {
         CliError::Usage("no --storage DIR, and neither XDG_STATE_HOME nor HOME to keep the records in".into())
     })?;
     if let Some(file) = &a.keys {
-        let keys = hev_sim::keys::load(file).map_err(|e| CliError::Usage(e.to_string()))?;
+        let keys = hev_sim::keys::load(file)?;
         let trip = hev_host::storage::provision_secoc(&storage, &keys)?;
         eprintln!("hev ecu: SecOC keys provisioned from {} (trip counter {trip})", file.display());
     }

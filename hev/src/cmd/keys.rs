@@ -28,7 +28,7 @@ pub fn exec(a: Args) -> Result<(), CliError> {
         What::New { file } => {
             let keys =
                 hev_sim::keys::generate().map_err(|source| CliError::Input { path: "/dev/urandom".into(), source })?;
-            hev_sim::keys::write_new(&file, &keys).map_err(|e| CliError::Usage(e.to_string()))?;
+            hev_sim::keys::write_new(&file, &keys)?;
             println!("{}: a new key per sender (driver, ecu, plant), mode 0600", file.display());
             Ok(())
         }

@@ -56,7 +56,7 @@ pub fn exec(a: Args) -> Result<(), CliError> {
     set_rt_priority(a.rt_priority)?;
     hev_host::stop_on_signals();
     let files = PlantFiles { log: a.log, csv: a.csv, t0_us: a.clock.t0_us() };
-    let keys = a.keys.as_deref().map(hev_sim::keys::load).transpose().map_err(|e| CliError::Usage(e.to_string()))?;
+    let keys = a.keys.as_deref().map(hev_sim::keys::load).transpose()?;
     plant(&a.scenario, &a.can, a.lockstep, !a.no_driver, files, &params, keys.as_ref())
 }
 

@@ -77,7 +77,7 @@ pub fn exec(a: Args) -> Result<(), CliError> {
         return run_open_loop(&a.scenario, &a.out, a.duration_s, &params);
     }
     let trace = a.log.then(|| (a.clock.t0_us(), a.channel.as_str(), a.handshake));
-    let keys = a.keys.as_deref().map(hev_sim::keys::load).transpose().map_err(|e| CliError::Usage(e.to_string()))?;
+    let keys = a.keys.as_deref().map(hev_sim::keys::load).transpose()?;
     closed_loop_runs(&a.scenario, &a.out, trace, a.realtime, &params, &a.series, keys.as_ref()).map(|_| ())
 }
 
