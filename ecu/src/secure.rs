@@ -180,11 +180,11 @@ impl Ecu {
     /// A record whose trip counter is exhausted leaves the ECU
     /// unprovisioned (the keys must change).
     pub fn provision(&mut self, record: SecOcRecord) {
-        let s = &mut self.security;
         let Some(master) = FreshnessMaster::start(record.trip) else {
-            *s = Security::new();
+            self.unprovision();
             return;
         };
+        let s = &mut self.security;
         s.keys = Some(Keys {
             driver: MacKey::new(&record.driver_key),
             ecu: MacKey::new(&record.ecu_key),

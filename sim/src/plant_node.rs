@@ -53,6 +53,8 @@ struct PlantSecurity {
     rx_mg: SecuredReceiver,
     rx_drv: SecuredReceiver,
     tx_battery: SecuredSender,
+    /// The node's own counts (syncs, frames sent unsecured); the
+    /// receivers keep theirs.
     stats: PlantSecOcStats,
 }
 
@@ -84,16 +86,21 @@ impl PlantSecurity {
             return Inbound::Held;
         }
         let sync = self.slave.latest();
-        let taken = self
-            .rx_cmd
+        self.rx_cmd
             .take(&self.ecu, sync, id, data)
             .or_else(|| self.rx_mg.take(&self.ecu, sync, id, data))
             .or_else(|| self.rx_drv.take(&self.driver, sync, id, data))
-            .unwrap_or(Inbound::Plain(data));
-        self.stats.actuator_command = self.rx_cmd.stats;
-        self.stats.mg_command = self.rx_mg.stats;
-        self.stats.driver_command = self.rx_drv.stats;
-        taken
+            .unwrap_or(Inbound::Plain(data))
+    }
+
+    /// What it has seen: the receivers' own counts with the node's.
+    fn stats(&self) -> PlantSecOcStats {
+        PlantSecOcStats {
+            actuator_command: self.rx_cmd.stats,
+            mg_command: self.rx_mg.stats,
+            driver_command: self.rx_drv.stats,
+            ..self.stats
+        }
     }
 }
 
@@ -168,7 +175,7 @@ impl PlantNode {
 
     /// What its SecOC has seen (None: not secured).
     pub fn secoc_stats(&self) -> Option<PlantSecOcStats> {
-        self.security.as_ref().map(|s| s.stats)
+        self.security.as_ref().map(|s| s.stats())
     }
 
     /// The freshness master's cycle it last took (None: none, or not secured).
