@@ -91,6 +91,9 @@ fn a_secured_rig_runs_as_an_unsecured_one_with_every_frame_verified() {
     assert_eq!(plant.syncs, 10);
     assert_eq!(plant.actuator_command.verified as usize, count(&frames, EcuActuatorCommandAuth::ID));
     assert_eq!((plant.actuator_command.failed, plant.mg_command.failed, plant.driver_command.failed), (0, 0, 0));
+    // only the first tick's frames, sent before the ECU's first sync, went
+    // without their PDU
+    assert_eq!((rig.driver_node().unsecured_sent(), plant.unsecured_sent), (Some(1), 1));
     assert!(rig.ecu.ecu.faults().records.is_empty(), "{:?}", rig.ecu.ecu.faults().records);
 }
 
