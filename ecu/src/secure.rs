@@ -137,13 +137,20 @@ pub struct SecOcStatus {
     pub send_failures: u32,
 }
 
+/// What a provisioned ECU has, all together (one is never there without
+/// the others).
+struct Provisioned {
+    keys: Keys,
+    /// The record as it is to be stored (the trip moved at start-up).
+    record: SecOcRecord,
+    master: FreshnessMaster,
+}
+
 /// The ECU's SecOC state.
 pub(crate) struct Security {
-    keys: Option<Keys>,
-    /// The record as it is to be stored (the trip moved at start-up).
-    record: Option<SecOcRecord>,
+    /// None: unprovisioned.
+    live: Option<Provisioned>,
     record_dirty: bool,
-    master: Option<FreshnessMaster>,
     next_sync_ms: Option<u32>,
     tx_cmd: SecuredSender,
     tx_mg: SecuredSender,
@@ -157,10 +164,8 @@ pub(crate) struct Security {
 impl Security {
     pub(crate) const fn new() -> Self {
         Security {
-            keys: None,
-            record: None,
+            live: None,
             record_dirty: false,
-            master: None,
             next_sync_ms: None,
             tx_cmd: SecuredSender::new(secured::ACTUATOR_COMMAND),
             tx_mg: SecuredSender::new(secured::MG_COMMAND),
@@ -185,14 +190,16 @@ impl Ecu {
             return;
         };
         let s = &mut self.security;
-        s.keys = Some(Keys {
-            driver: MacKey::new(&record.driver_key),
-            ecu: MacKey::new(&record.ecu_key),
-            plant: MacKey::new(&record.plant_key),
+        s.live = Some(Provisioned {
+            keys: Keys {
+                driver: MacKey::new(&record.driver_key),
+                ecu: MacKey::new(&record.ecu_key),
+                plant: MacKey::new(&record.plant_key),
+            },
+            record: SecOcRecord { trip: master.cycle().0, ..record },
+            master,
         });
-        s.record = Some(SecOcRecord { trip: master.cycle().0, ..record });
         s.record_dirty = true;
-        s.master = Some(master);
         s.next_sync_ms = None;
         s.rx_driver.reset();
         s.rx_battery.reset();
@@ -204,11 +211,11 @@ impl Ecu {
     #[cfg(any(test, feature = "testbench"))]
     pub fn secoc_set_cycle(&mut self, trip: u16, reset: u32) {
         let s = &mut self.security;
-        s.master = FreshnessMaster::at(trip, reset);
-        if let Some(r) = s.record.as_mut() {
-            r.trip = trip;
+        if let (Some(p), Some(master)) = (s.live.as_mut(), FreshnessMaster::at(trip, reset)) {
+            p.master = master;
+            p.record.trip = trip;
+            s.next_sync_ms = None;
         }
-        s.next_sync_ms = None;
     }
 
     /// Forgets the keys: unprovisioned.
@@ -219,12 +226,12 @@ impl Ecu {
     /// Whether SecOC keys are provisioned (frames authenticated).
     #[inline]
     pub fn secoc_provisioned(&self) -> bool {
-        self.security.keys.is_some()
+        self.security.live.is_some()
     }
 
     /// The SecOC record to store (the trip as this start moved it).
     pub fn secoc_record(&self) -> Option<&SecOcRecord> {
-        self.security.record.as_ref()
+        self.security.live.as_ref().map(|p| &p.record)
     }
 
     /// Whether the SecOC record changed since the last call (store it then,
@@ -237,8 +244,8 @@ impl Ecu {
     pub fn secoc_status(&self) -> SecOcStatus {
         let s = &self.security;
         SecOcStatus {
-            provisioned: s.keys.is_some(),
-            cycle: s.master.map(|m| m.cycle()),
+            provisioned: s.live.is_some(),
+            cycle: s.live.as_ref().map(|p| p.master.cycle()),
             driver: s.rx_driver.stats,
             battery: s.rx_battery.stats,
             send_failures: s.send_failures,
@@ -250,7 +257,7 @@ impl Ecu {
     /// and the sender's failure window moves).
     pub(crate) fn secoc_receive<'a>(&mut self, now_ms: u32, id: u16, data: &'a [u8]) -> Inbound<'a> {
         let s = &mut self.security;
-        let (Some(keys), Some(master)) = (s.keys.as_ref(), s.master.as_ref()) else {
+        let Some(Provisioned { keys, master, .. }) = s.live.as_ref() else {
             return Inbound::Plain(data);
         };
         let cycle = Some(master.cycle());
@@ -288,23 +295,22 @@ impl Ecu {
     /// each reset cycle with the next reset counter).
     pub(crate) fn secoc_sync_due(&mut self, now_ms: u32) -> Option<hev_protocol::Message> {
         let s = &mut self.security;
-        let (keys, master) = (s.keys.as_ref()?, s.master.as_mut()?);
+        let p = s.live.as_mut()?;
         match s.next_sync_ms {
             None => {}
             Some(t) if now_ms.wrapping_sub(t) < u32::MAX / 2 => {
-                if let Some((trip, _)) = master.next_reset()
-                    && let Some(r) = s.record.as_mut()
-                    && r.trip != trip
+                if let Some((trip, _)) = p.master.next_reset()
+                    && p.record.trip != trip
                 {
                     // the reset counter's end: a new trip, stored
-                    r.trip = trip;
+                    p.record.trip = trip;
                     s.record_dirty = true;
                 }
             }
             Some(_) => return None,
         }
         s.next_sync_ms = Some(now_ms.wrapping_add(RESET_CYCLE_MS));
-        Some(secured::sync_frame(&keys.ecu, master).into())
+        Some(secured::sync_frame(&p.keys.ecu, &p.master).into())
     }
 
     /// The cryptographic PDU of a frame the ECU sends (None: unprovisioned,
@@ -312,7 +318,7 @@ impl Ecu {
     pub(crate) fn secoc_crypto_pdu(&mut self, msg: &hev_protocol::Message) -> Option<hev_protocol::Message> {
         use hev_protocol::messages::{EcuActuatorCommand, EcuActuatorCommandAuth, EcuMgCommand, EcuMgCommandAuth};
         let s = &mut self.security;
-        let (keys, master) = (s.keys.as_ref()?, s.master.as_ref()?);
+        let Provisioned { keys, master, .. } = s.live.as_ref()?;
         let (tx, mut pdu) = match msg.id() {
             EcuActuatorCommand::ID => (&mut s.tx_cmd, hev_protocol::Message::from(EcuActuatorCommandAuth::new())),
             EcuMgCommand::ID => (&mut s.tx_mg, hev_protocol::Message::from(EcuMgCommandAuth::new())),
