@@ -285,21 +285,7 @@ where
     pub fn receive_one(&mut self) -> bool {
         match self.can.receive() {
             Ok(f) => {
-                let now_us = self.now_us();
-                let (id, ext) = match f.id() {
-                    Id::Standard(s) => (s.as_raw(), false),
-                    Id::Extended(_) => (0, true),
-                };
-                if f.is_remote_frame() {
-                    return true;
-                }
-                if !ext && (id == diag::REQUEST_ID || id == diag::FUNCTIONAL_ID) {
-                    self.ecu.diag_receive(now_us, id, f.data());
-                } else if !ext && id == crate::xcp::COMMAND_ID {
-                    self.ecu.xcp_receive(now_us, f.data());
-                } else {
-                    self.ecu.receive((now_us / 1000) as u32, id, ext, f.data());
-                }
+                self.take_frame(&f);
                 true
             }
             Err(nb::Error::Other(e)) if e.kind() == ErrorKind::Overrun => {
@@ -307,6 +293,28 @@ where
                 true
             }
             Err(_) => false,
+        }
+    }
+
+    /// Takes a frame the caller read off the bus (or held) into the
+    /// controller, at the clock's time now: a diagnostic request to the
+    /// UDS server, an XCP command to the slave, every other frame to the
+    /// inputs. A remote frame is ignored.
+    pub fn take_frame(&mut self, f: &C::Frame) {
+        let now_us = self.now_us();
+        let (id, ext) = match f.id() {
+            Id::Standard(s) => (s.as_raw(), false),
+            Id::Extended(_) => (0, true),
+        };
+        if f.is_remote_frame() {
+            return;
+        }
+        if !ext && (id == diag::REQUEST_ID || id == diag::FUNCTIONAL_ID) {
+            self.ecu.diag_receive(now_us, id, f.data());
+        } else if !ext && id == crate::xcp::COMMAND_ID {
+            self.ecu.xcp_receive(now_us, f.data());
+        } else {
+            self.ecu.receive((now_us / 1000) as u32, id, ext, f.data());
         }
     }
 

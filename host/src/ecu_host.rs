@@ -187,7 +187,7 @@ pub fn run(
     let mut c = Counts { steps: 0, received: 0, sent: 0, send_failed: 0, records: 0 };
     let mut lateness = hev_sim::histogram::MicrosHistogram::default();
     let mut longest_step_us = 0u32;
-    let mut dtc_log = DtcLog::default();
+    let mut dtc_log = DtcLog::restored(&ecu);
     let (mut diag_requests, mut resets) = (0u32, 0u32);
     let (ecu, bus) = if lockstep {
         let sim = SimClock::default();
@@ -195,8 +195,28 @@ pub fn run(
         sim.set_us(clock_start_ms * 1000);
         let mut driver = EcuDriver::new(ecu, socket, sim.clone(), LoggedLamp::default());
         driver.set_uptime_ms(clock_start_ms);
+        let mut before_first_tick = Some(HeldFrames::default());
         while !over(start) {
-            if driver.receive_one() {
+            if let Some(held) = before_first_tick.as_mut() {
+                // The clock is the plant's: until its first PLANT_Sync the
+                // ECU does not know the time (started mid-run, as after a
+                // power cycle while the plant runs on). What arrives is
+                // held and taken at the first tick's time, not stamped at
+                // the clock's start, tens of seconds before the tick, which
+                // would time the inputs out at the first step.
+                let Some(f) = held.receive(&mut driver) else { continue };
+                c.received += 1;
+                if let Some(tick) = first_tick_in(&f) {
+                    sim.set_us((clock_start_ms + u64::from(tick) * 10) * 1000);
+                    for f in held.frames.drain(..).chain([f]) {
+                        driver.take_frame(&f);
+                    }
+                    before_first_tick = None;
+                } else {
+                    held.push(f);
+                    continue;
+                }
+            } else if driver.receive_one() {
                 c.received += 1;
             }
             sync_controller(&mut driver);
@@ -295,6 +315,56 @@ pub fn run(
     })
 }
 
+/// A DTC's code and failure type byte (`?` for one not in the table).
+fn dtc_code(dtc: hev_ecu::faults::Dtc) -> (&'static str, u32) {
+    let spec = hev_ecu::diag::DTCS.iter().find(|d| d.dtc == dtc);
+    spec.map_or(("?", 0), |d| (d.code, d.number & 0xFF))
+}
+
+/// A lockstep ECU's frames before the plant's first tick: the last
+/// [`HeldFrames::MAX`] (older ones are stale by the time it comes).
+#[derive(Default)]
+struct HeldFrames {
+    frames: std::collections::VecDeque<<SocketBus as embedded_can::nb::Can>::Frame>,
+}
+
+impl HeldFrames {
+    /// Frames held, at most: a tick's worth of the plant's and the driver's.
+    const MAX: usize = 64;
+
+    /// The next frame off the bus, None if none came; an overrun the
+    /// device reports is counted in the controller, as `receive_one` does.
+    fn receive(
+        &mut self,
+        driver: &mut EcuDriver<SocketBus, SimClock, LoggedLamp>,
+    ) -> Option<<SocketBus as embedded_can::nb::Can>::Frame> {
+        use embedded_can::nb::Can;
+        match driver.can().receive() {
+            Ok(f) => Some(f),
+            Err(nb::Error::Other(e)) if embedded_can::Error::kind(&e) == embedded_can::ErrorKind::Overrun => {
+                driver.ecu.report_rx_overrun(1);
+                None
+            }
+            Err(_) => None,
+        }
+    }
+
+    fn push(&mut self, f: <SocketBus as embedded_can::nb::Can>::Frame) {
+        if self.frames.len() == Self::MAX {
+            self.frames.pop_front();
+        }
+        self.frames.push_back(f);
+    }
+}
+
+/// The tick of a PLANT_Sync (None: another frame).
+fn first_tick_in(f: &impl embedded_can::Frame) -> Option<u32> {
+    use hev_protocol::messages::PlantSync;
+    let embedded_can::Id::Standard(id) = f.id() else { return None };
+    let raw = <[u8; 8]>::try_from(f.data()).ok()?;
+    (id.as_raw() == PlantSync::ID).then(|| PlantSync::from_bytes(&raw).ok()).flatten().map(|m| m.sync_tick())
+}
+
 /// Steps over budget named on stderr, at most.
 const STEP_OVERRUNS_NAMED: u32 = 10;
 
@@ -325,6 +395,21 @@ struct DtcLog {
 }
 
 impl DtcLog {
+    /// The log of an ECU just booted: the DTCs its fault memory kept from
+    /// before this start named once as kept, not as set now.
+    fn restored(ecu: &Ecu) -> DtcLog {
+        let mut log = DtcLog::default();
+        for r in &ecu.faults().records {
+            let (code, ftb) = dtc_code(r.dtc);
+            eprintln!(
+                "hev ecu: DTC {code}-{ftb:02X} {:?} in fault memory from before this start (occurrence {})",
+                r.dtc, r.occurrences
+            );
+            log.seen.push((r.dtc, r.occurrences));
+        }
+        log
+    }
+
     fn note(&mut self, ecu: &Ecu) {
         for r in &ecu.faults().records {
             let known = self.seen.iter_mut().find(|(d, _)| *d == r.dtc);
@@ -332,8 +417,7 @@ impl DtcLog {
                 continue;
             }
             let at_s = hev_sim::closed_loop::epoch_now_us() as f64 / 1e6;
-            let spec = hev_ecu::diag::DTCS.iter().find(|d| d.dtc == r.dtc);
-            let (code, ftb) = spec.map_or(("?", 0), |d| (d.code, d.number & 0xFF));
+            let (code, ftb) = dtc_code(r.dtc);
             eprintln!("hev ecu: DTC {code}-{ftb:02X} {:?} set (occurrence {}) at {at_s:.3}", r.dtc, r.occurrences);
             match known {
                 Some(k) => k.1 = r.occurrences,

@@ -226,33 +226,22 @@ impl ModeSequence {
     }
 }
 
-/// The plant's state between frames: what it saw of the ECU.
+/// What the plant host checks of the ECU's lockstep answers (the node
+/// itself keeps what it applied: the commanded mode, when the last command
+/// came, which a forged or replayed frame never touches).
 struct Seen {
-    last_mode: String,
     ack_rx: E2eReceiver,
-    /// When the last ECU_ActuatorCommand came, ms.
-    last_command_ms: Option<u64>,
 }
 
 impl Seen {
-    /// Notes an ECU frame taken at `t_ms`; true if it is the ECU_SyncAck
-    /// for `tick`.
-    fn note(&mut self, t_ms: u64, id: u16, data: &[u8], tick: u32) -> bool {
+    /// Notes an ECU frame; true if it is the ECU_SyncAck for `tick`.
+    fn note(&mut self, id: u16, data: &[u8], tick: u32) -> bool {
         let Ok(raw) = <[u8; 8]>::try_from(data) else { return false };
-        match id {
-            EcuActuatorCommand::ID => {
-                if let Ok(m) = EcuActuatorCommand::from_bytes(&raw) {
-                    self.last_mode = m.cmd_active_mode().name().unwrap_or("?").to_string();
-                    self.last_command_ms = Some(t_ms);
-                }
-                false
-            }
-            EcuSyncAck::ID => EcuSyncAck::from_bytes(&raw).is_ok_and(|a| {
+        id == EcuSyncAck::ID
+            && EcuSyncAck::from_bytes(&raw).is_ok_and(|a| {
                 EcuSyncAck::SPEC.e2e.is_some_and(|c| self.ack_rx.check(c.data_id, a.as_bytes()).is_ok())
                     && a.sync_tick_echo() == tick
-            }),
-            _ => false,
-        }
+            })
     }
 }
 
@@ -338,13 +327,13 @@ impl<B: PlantBus> Host<'_, B> {
         let embedded_can::Id::Standard(id) = f.id() else { return Some(false) };
         // the driver node takes the ECU's freshness sync
         self.driver.receive(id.as_raw(), f.data());
-        Some(self.seen.note(t_ms, id.as_raw(), f.data(), tick))
+        Some(self.seen.note(id.as_raw(), f.data(), tick))
     }
 
     /// Integrates one solver step to `t_ms`.
     fn advance(&mut self, t_ms: u64) -> Result<(), HostError> {
         self.plant.advance(t_ms).map_err(|e| SimError::Plant { t_ms, source: e })?;
-        note_silence(&mut self.silences, self.plant.node.safe_defaults, self.seen.last_command_ms, t_ms);
+        note_silence(&mut self.silences, self.plant.node.safe_defaults, self.plant.node.last_command_ms(), t_ms);
         Ok(())
     }
 }
@@ -378,7 +367,7 @@ pub fn run_on<B: PlantBus>(mut o: PlantHostOptions<'_>, bus: B) -> Result<PlantR
         plant,
         driver,
         scenario_driver: ScenarioDriver::new(o.scenario, o.params),
-        seen: Seen { last_mode: String::from("-"), ack_rx: E2eReceiver::new(14), last_command_ms: None },
+        seen: Seen { ack_rx: E2eReceiver::new(14) },
         capture: o.log.take().map(|w| candump::Capture::new(w, o.channel)),
         epoch_us: hev_sim::closed_loop::epoch_now_us(),
         start: Instant::now(),
@@ -422,7 +411,9 @@ pub fn run_on<B: PlantBus>(mut o: PlantHostOptions<'_>, bus: B) -> Result<PlantR
             (Timing::RealTime, true) => {}
             (Timing::RealTime, false) => match h.send_tick(t, tick) {
                 Ok(()) => {}
-                Err(HostError::LinkLost { why, .. }) => lost = Some(LinkLoss::new(t, why, &h.seen)),
+                Err(HostError::LinkLost { why, .. }) => {
+                    lost = Some(LinkLoss::new(t, why, h.plant.node.last_command_ms()))
+                }
                 Err(e) => return Err(e),
             },
             (Timing::Lockstep, _) => h.send_tick(t, tick)?,
@@ -446,12 +437,13 @@ pub fn run_on<B: PlantBus>(mut o: PlantHostOptions<'_>, bus: B) -> Result<PlantR
                 if lost.is_none()
                     && let Some(why) = h.plant.can().lost()
                 {
-                    lost = Some(LinkLoss::new(t, why, &h.seen));
+                    lost = Some(LinkLoss::new(t, why, h.plant.node.last_command_ms()));
                 }
             }
         }
         tick = tick.wrapping_add(1);
-        take_sample(&h.plant.node.plant, &h.seen.last_mode);
+        let mode = h.plant.node.applied_mode().map_or("-", |m| m.name().unwrap_or("?"));
+        take_sample(&h.plant.node.plant, mode);
     }
     let csv_error = csv.and_then(SampleCsv::finish);
     let kernel_drops = h.plant.can().drops();
@@ -533,8 +525,8 @@ impl SampleCsv<'_> {
 
 impl LinkLoss {
     /// The link seen lost at `t_ms`, for `why`.
-    fn new(t_ms: u64, why: String, seen: &Seen) -> LinkLoss {
-        LinkLoss { at_ms: t_ms, why, last_command_ms: seen.last_command_ms, safe_defaults_ms: None }
+    fn new(t_ms: u64, why: String, last_command_ms: Option<u64>) -> LinkLoss {
+        LinkLoss { at_ms: t_ms, why, last_command_ms, safe_defaults_ms: None }
     }
 }
 

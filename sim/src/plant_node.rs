@@ -25,6 +25,8 @@ pub struct PlantNode {
     act: Actuators,
     env: Environment,
     last_cmd_ms: Option<u64>,
+    /// The mode the last command it applied carried (None: none yet).
+    applied_mode: Option<EcuActuatorCommandCmdActiveMode>,
     last_mg_ms: Option<u64>,
     /// ECU_MgCommand's values: armature current, regenerative wheel torque.
     mg_cmd: (f64, f64),
@@ -139,6 +141,7 @@ impl PlantNode {
             act: Actuators::SAFE,
             env: Environment::default(),
             last_cmd_ms: None,
+            applied_mode: None,
             last_mg_ms: None,
             mg_cmd: (0.0, 0.0),
             brake_pedal_pct: 0.0,
@@ -188,6 +191,18 @@ impl PlantNode {
         &self.act
     }
 
+    /// The mode carried by the last ECU_ActuatorCommand the node applied
+    /// (verified, E2E and ranges passed; None: none yet). A frame it refused,
+    /// a forgery or a replay, never shows here.
+    pub fn applied_mode(&self) -> Option<EcuActuatorCommandCmdActiveMode> {
+        self.applied_mode
+    }
+
+    /// When it applied the last ECU_ActuatorCommand, ms (None: none yet).
+    pub fn last_command_ms(&self) -> Option<u64> {
+        self.last_cmd_ms
+    }
+
     /// A frame from the bus.
     pub fn receive(&mut self, now_ms: u64, id: u16, data: &[u8]) {
         let (id, authentic) = match self.security.as_mut().map(|s| s.receive(id, data)) {
@@ -220,6 +235,7 @@ impl PlantNode {
                     ..Actuators::SAFE
                 };
                 self.last_cmd_ms = Some(now_ms);
+                self.applied_mode = Some(m.cmd_active_mode());
                 self.safe_defaults = false;
             }
             EcuMgCommand::ID => {

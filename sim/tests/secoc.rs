@@ -99,7 +99,9 @@ fn a_secured_rig_runs_as_an_unsecured_one_with_every_frame_verified() {
 
 /// An ECU_ActuatorCommand with a valid E2E CRC and the next counter (the
 /// attacker knows the DBC's data ID and watched the counters), both bands
-/// at full force, and a made-up PDU: the plant applies none of it.
+/// at full force, and a made-up PDU: the plant applies none of it, and the
+/// mode it reports applying (`hev plant`'s modes) is the ECU's, not the
+/// forgery's.
 #[test]
 fn a_forged_command_with_a_valid_e2e_crc_and_counter_moves_no_actuator() {
     let (mut rig, sc, mut attacker) = rig();
@@ -114,7 +116,7 @@ fn a_forged_command_with_a_valid_e2e_crc_and_counter_moves_no_actuator() {
     }
     let mut m = EcuActuatorCommand::new();
     m.set_sun_band_force_cmd_n_saturating(8000.0).set_ring_band_force_cmd_n_saturating(8000.0);
-    m.set_engine_throttle_cmd_pct_saturating(100.0);
+    m.set_engine_throttle_cmd_pct_saturating(100.0).set_cmd_active_mode(EcuActuatorCommandCmdActiveMode::Startup);
     let mut forged = Message::from(m);
     forged.protect(&mut e2e);
     assert!(EcuActuatorCommand::SPEC.e2e.is_some(), "E2E-protected");
@@ -132,6 +134,7 @@ fn a_forged_command_with_a_valid_e2e_crc_and_counter_moves_no_actuator() {
         rig.tick(Some(&i)).unwrap();
         let a: &Actuators = rig.plant.node.actuators();
         assert!(a.sun_band_force_n < 1.0 && a.ring_band_force_n < 1.0, "tick {k}: {a:?}");
+        assert_eq!(rig.plant.node.applied_mode(), Some(EcuActuatorCommandCmdActiveMode::Synergy), "tick {k}");
     }
     let stats = rig.plant.node.secoc_stats().unwrap();
     assert_eq!(stats.actuator_command.failed - failed_before, 50, "every forgery refused, and counted");

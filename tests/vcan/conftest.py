@@ -47,9 +47,14 @@ def _pass_on(stream):
         sys.stdout.write(line)
 
 
-def open_bus():
+def open_bus(ids=None):
+    """A python-can socket on vcan0; with `ids`, the kernel passes it only
+    those standard IDs (a filter on the socket, so that a flood of other
+    frames cannot fill its receive queue)."""
+    filters = None if ids is None else [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in ids]
     try:
-        return can.interface.Bus(interface="socketcan", channel=CHANNEL, receive_own_messages=False)
+        return can.interface.Bus(interface="socketcan", channel=CHANNEL, receive_own_messages=False,
+                                 can_filters=filters)
     except Exception as e:  # noqa: BLE001
         pytest.fail(f"no SocketCAN interface {CHANNEL} ({e}): run these tests with ci/vcan-vm")
 

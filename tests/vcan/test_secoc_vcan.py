@@ -72,10 +72,11 @@ def test_a_secured_lockstep_trace_is_the_in_process_rigs(tmp_path):
 class Watch:
     """The bus as another node sees it: the genuine pairs (the first
     ECU_ActuatorCommand after each sync, with its PDU), the bands the plant
-    reports applying, the ECU's modes."""
+    reports applying, the ECU's modes. Its socket takes only those four IDs
+    (a kernel filter): the flood does not reach it, so it loses no status."""
 
     def __init__(self):
-        self.bus = open_bus()
+        self.bus = open_bus([ACT, ACT_AUTH, BRAKES.frame_id, STATUS.frame_id])
         self.pairs, self.max_band_n, self.modes = [], 0.0, []
         self.last_counter, self.frames = 0, 0
         self.attacking = threading.Event()
@@ -133,6 +134,7 @@ def test_an_attacker_on_vcan0_moves_nothing_and_is_counted(tmp_path, capsys):
             assert time.monotonic() < deadline and plant.poll() is None, (watch.modes[-5:], plant.poll())
             time.sleep(0.1)
         watch.attacking.set()
+        attack_from = len(watch.modes)
         # 1. forged commands: both bands at 8000 N, full throttle, a valid
         # E2E CRC and the counter after the ECU's, a made-up PDU; 3 s at 100 Hz
         act = DB.get_message_by_name("ECU_ActuatorCommand")
@@ -176,7 +178,9 @@ def test_an_attacker_on_vcan0_moves_nothing_and_is_counted(tmp_path, capsys):
             while time.monotonic() < next_at:
                 pass
         time.sleep(0.5)
-        modes_under_attack = list(watch.modes[-80:])
+        # every status since the attack began (ECU_Status every 100 ms: 8.5 s
+        # of attacks are at least 85 of them, more in lockstep's faster time)
+        modes_under_attack = list(watch.modes[attack_from:])
         ecu_out = stop(ecu)
         # 4. a power cycle: the ECU again from its records (no --keys: they
         # are kept), the next trip; the captured pairs replayed once more
@@ -200,9 +204,15 @@ def test_an_attacker_on_vcan0_moves_nothing_and_is_counted(tmp_path, capsys):
     printed = capsys.readouterr().out
     print(sent, printed, plant_out, ecu_out, ecu2_out, sep="\n")
     assert watch.max_band_n < 100, f"the plant applied a band under attack: {watch.max_band_n} N"
-    assert modes_under_attack and set(modes_under_attack) == {"SYNERGY"}, modes_under_attack
-    # no genuine frame lost to the flood: no E2E or timeout DTC of the driver's
-    assert "U0455-82" not in printed and "U0155-87" not in printed, printed
+    assert len(modes_under_attack) >= 85 and set(modes_under_attack) == {"SYNERGY"}, modes_under_attack
+    # no genuine frame lost to the flood: no E2E or timeout DTC of the driver's;
+    # and none of the plant's (the restarted ECU takes what came before the
+    # plant's first tick at that tick's time, not at its clock's start)
+    assert "U0455-82" not in printed and "U0155-87" not in printed and "U0100-87" not in printed, printed
+    # the modes the plant applied: each ECU's start-up, then Synergy; none
+    # that a forged or replayed command carried (the captured pairs include
+    # STARTUP ones, the forgeries MANUAL)
+    assert re.search(r" - > STARTUP > SYNERGY > STARTUP > SYNERGY\n", plant_out), plant_out
     # the ECU: every forged DRIVER_Command refused and counted, the DTC set
     m = re.search(r"DRIVER_Command (\d+) verified (\d+) refused (\d+) unpaired", ecu_out)
     assert m and int(m.group(2)) + int(m.group(3)) >= sent["flood"] * 0.98, (m and m.groups(), sent)
