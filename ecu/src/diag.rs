@@ -57,6 +57,7 @@ macro_rules! view {
             decision: &$ecu.decision,
             latches: &$ecu.latches,
             mg_current_trim_a: $ecu.mg_reg.trim_a(),
+            security: &mut $ecu.security,
         }
     };
 }
@@ -274,6 +275,26 @@ impl ModeHistory {
 /// tester, 0xFF never run), the phase (0 sun band, 1 ring band, 2 both
 /// released) and the ms since it started (u16, saturating).
 pub const ROUTINE_BAND_TEST: u16 = 0x0201;
+/// RoutineControl's SecOC key provisioning (0x31, RID 0x0202, vehicle-
+/// manufacturer specific per ISO 14229-1 Annex F), an end-of-line tool's:
+/// - start (0x01), in the extended session and unlocked (14.2's checks,
+///   as for every routine that acts): the routineControlOptionRecord is the
+///   three 16-byte AES-128 keys, the driver's, the ECU's and the plant's
+///   ([`SECOC_KEYS_LEN`] bytes; any other length 0x13). A key of all 0x00
+///   or all 0xFF (an erased part's) is refused (0x31). The same keys as the
+///   ECU has: its trip goes on; new keys: the trip starts again. Either
+///   way the master moves to the next trip, which is stored before any
+///   sync or PDU goes out under it (`EcuDriver::persist`). A trip counter
+///   exhausted for these keys: 0x22, nothing changed.
+/// - results (0x03), in any session: whether keys are provisioned, and
+///   the trip. The keys are never read back, by this or any service.
+/// - stop (0x02): 0x12, the routine ends as it starts.
+///
+/// routineStatusRecord: provisioned (0 no, 1 yes), the trip (u16).
+pub const ROUTINE_SECOC_PROVISION: u16 = 0x0202;
+/// The keys in the provisioning routine's option record: three AES-128 keys.
+pub const SECOC_KEYS_LEN: usize = 48;
+
 /// How long each band of the actuator test is applied.
 pub const ACTUATOR_TEST_PHASE_MS: u32 = 1000;
 
@@ -569,6 +590,7 @@ pub(crate) struct View<'a> {
     pub(crate) decision: &'a crate::decision::Decision,
     pub(crate) latches: &'a crate::actuation::Latches,
     pub(crate) mg_current_trim_a: f32,
+    pub(crate) security: &'a mut crate::secure::Security,
 }
 
 impl View<'_> {
@@ -673,9 +695,55 @@ impl Application for View<'_> {
     }
 
     fn routine(&mut self, sub: u8, rid: u16, options: &[u8], out: &mut Response) -> Result<(), Nrc> {
-        if rid != ROUTINE_BAND_TEST {
-            return Err(Nrc::RequestOutOfRange);
+        match rid {
+            ROUTINE_BAND_TEST => self.band_test(sub, options, out),
+            ROUTINE_SECOC_PROVISION => self.secoc_provision(sub, options, out),
+            _ => Err(Nrc::RequestOutOfRange),
         }
+    }
+
+    fn failed_attempts(&self) -> u8 {
+        self.record.failed_attempts
+    }
+
+    fn set_failed_attempts(&mut self, n: u8) {
+        if self.record.failed_attempts != n {
+            self.record.failed_attempts = n;
+            *self.record_dirty = true;
+        }
+    }
+}
+
+impl View<'_> {
+    /// [`ROUTINE_SECOC_PROVISION`].
+    fn secoc_provision(&mut self, sub: u8, options: &[u8], out: &mut Response) -> Result<(), Nrc> {
+        match sub {
+            0x01 => {
+                let keys: &[u8; SECOC_KEYS_LEN] =
+                    options.try_into().map_err(|_| Nrc::IncorrectMessageLengthOrInvalidFormat)?;
+                let key = |k: usize| -> Result<hev_protocol::secoc::Key, Nrc> {
+                    let mut b = [0u8; 16];
+                    b.copy_from_slice(keys.get(16 * k..16 * k + 16).ok_or(Nrc::RequestOutOfRange)?);
+                    // an erased part's bytes are no key
+                    if b.iter().all(|x| *x == 0) || b.iter().all(|x| *x == 0xFF) {
+                        return Err(Nrc::RequestOutOfRange);
+                    }
+                    Ok(b)
+                };
+                let keys = hev_protocol::secured::RigKeys { driver: key(0)?, ecu: key(1)?, plant: key(2)? };
+                self.security.provision_keys(&keys).ok_or(Nrc::ConditionsNotCorrect)?;
+            }
+            0x03 if options.is_empty() => {}
+            0x03 => return Err(Nrc::IncorrectMessageLengthOrInvalidFormat),
+            _ => return Err(Nrc::SubFunctionNotSupported),
+        }
+        let trip = self.security.trip();
+        put(out, &[u8::from(trip.is_some())])?;
+        put(out, &trip.unwrap_or(0).to_be_bytes())
+    }
+
+    /// [`ROUTINE_BAND_TEST`].
+    fn band_test(&mut self, sub: u8, options: &[u8], out: &mut Response) -> Result<(), Nrc> {
         if !options.is_empty() {
             return Err(Nrc::IncorrectMessageLengthOrInvalidFormat);
         }
@@ -699,17 +767,6 @@ impl Application for View<'_> {
             _ => {}
         }
         put(out, &self.actuator_test.status(now))
-    }
-
-    fn failed_attempts(&self) -> u8 {
-        self.record.failed_attempts
-    }
-
-    fn set_failed_attempts(&mut self, n: u8) {
-        if self.record.failed_attempts != n {
-            self.record.failed_attempts = n;
-            *self.record_dirty = true;
-        }
     }
 }
 

@@ -354,19 +354,23 @@ where
     /// it wrote.
     pub fn persist<S: Storage>(&mut self, s: &mut S) -> Result<u8, storage::RecordError> {
         let mut wrote = 0;
+        // SecOC's trip first: nothing goes out under a trip not yet stored
+        // (a failed store leaves it unstored, to be tried again)
+        if self.ecu.take_secoc_dirty()
+            && let Some(r) = self.ecu.secoc_record().copied()
+        {
+            if let Err(e) = storage::store(s, Block::SecOc, crate::secure::SECOC_RECORD_VERSION, &r) {
+                self.ecu.secoc_store_failed();
+                return Err(e);
+            }
+            wrote += 1;
+        }
         if self.ecu.take_faults_dirty() {
             storage::store(s, Block::FaultMemory, faults::FAULT_MEMORY_VERSION, self.ecu.faults())?;
             wrote += 1;
         }
         if self.ecu.take_calibration_dirty() {
             storage::store(s, Block::Calibration, CALIBRATION_VERSION, self.ecu.calibration())?;
-            wrote += 1;
-        }
-        // SecOC's trip first: nothing goes out under a trip not yet stored
-        if self.ecu.take_secoc_dirty()
-            && let Some(r) = self.ecu.secoc_record()
-        {
-            storage::store(s, Block::SecOc, crate::secure::SECOC_RECORD_VERSION, r)?;
             wrote += 1;
         }
         if self.ecu.take_diag_dirty() {

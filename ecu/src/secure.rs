@@ -151,6 +151,12 @@ pub(crate) struct Security {
     /// None: unprovisioned.
     live: Option<Provisioned>,
     record_dirty: bool,
+    /// The highest trip known stored (None: none under these keys). No
+    /// sync and no PDU goes out under a trip above it: a reset would start
+    /// that trip again.
+    durable_trip: Option<u16>,
+    /// What `durable_trip` was before the last take, for a failed store.
+    durable_before: Option<u16>,
     next_sync_ms: Option<u32>,
     tx_cmd: SecuredSender,
     tx_mg: SecuredSender,
@@ -166,6 +172,8 @@ impl Security {
         Security {
             live: None,
             record_dirty: false,
+            durable_trip: None,
+            durable_before: None,
             next_sync_ms: None,
             tx_cmd: SecuredSender::new(secured::ACTUATOR_COMMAND),
             tx_mg: SecuredSender::new(secured::MG_COMMAND),
@@ -178,19 +186,14 @@ impl Security {
     }
 }
 
-impl Ecu {
-    /// Takes a SecOC record (from the records at boot, or a provisioning
-    /// tool's): the keys, and the master's next trip, which is to be
-    /// stored before anything is sent under it ([`Ecu::take_secoc_dirty`]).
-    /// A record whose trip counter is exhausted leaves the ECU
-    /// unprovisioned (the keys must change).
-    pub fn provision(&mut self, record: SecOcRecord) {
+impl Security {
+    /// [`Ecu::provision`].
+    pub(crate) fn provision(&mut self, record: SecOcRecord) {
         let Some(master) = FreshnessMaster::start(record.trip) else {
-            self.unprovision();
+            *self = Security::new();
             return;
         };
-        let s = &mut self.security;
-        s.live = Some(Provisioned {
+        self.live = Some(Provisioned {
             keys: Keys {
                 driver: MacKey::new(&record.driver_key),
                 ecu: MacKey::new(&record.ecu_key),
@@ -199,10 +202,45 @@ impl Ecu {
             record: SecOcRecord { trip: master.cycle().0, ..record },
             master,
         });
-        s.record_dirty = true;
-        s.next_sync_ms = None;
-        s.rx_driver.reset();
-        s.rx_battery.reset();
+        self.record_dirty = true;
+        self.durable_trip = None;
+        self.durable_before = None;
+        self.next_sync_ms = None;
+        self.rx_driver.reset();
+        self.rx_battery.reset();
+    }
+
+    /// A provisioning tool's keys (UDS, [`crate::diag::ROUTINE_SECOC_PROVISION`]):
+    /// the trip goes on from the one in force if they are the keys the ECU
+    /// has (a replay across the provisioning must still fail), and starts
+    /// from 0 with new keys (nothing was ever sent under them). Returns the
+    /// trip the master moved to; None if that trip counter is exhausted
+    /// (nothing changed: new keys are needed).
+    pub(crate) fn provision_keys(&mut self, keys: &RigKeys) -> Option<u16> {
+        let trip = match &self.live {
+            Some(p) if p.record.keys() == *keys => p.record.trip,
+            _ => 0,
+        };
+        FreshnessMaster::start(trip)?;
+        self.provision(SecOcRecord::new(keys, trip));
+        self.live.as_ref().map(|p| p.record.trip)
+    }
+
+    /// The trip in force, if provisioned.
+    pub(crate) fn trip(&self) -> Option<u16> {
+        self.live.as_ref().map(|p| p.record.trip)
+    }
+}
+
+impl Ecu {
+    /// Takes a SecOC record (from the records at boot, or a provisioning
+    /// tool's): the keys, and the master's next trip, which is to be
+    /// stored before anything is sent under it ([`Ecu::take_secoc_dirty`]):
+    /// until then no sync and no cryptographic PDU goes out. A record whose
+    /// trip counter is exhausted leaves the ECU unprovisioned (the keys
+    /// must change).
+    pub fn provision(&mut self, record: SecOcRecord) {
+        self.security.provision(record);
     }
 
     /// Puts the freshness master at `(trip, reset)` (a test's shortcut to a
@@ -235,9 +273,27 @@ impl Ecu {
     }
 
     /// Whether the SecOC record changed since the last call (store it then,
-    /// before the next frames go out under the new trip).
+    /// before the next frames go out under the new trip: none does until
+    /// this call).
     pub fn take_secoc_dirty(&mut self) -> bool {
-        core::mem::replace(&mut self.security.record_dirty, false)
+        let s = &mut self.security;
+        let taken = core::mem::replace(&mut s.record_dirty, false);
+        if taken && let Some(p) = s.live.as_ref() {
+            s.durable_before = s.durable_trip;
+            s.durable_trip = Some(p.record.trip);
+        }
+        taken
+    }
+
+    /// The store of the record taken with [`Ecu::take_secoc_dirty`] failed:
+    /// it is unstored again, and nothing goes out under a trip above the
+    /// one stored before until a store succeeds.
+    pub fn secoc_store_failed(&mut self) {
+        let s = &mut self.security;
+        if s.live.is_some() {
+            s.record_dirty = true;
+            s.durable_trip = s.durable_before;
+        }
     }
 
     /// What SecOC has seen.
@@ -299,15 +355,36 @@ impl Ecu {
         match s.next_sync_ms {
             None => {}
             Some(t) if now_ms.wrapping_sub(t) < u32::MAX / 2 => {
-                if let Some((trip, _)) = p.master.next_reset()
-                    && p.record.trip != trip
+                let mut next = p.master;
+                if let Some((trip, _)) = next.next_reset()
+                    && trip > p.record.trip
                 {
-                    // the reset counter's end: a new trip, stored
+                    // a new trip not stored ahead (below): stored first
                     p.record.trip = trip;
                     s.record_dirty = true;
                 }
+                if s.durable_trip.is_none_or(|d| trip_of(&next) > d) {
+                    // due again at the next step, after the store
+                    return None;
+                }
+                p.master = next;
             }
             Some(_) => return None,
+        }
+        // nothing under a trip not yet stored (a reset in between would
+        // start the same trip again): the first sync waits for the store
+        if s.durable_trip.is_none_or(|d| trip_of(&p.master) > d) {
+            return None;
+        }
+        // the reset counter's last cycle: the next trip stored now, a
+        // second ahead of the sync that starts it, which then goes out on
+        // time (every node stays on one cycle, nothing is refused)
+        if p.master.cycle().1 >= hev_protocol::secoc::RESET_MAX
+            && p.record.trip == trip_of(&p.master)
+            && let Some(t) = p.record.trip.checked_add(1)
+        {
+            p.record.trip = t;
+            s.record_dirty = true;
         }
         s.next_sync_ms = Some(now_ms.wrapping_add(RESET_CYCLE_MS));
         Some(secured::sync_frame(&p.keys.ecu, &p.master).into())
@@ -319,6 +396,10 @@ impl Ecu {
         use hev_protocol::messages::{EcuActuatorCommand, EcuActuatorCommandAuth, EcuMgCommand, EcuMgCommandAuth};
         let s = &mut self.security;
         let Provisioned { keys, master, .. } = s.live.as_ref()?;
+        if s.durable_trip.is_none_or(|d| trip_of(master) > d) {
+            // not under a trip not yet stored
+            return None;
+        }
         let (tx, mut pdu) = match msg.id() {
             EcuActuatorCommand::ID => (&mut s.tx_cmd, hev_protocol::Message::from(EcuActuatorCommandAuth::new())),
             EcuMgCommand::ID => (&mut s.tx_mg, hev_protocol::Message::from(EcuMgCommandAuth::new())),
@@ -335,4 +416,9 @@ impl Ecu {
             }
         }
     }
+}
+
+/// A master's trip.
+fn trip_of(m: &FreshnessMaster) -> u16 {
+    m.cycle().0
 }

@@ -688,3 +688,73 @@ fn every_live_did_reads_the_value_it_names() {
     assert_eq!(u32_did(&mut b, 0x010B), 2);
     assert_eq!(u32_did(&mut b, 0x010D), 3);
 }
+
+/// The SecOC keys through RoutineControl 0x0202 (an end-of-line tool's
+/// provisioning): started only in the extended session and unlocked, the
+/// option record exactly three keys and none an erased part's; the keys
+/// never read back; the trip goes on for the same keys and starts again
+/// for new ones; and nothing goes out under the new trip before it is
+/// stored.
+#[test]
+fn secoc_keys_are_provisioned_by_routine_0x0202_stored_before_use_and_never_read_back() {
+    use hev_ecu::diag::{ROUTINE_SECOC_PROVISION, SECOC_KEYS_LEN};
+    use hev_ecu::secure::{SECOC_RECORD_VERSION, SecOcRecord};
+    use hev_protocol::messages::{EcuActuatorCommandAuth, EcuMgCommandAuth};
+    use hev_protocol::secured::{self, RigKeys};
+    let rid = ROUTINE_SECOC_PROVISION.to_be_bytes();
+    let keys = RigKeys::derived(7);
+    let option = |k: &RigKeys| [k.driver, k.ecu, k.plant].concat();
+    let start = |k: &[u8]| [&[0x31, 0x01, rid[0], rid[1]][..], k].concat();
+    let mut b = Bench::new();
+    b.run_ms(1_500);
+    // results in any session: not provisioned
+    assert_eq!(ask(&mut b, &[0x31, 0x03, rid[0], rid[1]]), [0x71, 0x03, rid[0], rid[1], 0, 0, 0]);
+    // started in the default session (14.2, Figure 6): 0x7E; locked: 0x33
+    assert_eq!(ask(&mut b, &start(&option(&keys))), [0x7F, 0x31, 0x7E]);
+    assert_eq!(&ask(&mut b, &[0x10, 0x03])[..2], &[0x50, 0x03]);
+    assert_eq!(ask(&mut b, &start(&option(&keys))), [0x7F, 0x31, 0x33]);
+    unlock_bench(&mut b);
+    // the option record: exactly 48 bytes (0x13), no key of an erased part (0x31)
+    assert_eq!(ask(&mut b, &start(&option(&keys)[..SECOC_KEYS_LEN - 1])), [0x7F, 0x31, 0x13]);
+    assert_eq!(ask(&mut b, &start(&[option(&keys), vec![0]].concat())), [0x7F, 0x31, 0x13]);
+    for erased in [0x00u8, 0xFF] {
+        let mut o = option(&keys);
+        o[16..32].fill(erased);
+        assert_eq!(ask(&mut b, &start(&o)), [0x7F, 0x31, 0x31], "an ECU key of {erased:#04X}s");
+    }
+    assert!(!b.ecu.secoc_provisioned(), "nothing refused changed anything");
+    // provisioned: trip 1
+    assert_eq!(ask(&mut b, &start(&option(&keys))), [0x71, 0x01, rid[0], rid[1], 1, 0, 1]);
+    assert!(b.ecu.secoc_provisioned());
+    // not yet stored: no sync and no PDU goes out
+    let secured_ids = [secured::SYNC_ID, EcuActuatorCommandAuth::ID, EcuMgCommandAuth::ID];
+    for k in 0..5 {
+        b.tick();
+        assert!(!b.last.iter().any(|m| secured_ids.contains(&m.id())), "step {k} sent under an unstored trip");
+    }
+    // stored (as EcuDriver::persist does): the sync with trip 1, then PDUs
+    assert!(b.ecu.take_secoc_dirty());
+    let stored = *b.ecu.secoc_record().unwrap();
+    assert_eq!((stored.trip, stored.keys()), (1, keys));
+    let mut s = RamStorage::default();
+    hev_ecu::storage::store(&mut s, Block::SecOc, SECOC_RECORD_VERSION, &stored).unwrap();
+    b.tick();
+    let sync = b.last.iter().find(|m| m.id() == secured::SYNC_ID).expect("the first sync");
+    assert_eq!(u16::from_le_bytes([sync.as_bytes()[0], sync.as_bytes()[1]]), 1, "trip 1");
+    assert!(b.last.iter().any(|m| m.id() == EcuActuatorCommandAuth::ID));
+    // the same keys again: the trip goes on; new keys: it starts again
+    assert_eq!(ask(&mut b, &start(&option(&keys))), [0x71, 0x01, rid[0], rid[1], 1, 0, 2]);
+    let other = RigKeys::derived(8);
+    assert_eq!(ask(&mut b, &start(&option(&other))), [0x71, 0x01, rid[0], rid[1], 1, 0, 1]);
+    assert_eq!(b.ecu.secoc_record().map(SecOcRecord::keys), Some(other));
+    // results: provisioned and the trip, seven bytes, no key; stop: 0x12
+    assert_eq!(ask(&mut b, &[0x31, 0x03, rid[0], rid[1]]), [0x71, 0x03, rid[0], rid[1], 1, 0, 1]);
+    assert_eq!(ask(&mut b, &[0x31, 0x02, rid[0], rid[1]]), [0x7F, 0x31, 0x12]);
+    // no data identifier reads a key back
+    for d in DIDS {
+        let r = ask(&mut b, &[0x22, (d.id >> 8) as u8, d.id as u8]);
+        for k in [other.driver, other.ecu, other.plant] {
+            assert!(!r.windows(16).any(|w| w == k), "{} reads a key", d.name);
+        }
+    }
+}

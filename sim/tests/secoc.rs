@@ -364,3 +364,48 @@ fn a_reset_counter_rollover_starts_a_new_trip_and_nothing_is_refused() {
     rig.reset_ecu();
     assert_eq!(rig.ecu.ecu.secoc_status().cycle, Some((trip + 2, 1)));
 }
+
+/// The trip's end: the next trip is stored a reset cycle ahead of the sync
+/// that starts it, so that sync goes out on time; a store that fails
+/// holds that sync (and everything under the new trip) back until a store
+/// succeeds, while the frames of the old trip go on.
+#[test]
+fn the_next_trip_is_stored_ahead_of_its_sync_and_a_failed_store_holds_that_sync_back() {
+    use hev_ecu::Ecu;
+    use hev_ecu::secure::{SECOC_RECORD_VERSION, SecOcRecord};
+    use hev_ecu::storage::{Block, RamStorage, store};
+    use hev_protocol::secoc::RESET_MAX;
+    let mut s = RamStorage::default();
+    store(&mut s, Block::SecOc, SECOC_RECORD_VERSION, &SecOcRecord::new(&keys(), 7)).unwrap();
+    let mut ecu = Ecu::from_storage(&mut s, 0);
+    ecu.secoc_set_cycle(8, RESET_MAX);
+    let syncs = |out: &[Message]| {
+        out.iter()
+            .filter(|m| m.id() == EcuFreshnessSync::ID)
+            .map(|m| EcuFreshnessSync::from_bytes(m.as_bytes()).unwrap())
+            .map(|s| (s.trip_counter(), s.reset_counter()))
+            .collect::<Vec<_>>()
+    };
+    // the last reset cycle of trip 8: its sync, and trip 9 to be stored now
+    assert_eq!(syncs(&ecu.step(0)), [(8, RESET_MAX)]);
+    assert_eq!(ecu.secoc_record().map(|r| r.trip), Some(9));
+    assert!(ecu.take_secoc_dirty(), "trip 9 to store a cycle ahead");
+    ecu.secoc_store_failed();
+    // the store failed: at 1 s no sync of trip 9; trip 8's PDUs go on
+    for t in (10..=1_500).step_by(10) {
+        let out = ecu.step(t);
+        assert_eq!(syncs(&out), [], "{t} ms: a sync under a trip not stored");
+        assert!(out.iter().any(|m| m.id() == EcuActuatorCommandAuth::ID), "{t} ms: the old trip's PDU");
+    }
+    assert_eq!(ecu.secoc_status().cycle, Some((8, RESET_MAX)));
+    // stored at last: trip 9's sync at the next step
+    assert!(ecu.take_secoc_dirty());
+    assert_eq!(syncs(&ecu.step(1_510)), [(9, 1)]);
+    // stored on time, the same end is seamless: trip 10 stored at the
+    // last cycle's sync, its own sync a cycle later
+    ecu.secoc_set_cycle(9, RESET_MAX);
+    assert_eq!(syncs(&ecu.step(1_520)), [(9, RESET_MAX)]);
+    assert!(ecu.take_secoc_dirty());
+    let later: Vec<_> = (1_530..=2_520).step_by(10).flat_map(|t| syncs(&ecu.step(t))).collect();
+    assert_eq!(later, [(10, 1)]);
+}
