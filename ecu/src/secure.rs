@@ -81,6 +81,20 @@ struct Keys {
     plant: MacKey,
 }
 
+impl Keys {
+    /// A record's keys, out of line: each CMAC state is worked out straight
+    /// into its place in the caller's value, not into a second copy of all
+    /// three on the caller's stack (1.1 KiB on the image's diagnostic path).
+    #[inline(never)]
+    fn of(record: &SecOcRecord) -> Keys {
+        Keys {
+            driver: MacKey::new(&record.driver_key),
+            ecu: MacKey::new(&record.ecu_key),
+            plant: MacKey::new(&record.plant_key),
+        }
+    }
+}
+
 /// Failures of one sender: the current window's count, and whether its DTC
 /// is set.
 #[derive(Clone, Copy, Debug)]
@@ -137,10 +151,11 @@ pub struct SecOcStatus {
     pub send_failures: u32,
 }
 
-/// What a provisioned ECU has, all together (one is never there without
-/// the others).
+/// What a provisioned ECU has beside its keys: the two are set and
+/// cleared together (`Security::provision`, `Security::forget`), and read
+/// together (`Security::provisioned`): a key without a master, or a master
+/// without keys, takes no frame and sends none.
 struct Provisioned {
-    keys: Keys,
     /// The record as it is to be stored (the trip moved at start-up).
     record: SecOcRecord,
     master: FreshnessMaster,
@@ -148,6 +163,10 @@ struct Provisioned {
 
 /// The ECU's SecOC state.
 pub(crate) struct Security {
+    /// None: unprovisioned. The keys apart from the rest, so that they are
+    /// worked out straight into their place (`Keys::of`), not through a
+    /// second copy of all three on the stack.
+    keys: Option<Keys>,
     /// None: unprovisioned.
     live: Option<Provisioned>,
     record_dirty: bool,
@@ -170,6 +189,7 @@ pub(crate) struct Security {
 impl Security {
     pub(crate) const fn new() -> Self {
         Security {
+            keys: None,
             live: None,
             record_dirty: false,
             durable_trip: None,
@@ -187,21 +207,28 @@ impl Security {
 }
 
 impl Security {
+    /// The keys and the rest, if provisioned.
+    fn provisioned(&self) -> Option<(&Keys, &Provisioned)> {
+        self.keys.as_ref().zip(self.live.as_ref())
+    }
+
+    /// Unprovisioned (out of line: its temporary is the whole of it).
+    #[inline(never)]
+    fn forget(&mut self) {
+        *self = Security::new();
+    }
+
     /// [`Ecu::provision`].
+    ///
+    /// Its stack is kept small: the image provisions on a tester's request,
+    /// deep in the diagnostic path (#31); [`Keys::of`].
     pub(crate) fn provision(&mut self, record: SecOcRecord) {
         let Some(master) = FreshnessMaster::start(record.trip) else {
-            *self = Security::new();
+            self.forget();
             return;
         };
-        self.live = Some(Provisioned {
-            keys: Keys {
-                driver: MacKey::new(&record.driver_key),
-                ecu: MacKey::new(&record.ecu_key),
-                plant: MacKey::new(&record.plant_key),
-            },
-            record: SecOcRecord { trip: master.cycle().0, ..record },
-            master,
-        });
+        self.keys = Some(Keys::of(&record));
+        self.live = Some(Provisioned { record: SecOcRecord { trip: master.cycle().0, ..record }, master });
         self.record_dirty = true;
         self.durable_trip = None;
         self.durable_before = None;
@@ -258,13 +285,13 @@ impl Ecu {
 
     /// Forgets the keys: unprovisioned.
     pub fn unprovision(&mut self) {
-        self.security = Security::new();
+        self.security.forget();
     }
 
     /// Whether SecOC keys are provisioned (frames authenticated).
     #[inline]
     pub fn secoc_provisioned(&self) -> bool {
-        self.security.live.is_some()
+        self.security.provisioned().is_some()
     }
 
     /// The SecOC record to store (the trip as this start moved it).
@@ -313,7 +340,7 @@ impl Ecu {
     /// and the sender's failure window moves).
     pub(crate) fn secoc_receive<'a>(&mut self, now_ms: u32, id: u16, data: &'a [u8]) -> Inbound<'a> {
         let s = &mut self.security;
-        let Some(Provisioned { keys, master, .. }) = s.live.as_ref() else {
+        let (Some(keys), Some(Provisioned { master, .. })) = (s.keys.as_ref(), s.live.as_ref()) else {
             return Inbound::Plain(data);
         };
         let cycle = Some(master.cycle());
@@ -351,7 +378,7 @@ impl Ecu {
     /// each reset cycle with the next reset counter).
     pub(crate) fn secoc_sync_due(&mut self, now_ms: u32) -> Option<hev_protocol::Message> {
         let s = &mut self.security;
-        let p = s.live.as_mut()?;
+        let (Some(keys), Some(p)) = (s.keys.as_ref(), s.live.as_mut()) else { return None };
         match s.next_sync_ms {
             None => {}
             Some(t) if now_ms.wrapping_sub(t) < u32::MAX / 2 => {
@@ -387,7 +414,7 @@ impl Ecu {
             s.record_dirty = true;
         }
         s.next_sync_ms = Some(now_ms.wrapping_add(RESET_CYCLE_MS));
-        Some(secured::sync_frame(&p.keys.ecu, &p.master).into())
+        Some(secured::sync_frame(&keys.ecu, &p.master).into())
     }
 
     /// The cryptographic PDU of a frame the ECU sends (None: unprovisioned,
@@ -395,7 +422,7 @@ impl Ecu {
     pub(crate) fn secoc_crypto_pdu(&mut self, msg: &hev_protocol::Message) -> Option<hev_protocol::Message> {
         use hev_protocol::messages::{EcuActuatorCommand, EcuActuatorCommandAuth, EcuMgCommand, EcuMgCommandAuth};
         let s = &mut self.security;
-        let Provisioned { keys, master, .. } = s.live.as_ref()?;
+        let (Some(keys), Some(Provisioned { master, .. })) = (s.keys.as_ref(), s.live.as_ref()) else { return None };
         if s.durable_trip.is_none_or(|d| trip_of(master) > d) {
             // not under a trip not yet stored
             return None;

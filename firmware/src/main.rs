@@ -136,6 +136,7 @@ fn main() -> ! {
     let (mut step_cycles_max, mut step_cycles_sum) = (0u64, 0u64);
     let (mut reported_discards, mut reported_dtcs) = (0u32, dtcs_kept);
     let mut reported_controller = hev_ecu::ControllerState::ErrorActive;
+    let mut reported_secoc = None;
     loop {
         let lockstep = board::LOCKSTEP.load(Ordering::Relaxed);
         if !lockstep {
@@ -191,6 +192,19 @@ fn main() -> ! {
             l.s("hev-ecu-firmware: reset by a tester after ").n(u64::from(steps)).s(" steps");
             l.print();
             cortex_m::peripheral::SCB::sys_reset();
+        }
+        // SecOC's keys taken (from the records, or a tester's 0x31 0x0202)
+        // or forgotten: named once, with the trip and the stack so far
+        let secoc = driver.ecu.secoc_record().map(|r| r.trip);
+        if secoc != reported_secoc {
+            reported_secoc = secoc;
+            let mut l = Report::new();
+            match secoc {
+                Some(trip) => l.s("hev-ecu-firmware: SecOC provisioned, trip ").n(u64::from(trip)),
+                None => l.s("hev-ecu-firmware: SecOC not provisioned"),
+            };
+            l.s(", stack ").n(stack_used_b() as u64).s(" B");
+            l.print();
         }
         let discarded = driver.can().discarded();
         let dtcs = driver.ecu.faults().records.len();

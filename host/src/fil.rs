@@ -24,6 +24,7 @@ use std::time::{Duration, Instant};
 use crate::HostError;
 use crate::plant_host::{self, PlantHostOptions, PlantRun};
 use crate::slcan_bus::SlcanBus;
+use hev_sim::uds_client::{CanTransport, Client};
 
 /// Why the firmware-in-the-loop run could not start or finish.
 #[derive(Debug, thiserror::Error)]
@@ -69,6 +70,14 @@ pub enum FilError {
         /// The emulator's end, if it ended.
         end: String,
     },
+    /// The image refused its SecOC keys, or did not answer.
+    #[error("the image was not provisioned with its SecOC keys over UDS: {why}; it printed:\n{output}")]
+    Provisioning {
+        /// The tester's error.
+        why: String,
+        /// What it printed.
+        output: String,
+    },
     /// The image did not answer every tick.
     #[error("the image left {ticks} lockstep tick(s) unanswered; it printed:\n{output}")]
     Unanswered {
@@ -110,6 +119,9 @@ pub struct FilRun {
     pub refused: u32,
     /// Real time, link lost: how the emulator ended, if it had.
     pub emulator_end: Option<String>,
+    /// The trip the image's freshness master moved to when its SecOC keys
+    /// were provisioned (None: not secured).
+    pub secoc_trip: Option<u16>,
 }
 
 /// The emulator, stopped when dropped.
@@ -232,6 +244,18 @@ pub fn run(o: FilOptions<'_>) -> Result<FilRun, HostError> {
     // what the ECU reads, as a gateway's filter would pass it
     let ecu_reads: Vec<u16> = hev_protocol::received_by("ECU").map(|m| m.id).collect();
     bus.forward_only(&ecu_reads);
+    // SecOC (#31): the image's keys over UDS, as an end-of-line tool
+    // provisions a part, before the run (its frames are not in the trace);
+    // the image then stores its trip before it sends under it
+    let mut secoc_trip = None;
+    if let Some(keys) = o.plant.keys {
+        let mut tester = Client::new(CanTransport::new(bus, hev_ecu::isotp::Config::default()));
+        let trip = tester
+            .provision_secoc(keys)
+            .map_err(|e| FilError::Provisioning { why: e.to_string(), output: emu.output() })?;
+        secoc_trip = Some(trip);
+        bus = tester.transport.into_inner();
+    }
     if let Some((from, to)) = o.bus_fault {
         bus.inject_bus_fault(from, to);
     }
@@ -263,5 +287,5 @@ pub fn run(o: FilOptions<'_>) -> Result<FilRun, HostError> {
     };
     let image_output = emu.lines();
     drop(emu);
-    Ok(FilRun { refused: r.link_errors, plant: r, image_output, emulator_end })
+    Ok(FilRun { refused: r.link_errors, plant: r, image_output, emulator_end, secoc_trip })
 }

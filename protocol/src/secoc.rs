@@ -33,7 +33,7 @@
 //! This module is `no_std` and allocation-free: every buffer is a fixed
 //! array, and every input length is checked before it is used.
 use aes::Aes128;
-use cmac::{Cmac, Mac};
+use aes::cipher::{BlockEncrypt, KeyInit};
 
 /// Bytes of the truncated authenticator (profile 1: 24 bits).
 pub const MAC_BYTES: usize = 3;
@@ -120,38 +120,102 @@ pub enum SecOcError {
 /// The CMAC of `data_id || authentic || fv` (data to authenticator), all 16
 /// bytes.
 pub fn cmac<K: SecOcKey + ?Sized>(key: &K, data_id: u16, authentic: &[u8], fv: u64) -> [u8; 16] {
-    fed(key, data_id, authentic, fv).finalize().into_bytes().into()
+    key.cmac(&[&data_id.to_be_bytes(), authentic, &fv.to_be_bytes()])
 }
 
 /// A key as the CMAC takes it: a bare [`Key`] (its AES key schedule and
 /// CMAC subkeys worked out at each use: tools, tests), or a [`MacKey`]
 /// (worked out once: a node's frames).
 pub trait SecOcKey {
-    /// A CMAC state under this key, fed nothing yet.
-    fn cmac_state(&self) -> Cmac<Aes128>;
+    /// The AES-128 CMAC (RFC 4493) of the concatenation of `parts`.
+    fn cmac(&self, parts: &[&[u8]]) -> [u8; 16];
 }
 
 impl SecOcKey for Key {
-    fn cmac_state(&self) -> Cmac<Aes128> {
-        <Cmac<Aes128> as cmac::digest::KeyInit>::new(self.into())
+    fn cmac(&self, parts: &[&[u8]]) -> [u8; 16] {
+        MacKey::new(self).cmac(parts)
     }
 }
 
-/// A key with its AES-128 key schedule and CMAC subkeys (RFC 4493, 2.3)
-/// worked out once: each message then starts from a copy of that state.
+/// A key with its AES-128 key schedule and CMAC subkeys K1, K2 (RFC 4493,
+/// 2.3) worked out once. A message is then run through the block cipher by
+/// reference, 16 bytes of state: no copy of the key schedule per message
+/// (`cmac::Cmac`'s clone put 388 B of it on the image's stack, its largest
+/// frame with SecOC, #31).
 #[derive(Clone)]
-pub struct MacKey(Cmac<Aes128>);
+pub struct MacKey {
+    cipher: Aes128,
+    k1: [u8; 16],
+    k2: [u8; 16],
+}
 
 impl MacKey {
-    /// The key's CMAC state.
+    /// The key's schedule and subkeys (RFC 4493, 2.3: L = AES-128(K, 0¹²⁸),
+    /// K1 = L·x, K2 = K1·x in GF(2¹²⁸)).
     pub fn new(key: &Key) -> Self {
-        MacKey(key.cmac_state())
+        let cipher = Aes128::new(key.into());
+        let mut l = [0u8; 16];
+        cipher.encrypt_block((&mut l).into());
+        let k1 = double(&l);
+        let k2 = double(&k1);
+        MacKey { cipher, k1, k2 }
     }
 }
 
 impl SecOcKey for MacKey {
-    fn cmac_state(&self) -> Cmac<Aes128> {
-        self.0.clone()
+    /// RFC 4493, 2.4: the message in 16-byte blocks, chained through the
+    /// cipher; the last block XORed with K1 if it is whole, else padded
+    /// (10*) and XORed with K2 (an empty message is one padded block).
+    fn cmac(&self, parts: &[&[u8]]) -> [u8; 16] {
+        let mut x = [0u8; 16];
+        let mut block = [0u8; 16];
+        let mut n = 0usize;
+        for &b in parts.iter().flat_map(|p| p.iter()) {
+            if n == block.len() {
+                // a whole block with more to come: not the last
+                xor_into(&mut x, &block);
+                self.cipher.encrypt_block((&mut x).into());
+                n = 0;
+            }
+            if let Some(slot) = block.get_mut(n) {
+                *slot = b;
+            }
+            n += 1;
+        }
+        let subkey = if n == block.len() {
+            &self.k1
+        } else {
+            if let Some(slot) = block.get_mut(n) {
+                *slot = 0x80;
+            }
+            for slot in block.iter_mut().skip(n + 1) {
+                *slot = 0;
+            }
+            &self.k2
+        };
+        xor_into(&mut block, subkey);
+        xor_into(&mut x, &block);
+        self.cipher.encrypt_block((&mut x).into());
+        x
+    }
+}
+
+/// `b`·x in GF(2¹²⁸) with RFC 4493's R = 0x87: a left shift by one bit,
+/// and 0x87 into the last byte if the bit shifted out was 1.
+fn double(b: &[u8; 16]) -> [u8; 16] {
+    let mut out = [0u8; 16];
+    let mut carry = 0u8;
+    for (o, v) in out.iter_mut().zip(b.iter()).rev() {
+        *o = v << 1 | carry;
+        carry = v >> 7;
+    }
+    out[15] ^= 0x87 & 0u8.wrapping_sub(carry);
+    out
+}
+
+fn xor_into(a: &mut [u8; 16], b: &[u8; 16]) {
+    for (x, y) in a.iter_mut().zip(b) {
+        *x ^= y;
     }
 }
 
@@ -162,17 +226,8 @@ impl core::fmt::Debug for MacKey {
     }
 }
 
-/// The CMAC state fed with the data to authenticator.
-fn fed<K: SecOcKey + ?Sized>(key: &K, data_id: u16, authentic: &[u8], fv: u64) -> Cmac<Aes128> {
-    let mut mac = key.cmac_state();
-    mac.update(&data_id.to_be_bytes());
-    mac.update(authentic);
-    mac.update(&fv.to_be_bytes());
-    mac
-}
-
 /// Whether the CMAC's leftmost [`MAC_BYTES`] equal `received`, in constant
-/// time (cmac's own truncated verify).
+/// time: every byte compared, the differences ORed, one test at the end.
 fn mac_matches<K: SecOcKey + ?Sized>(
     key: &K,
     data_id: u16,
@@ -180,7 +235,9 @@ fn mac_matches<K: SecOcKey + ?Sized>(
     fv: u64,
     received: &[u8; MAC_BYTES],
 ) -> bool {
-    fed(key, data_id, authentic, fv).verify_truncated_left(received).is_ok()
+    let t = cmac(key, data_id, authentic, fv);
+    let diff = t.iter().zip(received).fold(0u8, |d, (a, b)| d | (a ^ b));
+    core::hint::black_box(diff) == 0
 }
 
 /// A secured PDU: the authentic payload and the authentication information.
@@ -502,10 +559,34 @@ mod tests {
             (64, "51f0bebf7e3b9d92fc49741779363cfe"),
         ];
         for (len, want) in cases {
-            let mut mac = <Cmac<Aes128> as cmac::digest::KeyInit>::new((&key).into());
-            mac.update(&m[..len]);
-            let got: [u8; 16] = mac.finalize().into_bytes().into();
-            assert_eq!(got, hex(want), "RFC 4493 example with {len} bytes");
+            let whole = MacKey::new(&key).cmac(&[&m[..len]]);
+            assert_eq!(whole, hex(want), "RFC 4493 example with {len} bytes");
+            // the message in parts, cut anywhere: the same MAC
+            for cut in 0..=len {
+                assert_eq!(key.cmac(&[&m[..cut], &[], &m[cut..len]]), hex(want), "{len} bytes cut at {cut}");
+            }
+        }
+    }
+
+    /// RFC 4493 section 4's subkeys (2.3, Example: Generate_Subkey).
+    #[test]
+    fn the_subkeys_are_rfc_4493s() {
+        let k = MacKey::new(&hex("2b7e151628aed2a6abf7158809cf4f3c"));
+        assert_eq!(k.k1, hex("fbeed618357133667c85e08f7236a8de"));
+        assert_eq!(k.k2, hex("f7ddac306ae266ccf90bc11ee46d513b"));
+    }
+
+    proptest::proptest! {
+        /// Against the RustCrypto `cmac` crate, on any key, any message up to
+        /// four blocks, cut into two parts anywhere.
+        #[test]
+        fn the_cmac_is_the_cmac_crates(key: [u8; 16], msg in proptest::collection::vec(proptest::num::u8::ANY, 0..70), cut: usize) {
+            use cmac::Mac;
+            let mut reference = <cmac::Cmac<Aes128> as KeyInit>::new((&key).into());
+            reference.update(&msg);
+            let want: [u8; 16] = reference.finalize().into_bytes().into();
+            let cut = cut % (msg.len() + 1);
+            proptest::prop_assert_eq!(MacKey::new(&key).cmac(&[&msg[..cut], &msg[cut..]]), want);
         }
     }
 

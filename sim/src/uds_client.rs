@@ -131,6 +131,11 @@ impl<C: Can> CanTransport<C> {
     fn now_us(&self) -> u64 {
         self.start.elapsed().as_micros() as u64
     }
+
+    /// The CAN device back (a provisioning before a run hands it on).
+    pub fn into_inner(self) -> C {
+        self.can
+    }
 }
 
 impl<C: Can> Transport for CanTransport<C> {
@@ -447,6 +452,27 @@ impl<T: Transport> Client<T> {
     /// 0x14, all groups.
     pub fn clear(&mut self) -> Result<(), ClientError> {
         self.request(&[0x14, 0xFF, 0xFF, 0xFF]).map(|_| ())
+    }
+
+    /// SecOC's keys into the ECU (RoutineControl 0x31 0x01, RID
+    /// [`hev_ecu::diag::ROUTINE_SECOC_PROVISION`]): the extended session,
+    /// unlocked with the bench key, the three keys as the routine's option
+    /// record; then the default session again. Returns the trip the ECU's
+    /// freshness master moved to (it sends under it once it is stored).
+    pub fn provision_secoc(&mut self, keys: &hev_protocol::secured::RigKeys) -> Result<u16, ClientError> {
+        self.unlock()?;
+        let rid = hev_ecu::diag::ROUTINE_SECOC_PROVISION.to_be_bytes();
+        let mut req = vec![0x31, 0x01, rid[0], rid[1]];
+        for k in [keys.driver, keys.ecu, keys.plant] {
+            req.extend_from_slice(&k);
+        }
+        let r = self.request(&req)?;
+        let trip = match r.as_slice() {
+            [0x71, 0x01, a, b, 1, hi, lo] if [*a, *b] == rid => u16::from_be_bytes([*hi, *lo]),
+            _ => return Err(ClientError::Unexpected(r)),
+        };
+        self.session(false)?;
+        Ok(trip)
     }
 
     /// 0x11: hard (true) or soft.

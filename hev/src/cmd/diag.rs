@@ -94,6 +94,14 @@ enum What {
     },
     /// The extended session, then SecurityAccess (0x27) with the bench key.
     Unlock,
+    /// Provision the ECU's SecOC keys from a key file (`hev keys new`):
+    /// RoutineControl 0x31, RID 0x0202, unlocked with the bench key, as an
+    /// end-of-line tool does. Prints the trip the ECU moved to; the keys
+    /// are never read back.
+    SecocProvision {
+        /// The key file.
+        keys: std::path::PathBuf,
+    },
     /// Any request, in hex (e.g. 19 02 FF); prints the response.
     Raw {
         /// The request's bytes.
@@ -235,6 +243,11 @@ fn markdown_tables() -> String {
 
 fn run<T: Transport>(c: &mut Client<T>, what: &What) -> Result<(), ClientError> {
     match what {
+        What::SecocProvision { keys } => {
+            let k = hev_sim::keys::load(keys).map_err(|e| ClientError::Usage(e.to_string()))?;
+            let trip = c.provision_secoc(&k)?;
+            println!("SecOC keys from {} provisioned: trip counter {trip}", keys.display());
+        }
         What::Dids { .. } => list_dids(),
         What::Read { dids } => {
             let specs: Vec<&'static DidSpec> = dids.iter().map(|n| did_by_name(n)).collect::<Result<_, _>>()?;

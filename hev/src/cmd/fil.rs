@@ -50,6 +50,9 @@ pub struct Args {
     /// Real time: a bus fault on the image's link from FROM to TO seconds of wall clock after the start (e.g. 3..3.5): its transmissions fail, it goes bus-off (ISO 11898-1 fault confinement), sets U0001-88 and, once the fault has ended, recovers; each silence of the ECU is reported with the plant's safe defaults.
     #[arg(long, requires = "realtime", value_name = "FROM..TO", value_parser = parse_window)]
     bus_fault: Option<(Duration, Duration)>,
+    /// Secures the run with SecOC (#31) under this key file (`hev keys new`): the image gets the keys over UDS before the run (RoutineControl 0x0202, as an end-of-line tool provisions a part), the plant and the driver node take them directly. Each emulator start is a new part (its kept RAM does not outlive the emulator), so its trip counter starts at 1 again: runs under the same keys share freshness values.
+    #[arg(long, value_name = "FILE")]
+    keys: Option<PathBuf>,
     #[command(flatten)]
     clock: ClockArgs,
     #[command(flatten)]
@@ -62,7 +65,7 @@ pub fn exec(a: Args) -> Result<(), CliError> {
     hev_host::stop_on_signals();
     let timing = if a.realtime { Timing::RealTime } else { Timing::Lockstep };
     let files = PlantFiles { log: a.log, csv: a.csv, t0_us: a.clock.t0_us() };
-    fil(&a.scenario, &a.image, (&a.qemu, a.icount, timing, a.bus_fault), &a.channel, files, &params)
+    fil(&a.scenario, &a.image, (&a.qemu, a.icount, timing, a.bus_fault), &a.channel, files, &params, a.keys.as_deref())
 }
 
 /// `FROM..TO` in seconds, FROM before TO.
@@ -91,8 +94,10 @@ fn fil(
     channel: &str,
     files: PlantFiles,
     params: &VehicleParams,
+    keys: Option<&Path>,
 ) -> Result<(), CliError> {
     let sc = Scenario::load(scenario)?;
+    let keys = keys.map(hev_sim::keys::load).transpose()?;
     let mut trace = files.open_trace()?;
     let mut csv = files.open_csv()?;
     let plant = PlantHostOptions {
@@ -107,14 +112,16 @@ fn fil(
         t0_us: files.t0_us,
         // the emulated chip answers more slowly than a process
         ack_timeout: Duration::from_millis(1000),
-        // the image is not provisioned with SecOC keys (#31: not yet)
-        keys: None,
+        keys: keys.as_ref(),
     };
     let r = hev_host::fil::run(hev_host::fil::FilOptions { image, qemu, icount, plant, bus_fault })?;
     files.flush_trace(trace)?;
     let lockstep = timing == Timing::Lockstep;
     print_plant_run(&sc, &r.plant, files.csv.as_deref(), "the image's SLCAN link", lockstep, params)?;
     println!("SLCAN lines refused on the link: {}", r.refused);
+    if let Some(trip) = r.secoc_trip {
+        println!("SecOC: the image provisioned over UDS (RoutineControl 0x0202), trip counter {trip}");
+    }
     for line in &r.image_output {
         println!("image: {line}");
     }

@@ -364,10 +364,9 @@ fn key16(key: &[u8]) -> PyResult<hev_protocol::secoc::Key> {
 /// authenticator truncates (for checking against another implementation).
 #[pyfunction]
 fn aes_cmac<'py>(py: Python<'py>, key: &[u8], message: &[u8]) -> PyResult<Bound<'py, PyBytes>> {
-    use cmac::Mac;
-    let mut mac = <cmac::Cmac<aes::Aes128> as cmac::digest::KeyInit>::new((&key16(key)?).into());
-    mac.update(message);
-    Ok(PyBytes::new(py, &mac.finalize().into_bytes()))
+    use hev_protocol::secoc::SecOcKey;
+    // the rig's own CMAC (hev_protocol::secoc, RFC 4493), the one its nodes run
+    Ok(PyBytes::new(py, &key16(key)?.cmac(&[message])))
 }
 
 /// The SecOC secured PDU (profile 1) of `authentic` under `data_id` with
