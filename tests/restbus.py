@@ -124,6 +124,11 @@ class Decoded:
     def __getitem__(self, key):
         return self.signals()[key]
 
+    @property
+    def raw(self):
+        """The frame's bytes, as received."""
+        return self._data
+
     def __repr__(self):
         return repr(self.signals())
 
@@ -156,13 +161,13 @@ class Restbus:
 
     XCP_RESPONSE = DB.get_message_by_name("XCP_Response").frame_id
 
-    def __init__(self, bus, lockstep=False, xcp=False):
+    def __init__(self, bus, lockstep=False, xcp=False, extra_ids=()):
         self.bus = bus
         self.lockstep = lockstep
         # XCP_Response's frames (responses, events, DAQ packets) go to
         # xcp_rx, for a test that plays the XCP master (only if asked: a DAQ
         # list is hundreds of frames a second this receiver need not see)
-        self.ecu_ids = self.ECU_IDS + ((self.XCP_RESPONSE,) if xcp else ())
+        self.ecu_ids = self.ECU_IDS + ((self.XCP_RESPONSE,) if xcp else ()) + tuple(extra_ids)
         self.xcp_rx = queue.Queue()
         # real time on SocketCAN: the kernel's broadcast manager sends
         self.kernel_timed = not lockstep and isinstance(bus, can.interfaces.socketcan.SocketcanBus)

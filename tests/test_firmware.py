@@ -28,7 +28,7 @@ import pytest
 
 sys.path.insert(0, os.path.dirname(__file__))
 from pins import PAPER, T0  # noqa: E402
-from restbus import Restbus, check_plant_timeout, mode  # noqa: E402
+from restbus import DB, Restbus, check_plant_timeout, mode  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 FW = ROOT / "firmware" / "target" / "thumbv7em-none-eabihf" / "release" / "hev-ecu-firmware"
@@ -793,3 +793,94 @@ def test_xcp_on_the_images_slcan_link_connects_uploads_and_runs_every_value_on_t
           f"{with_daq - without:.0f}); RAM {ram} B static + {stack} B stack high-water = {ram + stack} B of 16 KiB; EPK {epk.decode()!r}; DAQ of {len(meas)} values in {len(odts)} ODTs, {samples} samples "
           f"over {ticks} lockstep ticks, every ODT in order, stamps 10,000 us apart; "
           f"{daq_b_per_step} B of SLCAN a step for DAQ, against 115 B a 10 ms step at 115200 baud")
+
+
+def test_hev_fil_secured_is_the_in_process_secured_rig_byte_for_byte(hev, tmp_path):
+    """#31 on the image: `hev fil --keys` provisions the emulated chip over
+    UDS (RoutineControl 0x0202 on its SLCAN link) and runs Fig. 9's
+    synergy run in lockstep. Its trace, every sync and cryptographic PDU
+    included, is the in-process rig's under the same keys, byte for byte
+    (whose MACs tests/test_secoc.py checks with OpenSSL's CMAC); the plant
+    verifies every command the image secured; its stack with SecOC stays in
+    the RAM budget."""
+    if not FW.exists():
+        Image.build()
+    keys = tmp_path / "keys.toml"
+    subprocess.run([hev, "keys", "new", str(keys)], check=True, capture_output=True)
+    log = tmp_path / "fil.log"
+    r = subprocess.run([hev, "fil", "synergy", "--image", str(FW), "--keys", str(keys), "--log", str(log),
+                        "--t0", str(T0)], capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, r.stderr + r.stdout
+    assert "the image provisioned over UDS (RoutineControl 0x0202), trip counter 1" in r.stdout, r.stdout
+    m = re.search(r"ECU_ActuatorCommand (\d+) verified (\d+) refused (\d+) unpaired", r.stdout)
+    assert m and m.groups() == ("4000", "0", "0"), r.stdout
+    inproc = tmp_path / "inproc"
+    subprocess.run([hev, "run", "synergy", "--keys", str(keys), "--log", "--handshake", "--t0", str(T0),
+                    "--series", "none", "--out", str(inproc)], check=True, capture_output=True)
+    a, b = log.read_text().splitlines(), (inproc / "synergy.log").read_text().splitlines()
+    assert sum(" 0C0#" in x for x in a) == 40 and sum(" 220#" in x for x in a) == 4000
+    first = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), None)
+    assert a == b, f"{len(a)} against {len(b)} lines; first difference at {first}"
+    ram = static_ram_b(FW)
+    stacks = [int(m.group(1)) for m in (re.search(r"stack (\d+) B", s) for s in r.stdout.splitlines()) if m]
+    print(f"secured image: RAM {ram} B static + {max(stacks)} B stack = {ram + max(stacks)} B of 16384")
+    assert ram + max(stacks) <= 16384, f"{ram} B static + {max(stacks)} B of stack is over 16 KiB"
+
+
+def test_udsoncan_provisions_the_images_secoc_keys_and_openssl_verifies_its_sync(image):
+    """An end-of-line tool's provisioning against the image, with udsoncan:
+    RoutineControl 0x0202 refused in the default session (0x7E), locked
+    (0x33), with a short record (0x13) or an erased key (0x31); then the
+    three keys taken (trip 1), the results read back without a key, and
+    the chip's first ECU_FreshnessSync after it verified with Python's
+    `cryptography` under the ECU key (trip 1, reset 1)."""
+    import udsoncan
+    from cryptography.hazmat.primitives.ciphers import algorithms
+    from cryptography.hazmat.primitives.cmac import CMAC
+    from udsoncan.client import Client
+    from udsoncan.connections import PythonIsoTpConnection
+    from udsoncan.exceptions import NegativeResponseException
+    from hevrig import uds
+
+    sync_id = DB.get_message_by_name("ECU_FreshnessSync").frame_id
+    bus = image.connect()
+    r = Restbus(bus, lockstep=True, extra_ids=(sync_id,))
+    driver, ecu, plant = os.urandom(16), os.urandom(16), os.urandom(16)
+    rid = 0x0202
+    try:
+        with Client(PythonIsoTpConnection(r.diag_stack()), config=uds.client_config(request_timeout=20, p2_timeout=10)) as c:
+            def refused(call, code):
+                with pytest.raises(NegativeResponseException) as e:
+                    call()
+                assert e.value.response.code == code, e.value.response
+
+            assert c.get_routine_result(rid).service_data.routine_status_record == b"\x00\x00\x00"
+            refused(lambda: c.start_routine(rid, data=driver + ecu + plant), 0x7E)
+            c.change_session(udsoncan.services.DiagnosticSessionControl.Session.extendedDiagnosticSession)
+            refused(lambda: c.start_routine(rid, data=driver + ecu + plant), 0x33)
+            c.unlock_security_access(1)
+            refused(lambda: c.start_routine(rid, data=driver + ecu), 0x13)
+            refused(lambda: c.start_routine(rid, data=driver + bytes(16) + plant), 0x31)
+            resp = c.start_routine(rid, data=driver + ecu + plant)
+            assert resp.service_data.routine_status_record == b"\x01\x00\x01", resp
+            got = c.get_routine_result(rid).service_data.routine_status_record
+            assert got == b"\x01\x00\x01" and not any(k in got for k in (driver, ecu, plant)), got
+        # the chip's next step (the next PLANT_Sync): the sync of trip 1
+        end = time.monotonic() + 30
+        sync = None
+        while sync is None:
+            assert time.monotonic() < end, "no ECU_FreshnessSync after the provisioning:\n" + "\n".join(image.lines)
+            with r.lock:
+                sync = next((d for _, n, d in r.rx if n == "ECU_FreshnessSync"), None)
+            time.sleep(0.05)
+        raw = sync.raw
+        trip, reset = int.from_bytes(raw[0:2], "little"), int.from_bytes(raw[2:5], "little")
+        assert (trip, reset) == (1, 1), (trip, reset)
+        fv = (trip << 48) | (reset << 28) | (reset & 3)
+        cmac = CMAC(algorithms.AES(ecu))
+        cmac.update(sync_id.to_bytes(2, "big") + raw[:5] + fv.to_bytes(8, "big"))
+        assert cmac.finalize()[:3] == raw[5:8], "the sync is not authentic under the ECU key"
+        image.wait_line(r"SecOC provisioned, trip 1, stack \d+ B")
+    finally:
+        r.close()
+        bus.shutdown()

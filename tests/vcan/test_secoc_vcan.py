@@ -226,3 +226,52 @@ def test_an_attacker_on_vcan0_moves_nothing_and_is_counted(tmp_path, capsys):
     # after the power cycle, the new trip
     trip_after = re.search(r"cycle Some\(\((\d+), \d+\)\)", ecu2_out)
     assert trip_before and trip_after and int(trip_after.group(1)) == int(trip_before.group(1)) + 1, (ecu_out, ecu2_out)
+
+
+def test_udsoncan_on_the_kernels_isotp_provisions_hev_ecu_and_its_records_keep_the_keys(tmp_path):
+    """The provisioning an end-of-line tool does, on vcan0: udsoncan over the
+    kernel's ISO-TP socket unlocks `hev ecu` (started without keys) and runs
+    RoutineControl 0x0202 with three keys. The ECU stores the record before
+    it sends under the new trip: its ECU_FreshnessSync (trip 1) verifies
+    with OpenSSL's CMAC under the ECU key. Started again from its records
+    (no keys given), it is secured with the next trip. No key is printed."""
+    import udsoncan
+    from cryptography.hazmat.primitives.ciphers import algorithms
+    from cryptography.hazmat.primitives.cmac import CMAC
+    from test_diag import kernel_client
+
+    sync_id = DB.get_message_by_name("ECU_FreshnessSync").frame_id
+    keys = [os.urandom(16) for _ in range(3)]
+    ecu = subprocess.Popen([str(HEV), "ecu", "--can", CHANNEL, "--storage", str(tmp_path / "nvm")],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait_ready(ecu)
+    watch = open_bus([sync_id])
+    try:
+        with kernel_client(timeout=5.0) as c:
+            c.change_session(udsoncan.services.DiagnosticSessionControl.Session.extendedDiagnosticSession)
+            c.unlock_security_access(1)
+            r = c.start_routine(0x0202, data=b"".join(keys))
+            assert r.service_data.routine_status_record == b"\x01\x00\x01", r
+        end = time.monotonic() + 10
+        while True:
+            m = watch.recv(0.5)
+            assert time.monotonic() < end, "no ECU_FreshnessSync after the provisioning"
+            if m is not None and m.arbitration_id == sync_id:
+                break
+        d = bytes(m.data)
+        trip, reset = int.from_bytes(d[0:2], "little"), int.from_bytes(d[2:5], "little")
+        assert (trip, reset) == (1, 1), (trip, reset)
+        fv = (trip << 48) | (reset << 28) | (reset & 3)
+        cmac = CMAC(algorithms.AES(keys[1]))
+        cmac.update(sync_id.to_bytes(2, "big") + d[:5] + fv.to_bytes(8, "big"))
+        assert cmac.finalize()[:3] == d[5:8], "the sync is not authentic under the ECU key"
+    finally:
+        watch.shutdown()
+        out = stop(ecu)
+    assert "cycle Some((1, " in out, out
+    again = subprocess.Popen([str(HEV), "ecu", "--can", CHANNEL, "--storage", str(tmp_path / "nvm")],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    wait_ready(again)  # "ready" comes after the records are read: the trip is moved by then
+    out2 = stop(again)
+    assert "cycle Some((2, " in out2, out2
+    assert not any(k.hex() in out + out2 for k in keys), "a key in the output"
