@@ -227,7 +227,7 @@ impl core::fmt::Debug for MacKey {
 }
 
 /// Whether the CMAC's leftmost [`MAC_BYTES`] equal `received`, in constant
-/// time: every byte compared, the differences ORed, one test at the end.
+/// time (`subtle`, as the `cmac` crate's own truncated verify).
 fn mac_matches<K: SecOcKey + ?Sized>(
     key: &K,
     data_id: u16,
@@ -235,9 +235,9 @@ fn mac_matches<K: SecOcKey + ?Sized>(
     fv: u64,
     received: &[u8; MAC_BYTES],
 ) -> bool {
+    use subtle::ConstantTimeEq;
     let t = cmac(key, data_id, authentic, fv);
-    let diff = t.iter().zip(received).fold(0u8, |d, (a, b)| d | (a ^ b));
-    core::hint::black_box(diff) == 0
+    t.get(..MAC_BYTES).is_some_and(|t| bool::from(t.ct_eq(received)))
 }
 
 /// A secured PDU: the authentic payload and the authentication information.
