@@ -847,8 +847,12 @@ def test_udsoncan_provisions_the_images_secoc_keys_and_openssl_verifies_its_sync
     r = Restbus(bus, lockstep=True, extra_ids=(sync_id,))
     driver, ecu, plant = os.urandom(16), os.urandom(16), os.urandom(16)
     rid = 0x0202
+    # the tester's own P2, not the server's 50 ms from its session response:
+    # the emulated chip on a loaded machine answers later than a chip would
+    # (missed under stress-ng --cpu 2)
+    config = uds.client_config(request_timeout=20, p2_timeout=10, use_server_timing=False)
     try:
-        with Client(PythonIsoTpConnection(r.diag_stack()), config=uds.client_config(request_timeout=20, p2_timeout=10)) as c:
+        with Client(PythonIsoTpConnection(r.diag_stack()), config=config) as c:
             def refused(call, code):
                 with pytest.raises(NegativeResponseException) as e:
                     call()
