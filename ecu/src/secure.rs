@@ -207,11 +207,6 @@ impl Security {
 }
 
 impl Security {
-    /// The keys and the rest, if provisioned.
-    fn provisioned(&self) -> Option<(&Keys, &Provisioned)> {
-        self.keys.as_ref().zip(self.live.as_ref())
-    }
-
     /// Unprovisioned (out of line: its temporary is the whole of it).
     #[inline(never)]
     fn forget(&mut self) {
@@ -291,7 +286,7 @@ impl Ecu {
     /// Whether SecOC keys are provisioned (frames authenticated).
     #[inline]
     pub fn secoc_provisioned(&self) -> bool {
-        self.security.provisioned().is_some()
+        self.security.keys.is_some() && self.security.live.is_some()
     }
 
     /// The SecOC record to store (the trip as this start moved it).
